@@ -1,0 +1,1 @@
+"""Shipped, prebuilt hand assets (``*.npz``), installed as the data package ``softhand.assets``."""

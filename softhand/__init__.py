@@ -1,0 +1,9 @@
+"""softhand: tracked hands retargeted onto a simulated soft hand, on NVIDIA Warp (CPU and CUDA).
+
+SI units throughout (metres, kilograms, seconds, radians), +Y up. See DESIGN.md for the data flow.
+"""
+
+from .hand import FORMAT_VERSION, RESOLUTIONS, Hand, build_hand, load_hand, mirror_hand
+
+__all__ = ["FORMAT_VERSION", "RESOLUTIONS", "Hand", "build_hand", "load_hand", "mirror_hand"]
+__version__ = "0.1.0"

@@ -1,0 +1,407 @@
+"""The simulated hand: skeleton, tetrahedral skin, skin–bone attachment; build, save and load.
+
+``build_hand`` makes a hand of any length from the anthropometric proportions (needs pytetwild and
+scikit-image); ``load_hand`` reads a saved one (numpy only, well under a second), by default the shipped
+right hand of 0.214 m (the paper's simulated hand).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+import zipfile
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from . import kinematics
+from .anthropometry import DEFAULT_PROPORTIONS, TIP_ORDER, HandProportions, rest_geometry
+from .attachment import Attachment, attach_skin
+from .skeleton import BONE_NAMES, PARENTS, Skeleton, build_skeleton
+
+FORMAT_VERSION = 1
+"""Version of the ``.npz`` hand format; ``load_hand`` refuses any other."""
+
+DEFAULT_ASSET = "hand_right_0214_default.npz"
+SIDES = ("right", "left")
+MIN_LENGTH, MAX_LENGTH = 0.10, 0.30
+
+
+@dataclass(frozen=True)
+class Resolution:
+    """fTetWild settings of one mesh resolution (both relative to the bounding-box diagonal)."""
+
+    edge_length_fac: float
+    epsilon: float
+
+
+RESOLUTIONS = {
+    "coarse": Resolution(edge_length_fac=0.09, epsilon=7e-3),
+    "default": Resolution(edge_length_fac=0.08, epsilon=5e-3),
+    "fine": Resolution(edge_length_fac=0.045, epsilon=1.5e-3),
+}
+
+ENVELOPE_SHRINK = 0.15
+"""Mean inward shift of fTetWild's simplified surface, in envelope widths. Measured on the default hand:
+uninflated, the tet volume fell 3.2% short of the designed skin at epsilon 5e-3 and 5.2% at 8e-3;
+inflated by 0.22 envelopes it overshot by 1.3% (5e-3) and 2.1% (7e-3), so the zero-error shift is ~0.15.
+The skin handed to fTetWild is inflated by that much so that the tets keep the designed volume."""
+
+
+class Hand:
+    """A soft hand: 16 bones in MANO order over a tetrahedral skin (SI units, rest pose at the origin).
+
+    Build one with :func:`build_hand` or read one with :func:`load_hand`; the arrays are read-only.
+    """
+
+    def __init__(
+        self,
+        *,
+        length: float,
+        side: str,
+        resolution: str,
+        skeleton: Skeleton,
+        rest_vertices: np.ndarray,
+        tets: np.ndarray,
+        surface_faces: np.ndarray,
+        attachment: Attachment,
+        bone_ends: np.ndarray,
+        bone_radii: np.ndarray,
+        design_volume: float,
+        build_seconds: float,
+    ) -> None:
+        self.length = float(length)
+        self.side = side
+        self.resolution = resolution
+        self.skeleton = skeleton
+        self.rest_vertices = _frozen(rest_vertices, np.float64)
+        self.tets = _frozen(tets, np.int32)
+        self.surface_faces = _frozen(surface_faces, np.int32)
+        self.attachment = Attachment(
+            _frozen(attachment.nodes, np.int32), _frozen(attachment.bones, np.int32), _frozen(attachment.local, np.float64)
+        )
+        self.bone_ends = _frozen(bone_ends, np.float64)
+        self.bone_radii = _frozen(bone_radii, np.float64)
+        self.design_volume = float(design_volume)
+        self.build_seconds = float(build_seconds)
+
+    # --- skeleton -------------------------------------------------------------------------------
+    @property
+    def bone_names(self) -> tuple[str, ...]:
+        """The 16 bone names in MANO order."""
+        return BONE_NAMES
+
+    @property
+    def parents(self) -> np.ndarray:
+        """(16,) parent bone of each bone (-1 for the wrist)."""
+        return PARENTS.copy()
+
+    @property
+    def n_dofs(self) -> int:
+        """Length of a pose vector ``q``."""
+        return self.skeleton.n_dofs
+
+    @property
+    def dof_names(self) -> tuple[str, ...]:
+        return self.skeleton.dof_names
+
+    @property
+    def dof_limits(self) -> np.ndarray:
+        """(n_dofs, 2) lower and upper limit of each DOF, radians (root rows are ±inf)."""
+        return self.skeleton.dof_limits.copy()
+
+    @property
+    def joint_positions(self) -> np.ndarray:
+        """(16, 3) rest position of each bone's proximal joint, metres."""
+        return self.skeleton.joint_positions.copy()
+
+    @property
+    def tip_names(self) -> tuple[str, ...]:
+        return TIP_ORDER
+
+    def zero_pose(self) -> np.ndarray:
+        """The rest pose: flat open hand, wrist crease centre at the origin."""
+        return np.zeros(self.n_dofs)
+
+    def bone_transforms(self, q: np.ndarray) -> np.ndarray:
+        """(16, 4, 4) world transforms of the bones at pose ``q`` (identity rotations at rest)."""
+        return kinematics.bone_transforms(self.skeleton, q)
+
+    def fingertips(self, q: np.ndarray) -> np.ndarray:
+        """(5, 3) skin fingertips at pose ``q``, thumb, index, middle, ring, pinky (metres)."""
+        return kinematics.fingertips(self.skeleton, q)
+
+    def fingertip_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """(15, n_dofs) d fingertips / d q; rows 3i..3i+2 belong to fingertip i."""
+        return kinematics.fingertip_jacobian(self.skeleton, q)
+
+    # --- skin -----------------------------------------------------------------------------------
+    @property
+    def n_vertices(self) -> int:
+        return len(self.rest_vertices)
+
+    @property
+    def n_tets(self) -> int:
+        return len(self.tets)
+
+    def volume(self) -> float:
+        """Total rest volume of the tets, m^3."""
+        from .tetmesh import signed_volumes
+
+        return float(signed_volumes(self.rest_vertices, self.tets).sum())
+
+    def summary(self) -> dict:
+        """Headline figures of the hand (SI units)."""
+        from .tetmesh import mean_ratio_quality
+
+        quality = mean_ratio_quality(self.rest_vertices, self.tets)
+        return {
+            "side": self.side,
+            "length_m": self.length,
+            "resolution": self.resolution,
+            "bones": len(self.bone_names),
+            "dofs": self.n_dofs,
+            "vertices": self.n_vertices,
+            "surface_vertices": int(len(np.unique(self.surface_faces))),
+            "tets": self.n_tets,
+            "surface_faces": len(self.surface_faces),
+            "attached_nodes": int(len(self.attachment.nodes)),
+            "volume_m3": self.volume(),
+            "design_volume_m3": self.design_volume,
+            "quality_min": float(quality.min()),
+            "quality_median": float(np.median(quality)),
+            "build_seconds": self.build_seconds,
+        }
+
+    # --- files ----------------------------------------------------------------------------------
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the hand to ``path`` (``.npz``, format version :data:`FORMAT_VERSION`) atomically."""
+        path = Path(path)
+        if not path.parent.is_dir():
+            raise FileNotFoundError(f"path: directory {str(path.parent)!r} does not exist")
+        arrays = {
+            "format_version": np.int64(FORMAT_VERSION),
+            "length": np.float64(self.length),
+            "side": np.str_(self.side),
+            "resolution": np.str_(self.resolution),
+            "joint_positions": self.skeleton.joint_positions,
+            "dof_names": np.array(self.skeleton.dof_names),
+            "dof_limits": self.skeleton.dof_limits,
+            "dof_bones": self.skeleton.dof_bones,
+            "dof_axes": self.skeleton.dof_axes,
+            "tip_bones": self.skeleton.tip_bones,
+            "tip_local": self.skeleton.tip_local,
+            "rest_vertices": self.rest_vertices,
+            "tets": self.tets,
+            "surface_faces": self.surface_faces,
+            "attachment_nodes": self.attachment.nodes,
+            "attachment_bones": self.attachment.bones,
+            "attachment_local": self.attachment.local,
+            "bone_ends": self.bone_ends,
+            "bone_radii": self.bone_radii,
+            "design_volume": np.float64(self.design_volume),
+            "build_seconds": np.float64(self.build_seconds),
+        }
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                np.savez_compressed(f, **arrays)
+            os.chmod(tmp, 0o644)  # mkstemp creates owner-only files; a hand file is meant to be shared
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+    def __repr__(self) -> str:
+        return (
+            f"Hand(side={self.side!r}, length={self.length:.3f} m, resolution={self.resolution!r}, "
+            f"{self.n_tets} tets, {self.n_vertices} nodes)"
+        )
+
+
+def _frozen(a: np.ndarray, dtype) -> np.ndarray:
+    out = np.array(a, dtype=dtype, copy=True)
+    out.setflags(write=False)
+    return out
+
+
+def _check_length(length: float) -> float:
+    try:
+        value = float(length)
+    except (TypeError, ValueError):
+        raise ValueError(f"length must be a number in metres, got {length!r}") from None
+    if not np.isfinite(value) or not (MIN_LENGTH <= value <= MAX_LENGTH):
+        raise ValueError(
+            f"length must be a hand length in metres between {MIN_LENGTH} and {MAX_LENGTH} "
+            f"(wrist crease to middle fingertip), got {length!r}"
+        )
+    return value
+
+
+def _check_choice(name: str, value: str, choices) -> str:
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
+    return value
+
+
+def build_hand(
+    length: float = 0.214,
+    side: str = "right",
+    resolution: str = "default",
+    proportions: HandProportions = DEFAULT_PROPORTIONS,
+) -> Hand:
+    """Build a hand ``length`` metres long (wrist crease to middle fingertip).
+
+    The skin is meshed from the skeleton and tetrahedralised with fTetWild, whose output differs from
+    run to run (the shipped asset, not a rebuild, is the reference hand). ``side="left"`` is the exact
+    mirror image of the right hand built in the same call.
+    """
+    from .skin import skin_field
+    from .tetmesh import boundary_faces, tetrahedralize
+
+    length = _check_length(length)
+    _check_choice("side", side, SIDES)
+    _check_choice("resolution", resolution, tuple(RESOLUTIONS))
+    settings = RESOLUTIONS[resolution]
+    start = time.perf_counter()
+    geometry = rest_geometry(length, proportions)
+    field = skin_field(geometry, proportions, length)
+    design = field.surface()
+    envelope = settings.epsilon * float(np.linalg.norm(np.ptp(design.vertices, axis=0)))
+    surface = field.surface(offset=ENVELOPE_SHRINK * envelope)
+    vertices, tets = tetrahedralize(surface.vertices, surface.faces, settings.edge_length_fac, settings.epsilon)
+    faces = boundary_faces(tets)
+    tips = _skin_tips(vertices, faces, geometry)
+    skeleton = build_skeleton(geometry, tips)
+    attachment = attach_skin(vertices, np.unique(faces), geometry, length)
+    hand = Hand(
+        length=length,
+        side="right",
+        resolution=resolution,
+        skeleton=skeleton,
+        rest_vertices=vertices,
+        tets=tets,
+        surface_faces=faces,
+        attachment=attachment,
+        bone_ends=geometry.bone_ends,
+        bone_radii=geometry.radii,
+        design_volume=design.volume,
+        build_seconds=time.perf_counter() - start,
+    )
+    return mirror_hand(hand) if side == "left" else hand
+
+
+def mirror_hand(hand: Hand) -> Hand:
+    """The mirror image (x -> -x) of ``hand``: a right hand becomes a left hand and vice versa."""
+    m = np.array([-1.0, 1.0, 1.0])
+    a = hand.attachment
+    return Hand(
+        length=hand.length,
+        side="left" if hand.side == "right" else "right",
+        resolution=hand.resolution,
+        skeleton=hand.skeleton.mirrored(),
+        rest_vertices=hand.rest_vertices * m,
+        # Mirroring flips orientation: swap two indices of each tet and reverse each face.
+        tets=hand.tets[:, [0, 2, 1, 3]],
+        surface_faces=hand.surface_faces[:, ::-1],
+        attachment=Attachment(a.nodes, a.bones, a.local * m),
+        bone_ends=hand.bone_ends * m,
+        bone_radii=hand.bone_radii,
+        design_volume=hand.design_volume,
+        build_seconds=hand.build_seconds,
+    )
+
+
+def _skin_tips(vertices: np.ndarray, faces: np.ndarray, geometry) -> np.ndarray:
+    """(5, 3) where each distal phalanx's axis, continued, leaves the skin: the fingertip."""
+    from .anthropometry import FINGER_BONE_START
+    from .geometry import ray_surface_hits
+
+    tips = np.empty((5, 3))
+    for i, finger in enumerate(TIP_ORDER):
+        b = FINGER_BONE_START[finger] + 2
+        hit = ray_surface_hits(geometry.bone_ends[b], geometry.directions[b], vertices, faces)
+        tips[i] = geometry.tips[i] if hit is None else hit
+    return tips
+
+
+_REQUIRED_KEYS = (
+    "format_version", "length", "side", "resolution", "joint_positions", "dof_names", "dof_limits",
+    "dof_bones", "dof_axes", "tip_bones", "tip_local", "rest_vertices", "tets", "surface_faces",
+    "attachment_nodes", "attachment_bones", "attachment_local", "bone_ends", "bone_radii",
+    "design_volume", "build_seconds",
+)  # fmt: skip
+
+
+def load_hand(path: str | os.PathLike | None = None) -> Hand:
+    """Read a hand saved by :meth:`Hand.save`; with no ``path``, the shipped default right hand."""
+    if path is None:
+        source = resources.files("softhand.assets").joinpath(DEFAULT_ASSET)
+        with resources.as_file(source) as p:
+            return _read(Path(p))
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"path: no hand file at {str(p)!r}")
+    return _read(p)
+
+
+def _read(path: Path) -> Hand:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
+        raise ValueError(f"path: {str(path)!r} is not a softhand .npz hand file ({e})") from None
+    missing = [k for k in _REQUIRED_KEYS if k not in data]
+    if "format_version" in data and int(data["format_version"]) != FORMAT_VERSION:
+        raise ValueError(
+            f"path: {str(path)!r} has hand format version {int(data['format_version'])}, "
+            f"this softhand reads version {FORMAT_VERSION}; rebuild it with softhand build-hand"
+        )
+    if missing:
+        raise ValueError(f"path: {str(path)!r} is not a softhand hand file (missing {', '.join(missing)})")
+    skeleton = Skeleton(
+        joint_positions=data["joint_positions"],
+        dof_names=tuple(str(s) for s in data["dof_names"]),
+        dof_limits=data["dof_limits"],
+        dof_bones=data["dof_bones"],
+        dof_axes=data["dof_axes"],
+        tip_bones=data["tip_bones"],
+        tip_local=data["tip_local"],
+    )
+    hand = Hand(
+        length=float(data["length"]),
+        side=str(data["side"]),
+        resolution=str(data["resolution"]),
+        skeleton=skeleton,
+        rest_vertices=data["rest_vertices"],
+        tets=data["tets"],
+        surface_faces=data["surface_faces"],
+        attachment=Attachment(data["attachment_nodes"], data["attachment_bones"], data["attachment_local"]),
+        bone_ends=data["bone_ends"],
+        bone_radii=data["bone_radii"],
+        design_volume=float(data["design_volume"]),
+        build_seconds=float(data["build_seconds"]),
+    )
+    _check_consistent(hand, path)
+    return hand
+
+
+def _check_consistent(hand: Hand, path: Path) -> None:
+    """Reject files whose arrays do not fit together (truncated or hand-edited files)."""
+    n = hand.n_vertices
+    problems = []
+    if hand.side not in SIDES:
+        problems.append(f"side {hand.side!r}")
+    if hand.rest_vertices.ndim != 2 or hand.rest_vertices.shape[1] != 3 or not np.all(np.isfinite(hand.rest_vertices)):
+        problems.append("rest_vertices")
+    if hand.tets.ndim != 2 or hand.tets.shape[1] != 4 or hand.tets.min(initial=0) < 0 or hand.tets.max(initial=0) >= n:
+        problems.append("tets")
+    if hand.surface_faces.ndim != 2 or hand.surface_faces.shape[1] != 3 or hand.surface_faces.max(initial=0) >= n:
+        problems.append("surface_faces")
+    if hand.skeleton.joint_positions.shape != (16, 3) or hand.skeleton.dof_limits.shape != (hand.n_dofs, 2):
+        problems.append("skeleton")
+    if problems:
+        raise ValueError(f"path: {str(path)!r} holds an inconsistent hand ({', '.join(problems)})")

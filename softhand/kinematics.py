@@ -1,0 +1,141 @@
+"""Forward kinematics of the skeleton and the analytic fingertip Jacobian (paper §3.1, eq. 3).
+
+A pose ``q`` is root translation (3, metres), root rotation vector (3, radians), then the joint angles
+(radians) in ``Skeleton.dof_names`` order. The Jacobian uses the tangent-space derivative of a rotation:
+turning by ``dphi`` about a world axis ``k`` changes ``R`` to ``(I + dphi skew(k)) R``, so a point ``p``
+carried by that joint moves by ``k x (p - pivot) dphi``. For the root rotation vector ``r`` the world
+axis of ``d r_j`` is the j-th column of the left Jacobian of SO(3) at ``r``, which keeps the Jacobian exact
+(not only at ``r = 0``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .skeleton import N_ROOT_DOFS, PARENTS, Skeleton
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """The cross-product matrix of a 3-vector: ``skew(a) @ b == cross(a, b)``."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def axis_angle_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation by ``angle`` radians about the unit ``axis`` (Rodrigues' formula)."""
+    k = skew(axis)
+    return np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * (k @ k)
+
+
+def exp_so3(r: np.ndarray) -> np.ndarray:
+    """Rotation matrix of the rotation vector ``r`` (radians)."""
+    theta = float(np.linalg.norm(r))
+    if theta < 1e-12:
+        return np.eye(3) + skew(r)
+    return axis_angle_matrix(r / theta, theta)
+
+
+def left_jacobian_so3(r: np.ndarray) -> np.ndarray:
+    """Left Jacobian of SO(3): ``exp(r + dr) = exp(J_l(r) dr) exp(r)`` to first order."""
+    theta = float(np.linalg.norm(r))
+    k = skew(r)
+    if theta < 1e-6:
+        return np.eye(3) + 0.5 * k + (k @ k) / 6.0
+    return (
+        np.eye(3)
+        + (1.0 - np.cos(theta)) / theta**2 * k
+        + (theta - np.sin(theta)) / theta**3 * (k @ k)
+    )
+
+
+def log_so3(R: np.ndarray) -> np.ndarray:
+    """Rotation vector (radians) of the rotation matrix ``R``; the inverse of :func:`exp_so3`."""
+    cos_theta = np.clip((np.trace(R) - 1.0) * 0.5, -1.0, 1.0)
+    theta = float(np.arccos(cos_theta))
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if theta < 1e-6:
+        return 0.5 * w
+    if np.pi - theta < 1e-4:
+        # Near a half turn the antisymmetric part vanishes: take the axis from the symmetric part.
+        S = 0.5 * (R + np.eye(3))
+        axis = S[np.argmax(np.diag(S))]
+        axis = axis / np.linalg.norm(axis)
+        return theta * axis * (1.0 if axis.dot(w) >= 0.0 else -1.0)
+    return theta / (2.0 * np.sin(theta)) * w
+
+
+def check_pose(skeleton: Skeleton, q: np.ndarray) -> np.ndarray:
+    """``q`` as a float64 vector of the skeleton's DOF count; ValueError naming ``q`` otherwise."""
+    arr = np.asarray(q, dtype=np.float64)
+    if arr.shape != (skeleton.n_dofs,):
+        raise ValueError(f"q must have shape ({skeleton.n_dofs},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("q must be finite (it contains NaN or inf)")
+    return arr
+
+
+def forward_kinematics(skeleton: Skeleton, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World rotations (16, 3, 3), bone origins (16, 3) and world joint-DOF axes (n_joint_dofs, 3)."""
+    q = check_pose(skeleton, q)
+    rot = np.empty((16, 3, 3))
+    pos = np.empty((16, 3))
+    axes_world = np.empty_like(skeleton.dof_axes)
+    rot[0] = exp_so3(q[3:6])
+    pos[0] = q[0:3]
+    joint_q = q[N_ROOT_DOFS:]
+    dof = 0
+    n_joint = len(skeleton.dof_bones)
+    rest = skeleton.joint_positions
+    for b in range(1, 16):
+        p = PARENTS[b]
+        R = rot[p].copy()
+        while dof < n_joint and skeleton.dof_bones[dof] == b:
+            axes_world[dof] = R @ skeleton.dof_axes[dof]
+            R = R @ axis_angle_matrix(skeleton.dof_axes[dof], joint_q[dof])
+            dof += 1
+        rot[b] = R
+        pos[b] = pos[p] + rot[p] @ (rest[b] - rest[p])
+    return rot, pos, axes_world
+
+
+def bone_transforms(skeleton: Skeleton, q: np.ndarray) -> np.ndarray:
+    """(16, 4, 4) world transforms of the bone frames at pose ``q``."""
+    rot, pos, _ = forward_kinematics(skeleton, q)
+    out = np.zeros((16, 4, 4))
+    out[:, :3, :3] = rot
+    out[:, :3, 3] = pos
+    out[:, 3, 3] = 1.0
+    return out
+
+
+def fingertips(skeleton: Skeleton, q: np.ndarray) -> np.ndarray:
+    """(5, 3) world fingertip positions (skin tips), thumb..pinky, metres."""
+    rot, pos, _ = forward_kinematics(skeleton, q)
+    b = skeleton.tip_bones
+    return pos[b] + np.einsum("kij,kj->ki", rot[b], skeleton.tip_local)
+
+
+def _ancestors(bone: int) -> set[int]:
+    out = set()
+    while bone >= 0:
+        out.add(bone)
+        bone = int(PARENTS[bone])
+    return out
+
+
+def fingertip_jacobian(skeleton: Skeleton, q: np.ndarray) -> np.ndarray:
+    """(15, n_dofs) Jacobian of the fingertips: rows 3i..3i+2 are d fingertip_i / d q."""
+    q = check_pose(skeleton, q)
+    rot, pos, axes_world = forward_kinematics(skeleton, q)
+    b = skeleton.tip_bones
+    tips = pos[b] + np.einsum("kij,kj->ki", rot[b], skeleton.tip_local)
+    jac = np.zeros((15, skeleton.n_dofs))
+    root_axes = left_jacobian_so3(q[3:6])
+    for i, tip in enumerate(tips):
+        rows = slice(3 * i, 3 * i + 3)
+        jac[rows, 0:3] = np.eye(3)
+        jac[rows, 3:6] = np.cross(root_axes.T, tip - pos[0]).T
+        chain = _ancestors(int(b[i]))
+        for d, bone in enumerate(skeleton.dof_bones):
+            if bone in chain:
+                jac[rows, N_ROOT_DOFS + d] = np.cross(axes_world[d], tip - pos[bone])
+    return jac

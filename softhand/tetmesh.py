@@ -1,0 +1,69 @@
+"""Tetrahedral meshes: tetrahedralisation of the skin with pytetwild, orientation, boundary, quality."""
+
+from __future__ import annotations
+
+import sys
+import types
+
+import numpy as np
+
+# Outward faces of a positively oriented tet (a, b, c, d), one opposite each vertex.
+_TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
+
+
+def _import_pytetwild():
+    # pytetwild imports pyvista at import time for an optional helper we do not use (DESIGN.md).
+    if "pyvista" not in sys.modules:
+        try:
+            import pyvista  # noqa: F401
+        except ImportError:
+            sys.modules["pyvista"] = types.ModuleType("pyvista")
+    import pytetwild
+
+    return pytetwild
+
+
+def signed_volumes(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """Signed volume (m^3) of each tet: ``det(x1-x0, x2-x0, x3-x0) / 6``."""
+    x = vertices[tets]
+    return np.linalg.det(np.stack([x[:, 1] - x[:, 0], x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]], axis=-1)) / 6.0
+
+
+def mean_ratio_quality(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """Mean-ratio quality ``12 (3V)^(2/3) / sum(edge^2)`` per tet: 1 regular, 0 flat, negative inverted."""
+    x = vertices[tets]
+    pairs = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
+    edge_sq = sum(np.sum((x[:, i] - x[:, j]) ** 2, axis=1) for i, j in pairs)
+    v = signed_volumes(vertices, tets)
+    return np.sign(v) * 12.0 * np.cbrt(3.0 * np.abs(v)) ** 2 / edge_sq
+
+
+def boundary_faces(tets: np.ndarray) -> np.ndarray:
+    """(F, 3) faces that belong to exactly one tet, wound outward (counter-clockwise seen from outside)."""
+    faces = tets[:, _TET_FACES].reshape(-1, 3)
+    key = np.sort(faces, axis=1)
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    return faces[counts[inverse.ravel()] == 1].astype(np.int32)
+
+
+def tetrahedralize(
+    vertices: np.ndarray, faces: np.ndarray, edge_length_fac: float, epsilon: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Positively oriented tets of the closed surface (vertices, faces), unused vertices removed.
+
+    ``edge_length_fac`` is the target edge length and ``epsilon`` the surface envelope, both relative
+    to the bounding-box diagonal (fTetWild's parameters).
+    """
+    pytetwild = _import_pytetwild()
+    v, t = pytetwild.tetrahedralize(
+        np.asarray(vertices, dtype=np.float64),
+        np.asarray(faces, dtype=np.int32),
+        edge_length_fac=edge_length_fac,
+        epsilon=epsilon,
+        quiet=True,
+    )
+    t = np.asarray(t, dtype=np.int64)
+    flip = signed_volumes(v, t) < 0.0
+    t[flip] = t[flip][:, [0, 2, 1, 3]]
+    used, t = np.unique(t, return_inverse=True)
+    return np.ascontiguousarray(v[used]), t.reshape(-1, 4).astype(np.int32)
