@@ -1,0 +1,126 @@
+"""Saving and loading hands, bad input, and the command line."""
+
+import os
+import subprocess
+import sys
+import zipfile
+
+import numpy as np
+import pytest
+
+import softhand as sh
+from softhand.cli import main
+
+
+def assert_same_hand(a: sh.Hand, b: sh.Hand) -> None:
+    assert (a.length, a.side, a.resolution, a.design_volume) == (b.length, b.side, b.resolution, b.design_volume)
+    assert a.dof_names == b.dof_names
+    for name in ("rest_vertices", "tets", "surface_faces", "bone_ends", "bone_radii", "dof_limits", "joint_positions"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    for name in ("nodes", "bones", "local"):
+        np.testing.assert_array_equal(getattr(a.attachment, name), getattr(b.attachment, name))
+    for name in ("dof_bones", "dof_axes", "tip_bones", "tip_local"):
+        np.testing.assert_array_equal(getattr(a.skeleton, name), getattr(b.skeleton, name))
+
+
+def test_save_load_round_trip_is_exact(hand, tmp_path):
+    for h in (hand, sh.mirror_hand(hand)):
+        path = tmp_path / f"{h.side}.npz"
+        h.save(path)
+        back = sh.load_hand(path)
+        assert_same_hand(h, back)
+        q = np.random.default_rng(0).normal(size=h.n_dofs) * 0.3
+        np.testing.assert_array_equal(h.fingertips(q), back.fingertips(q))
+    assert sorted(os.listdir(tmp_path)) == ["left.npz", "right.npz"], "no temporary files left behind"
+
+
+def test_shipped_hand_is_the_papers(hand):
+    assert hand.side == "right" and hand.length == pytest.approx(0.214)
+    assert hand.rest_vertices.flags.writeable is False
+
+
+@pytest.mark.parametrize("length", [0.0, -0.19, float("nan"), float("inf"), 5.0, 0.01, "long", None])
+def test_bad_length_raises(length):
+    with pytest.raises(ValueError, match="length"):
+        sh.build_hand(length=length)
+
+
+def test_bad_side_and_resolution_raise():
+    with pytest.raises(ValueError, match="side"):
+        sh.build_hand(0.19, side="middle")
+    with pytest.raises(ValueError, match="resolution"):
+        sh.build_hand(0.19, resolution="ultra")
+
+
+def test_missing_file_raises_file_not_found(tmp_path):
+    with pytest.raises(FileNotFoundError, match="path"):
+        sh.load_hand(tmp_path / "nope.npz")
+
+
+def test_corrupt_files_raise_value_error(hand, tmp_path):
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"this is not a zip file" * 10)
+    with pytest.raises(ValueError, match="path"):
+        sh.load_hand(junk)
+
+    good = tmp_path / "good.npz"
+    hand.save(good)
+    truncated = tmp_path / "truncated.npz"
+    truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    with pytest.raises(ValueError, match="path"):
+        sh.load_hand(truncated)
+
+    with np.load(good) as z:
+        data = {k: z[k] for k in z.files}
+    for name, change in [
+        ("version", {"format_version": np.int64(99)}),
+        ("missing", {"tets": None}),
+        ("inconsistent", {"tets": data["tets"] + len(data["rest_vertices"])}),
+    ]:
+        edited = {k: v for k, v in {**data, **change}.items() if v is not None}
+        path = tmp_path / f"{name}.npz"
+        np.savez(path, **edited)
+        with pytest.raises(ValueError, match="path"):
+            sh.load_hand(path)
+
+    assert zipfile.is_zipfile(good)
+
+
+def test_save_to_missing_directory_raises(hand, tmp_path):
+    with pytest.raises(FileNotFoundError, match="path"):
+        hand.save(tmp_path / "no" / "such" / "dir.npz")
+
+
+def test_cli_info(capsys, tmp_path):
+    assert main(["info"]) == 0
+    out = capsys.readouterr().out
+    assert "tets" in out and "21.4 cm" in out
+    png = tmp_path / "hand.png"
+    assert main(["info", "--picture", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cli_user_errors_are_one_line(capsys, tmp_path):
+    assert main(["info", "--hand", str(tmp_path / "missing.npz")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "missing.npz" in err[0]
+    assert main(["build-hand", "--length", "-1", "--out", str(tmp_path / "x.npz")]) == 2
+    assert "length" in capsys.readouterr().err
+    assert main(["build-hand", "--out", str(tmp_path / "nodir" / "x.npz")]) == 2
+    assert "--out" in capsys.readouterr().err
+    assert not (tmp_path / "x.npz").exists()
+
+
+@pytest.mark.slow
+def test_cli_build_hand_end_to_end(tmp_path):
+    out = tmp_path / "my.npz"
+    run = subprocess.run(
+        [sys.executable, "-m", "softhand.cli", "build-hand", "--length", "0.19", "--resolution", "coarse", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr
+    hand = sh.load_hand(out)
+    assert hand.length == pytest.approx(0.19) and hand.resolution == "coarse"
+    assert np.linalg.norm(hand.fingertips(hand.zero_pose())[2]) == pytest.approx(0.19, rel=0.015)
