@@ -41,7 +41,7 @@ class Resolution:
 RESOLUTIONS = {
     "coarse": Resolution(edge_length_fac=0.09, epsilon=7e-3),
     "default": Resolution(edge_length_fac=0.08, epsilon=5e-3),
-    "fine": Resolution(edge_length_fac=0.045, epsilon=1.5e-3),
+    "fine": Resolution(edge_length_fac=0.04, epsilon=1e-3),
 }
 
 ENVELOPE_SHRINK = 0.15
