@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import sys
+import tempfile
 import types
 
 import numpy as np
@@ -55,13 +57,20 @@ def tetrahedralize(
     to the bounding-box diagonal (fTetWild's parameters).
     """
     pytetwild = _import_pytetwild()
-    v, t = pytetwild.tetrahedralize(
-        np.asarray(vertices, dtype=np.float64),
-        np.asarray(faces, dtype=np.int32),
-        edge_length_fac=edge_length_fac,
-        epsilon=epsilon,
-        quiet=True,
-    )
+    # fTetWild writes a scratch "__tracked_surface.stl" into the working directory: keep it out of the user's.
+    cwd = os.getcwd()
+    with tempfile.TemporaryDirectory(prefix="softhand-tetwild-") as scratch:
+        os.chdir(scratch)
+        try:
+            v, t = pytetwild.tetrahedralize(
+                np.asarray(vertices, dtype=np.float64),
+                np.asarray(faces, dtype=np.int32),
+                edge_length_fac=edge_length_fac,
+                epsilon=epsilon,
+                quiet=True,
+            )
+        finally:
+            os.chdir(cwd)
     t = np.asarray(t, dtype=np.int64)
     flip = signed_volumes(v, t) < 0.0
     t[flip] = t[flip][:, [0, 2, 1, 3]]

@@ -119,8 +119,10 @@ def test_cli_build_hand_end_to_end(tmp_path):
         capture_output=True,
         text=True,
         timeout=300,
+        cwd=tmp_path,
     )
     assert run.returncode == 0, run.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["my.npz"], "no scratch files left in the working directory"
     hand = sh.load_hand(out)
     assert hand.length == pytest.approx(0.19) and hand.resolution == "coarse"
     assert np.linalg.norm(hand.fingertips(hand.zero_pose())[2]) == pytest.approx(0.19, rel=0.015)
