@@ -1,0 +1,166 @@
+"""Stable Neo-Hookean elasticity of linear tetrahedra: energy, gradient and (SPD-projected) Hessian.
+
+Energy density (Smith, de Goes & Kim, "Stable Neo-Hookean Flesh Simulation", ACM TOG 2018, in the form
+of Kim & Eberle's "Dynamic Deformables" course notes, 2022):
+
+    Psi(F) = mu/2 (|F|^2 - 3) - mu (J - 1) + lam/2 (J - 1)^2,      J = det F,
+
+which is zero with zero stress at rest, defined for inverted elements (J <= 0) and linearises to Lamé
+parameters (mu, lam - mu): pass ``lam = lambda_lame + mu`` (see :func:`snh_lame`).
+
+The Hessian is built from its analytic eigensystem. With the rotation-variant SVD ``F = U S V^T`` (U, V
+rotations, the last singular value carrying det's sign) the nine eigenmatrices are three twists and three
+flips ``U (e_i e_j^T -+ e_j e_i^T) V^T / sqrt 2`` with eigenvalues ``mu +- c s_k`` (``c = lam (J-1) - mu``,
+k the third index), and three scalings ``U diag(v) V^T`` with ``v`` the eigenvectors of the 3x3 matrix
+``mu I + lam a a^T + c d2J/dS2``, ``a = dJ/dS``. Clamping negative eigenvalues to zero gives the nearest
+SPD Hessian. Per element the Hessian block of nodes (a, b) is ``V sum_i l_i (Q_i b_a)(Q_i b_b)^T``, where
+``b_a`` are the rows of ``Dm^-1`` (``b_0 = -(b_1 + b_2 + b_3)``) and ``V`` the rest volume.
+
+All quantities float64, SI units (Pa, m, J).
+"""
+
+import warp as wp
+
+TET_HESSIAN_BLOCKS = 16
+"""3x3 Hessian blocks written per tet, (a, b) at ``tet * 16 + 4 a + b``."""
+
+mat16x9d = wp.types.matrix(shape=(16, 9), dtype=wp.float64)
+mat43d = wp.types.matrix(shape=(4, 3), dtype=wp.float64)
+
+
+@wp.func
+def cofactor(F: wp.mat33d):
+    """dJ/dF: the cofactor matrix, columns f1 x f2, f2 x f0, f0 x f1 of F's columns."""
+    f0 = wp.vec3d(F[0, 0], F[1, 0], F[2, 0])
+    f1 = wp.vec3d(F[0, 1], F[1, 1], F[2, 1])
+    f2 = wp.vec3d(F[0, 2], F[1, 2], F[2, 2])
+    c0 = wp.cross(f1, f2)
+    c1 = wp.cross(f2, f0)
+    c2 = wp.cross(f0, f1)
+    return wp.mat33d(c0[0], c1[0], c2[0], c0[1], c1[1], c2[1], c0[2], c1[2], c2[2])
+
+
+@wp.func
+def snh_energy_density(F: wp.mat33d, mu: wp.float64, lam: wp.float64):
+    J = wp.determinant(F)
+    one = wp.float64(1.0)
+    return wp.float64(0.5) * mu * (wp.ddot(F, F) - wp.float64(3.0)) - mu * (J - one) + wp.float64(0.5) * lam * (J - one) * (J - one)
+
+
+@wp.func
+def snh_stress(F: wp.mat33d, mu: wp.float64, lam: wp.float64):
+    """First Piola–Kirchhoff stress dPsi/dF (Pa)."""
+    J = wp.determinant(F)
+    return mu * F + (lam * (J - wp.float64(1.0)) - mu) * cofactor(F)
+
+
+@wp.func
+def _add_mode(blocks: mat16x9d, Q: wp.mat33d, bs: mat43d, weight: wp.float64):
+    """Add ``weight (Q b_a)(Q b_b)^T`` to every node-pair block (a, b): one eigenmode's contribution."""
+    for a in range(4):
+        wa = Q * bs[a]
+        for b in range(4):
+            wb = Q * bs[b]
+            for r in range(3):
+                for c in range(3):
+                    blocks[4 * a + b, 3 * r + c] += weight * wa[r] * wb[c]
+    return blocks
+
+
+@wp.func
+def _pair_matrix(U: wp.mat33d, V: wp.mat33d, i: int, j: int, sign: wp.float64):
+    M = wp.mat33d()
+    s = wp.float64(0.70710678118654752440)
+    M[i, j] = s
+    M[j, i] = sign * s
+    return U * M * wp.transpose(V)
+
+
+@wp.kernel
+def tet_elasticity(
+    x_in: wp.array(dtype=wp.vec3d),
+    tets: wp.array(dtype=wp.vec4i),
+    dm_inv: wp.array(dtype=wp.mat33d),
+    rest_volume: wp.array(dtype=wp.float64),
+    mu: wp.float64,
+    lam: wp.float64,
+    project_spd: int,
+    energy_out: wp.array(dtype=wp.float64),
+    grad_out: wp.array(dtype=wp.vec3d),
+    hess_out: wp.array(dtype=wp.mat33d),
+):
+    """Per tet: add its energy to ``energy_out[0]``, its gradient to ``grad_out``; write its 16 blocks."""
+    t = wp.tid()
+    idx = tets[t]
+    x0 = x_in[idx[0]]
+    Ds = wp.matrix_from_cols(x_in[idx[1]] - x0, x_in[idx[2]] - x0, x_in[idx[3]] - x0)
+    B = dm_inv[t]
+    F = Ds * B
+    vol = rest_volume[t]
+    wp.atomic_add(energy_out, 0, vol * snh_energy_density(F, mu, lam))
+
+    b1 = wp.vec3d(B[0, 0], B[0, 1], B[0, 2])
+    b2 = wp.vec3d(B[1, 0], B[1, 1], B[1, 2])
+    b3 = wp.vec3d(B[2, 0], B[2, 1], B[2, 2])
+    bs = mat43d()
+    bs[0] = -(b1 + b2 + b3)
+    bs[1] = b1
+    bs[2] = b2
+    bs[3] = b3
+    P = snh_stress(F, mu, lam)
+    for a in range(4):
+        wp.atomic_add(grad_out, idx[a], vol * (P * bs[a]))
+
+    # Analytic eigensystem of d2Psi/dF2 (module docstring).
+    U = wp.mat33d()
+    S = wp.vec3d()
+    V = wp.mat33d()
+    wp.svd3(F, U, S, V)
+    if wp.determinant(U) < wp.float64(0.0):
+        U = U * wp.diag(wp.vec3d(wp.float64(1.0), wp.float64(1.0), wp.float64(-1.0)))
+        S[2] = -S[2]
+    if wp.determinant(V) < wp.float64(0.0):
+        V = V * wp.diag(wp.vec3d(wp.float64(1.0), wp.float64(1.0), wp.float64(-1.0)))
+        S[2] = -S[2]
+    J = S[0] * S[1] * S[2]
+    c = lam * (J - wp.float64(1.0)) - mu
+    zero = wp.float64(0.0)
+
+    out = mat16x9d()
+    for k in range(3):
+        i = (k + 1) % 3
+        j = (k + 2) % 3
+        l_twist = mu + c * S[k]
+        l_flip = mu - c * S[k]
+        if project_spd != 0:
+            l_twist = wp.max(l_twist, zero)
+            l_flip = wp.max(l_flip, zero)
+        Qt = _pair_matrix(U, V, i, j, wp.float64(-1.0))
+        Qf = _pair_matrix(U, V, i, j, wp.float64(1.0))
+        out = _add_mode(out, Qt, bs, vol * l_twist)
+        out = _add_mode(out, Qf, bs, vol * l_flip)
+
+    dJ = wp.vec3d(S[1] * S[2], S[0] * S[2], S[0] * S[1])
+    A = mu * wp.identity(3, dtype=wp.float64) + lam * wp.outer(dJ, dJ)
+    A = A + c * wp.mat33d(zero, S[2], S[1], S[2], zero, S[0], S[1], S[0], zero)
+    Qs = wp.mat33d()
+    ls = wp.vec3d()
+    wp.eig3(A, Qs, ls)
+    for m in range(3):
+        l_scale = ls[m]
+        if project_spd != 0:
+            l_scale = wp.max(l_scale, zero)
+        Qm = U * wp.diag(wp.vec3d(Qs[0, m], Qs[1, m], Qs[2, m])) * wp.transpose(V)
+        out = _add_mode(out, Qm, bs, vol * l_scale)
+
+    for r in range(16):
+        hess_out[t * 16 + r] = wp.mat33d(
+            out[r, 0], out[r, 1], out[r, 2], out[r, 3], out[r, 4], out[r, 5], out[r, 6], out[r, 7], out[r, 8]
+        )
+
+
+def snh_lame(youngs_modulus: float, poisson_ratio: float) -> tuple[float, float]:
+    """``(mu, lam)`` of :func:`snh_energy_density` that match linear elasticity of (E Pa, nu) at rest."""
+    mu = youngs_modulus / (2.0 * (1.0 + poisson_ratio))
+    lame_lambda = youngs_modulus * poisson_ratio / ((1.0 + poisson_ratio) * (1.0 - 2.0 * poisson_ratio))
+    return mu, lame_lambda + mu
