@@ -1,0 +1,177 @@
+"""Zero-length springs between endpoints on tet nodes, rigid bodies or fixed targets.
+
+One kernel serves every quadratic tie of the simulator: node inertia (node to its inertial prediction),
+body inertia (body point or body axis to its prediction), skin-bone coupling (body point to node), joint
+anchors (body point to body point) and pose tracking (body point or axis to a target). Each spring is
+``k/2 |p_A - p_B|^2`` with endpoints of four kinds:
+
+- ``FIXED``: a world point ``local`` (m), no unknowns;
+- ``NODE``: tet node ``index``, unknown block ``index``;
+- ``BODY_POINT``: ``c_b + R_b local`` of body ``index`` (``local`` from its centre of mass, body frame);
+- ``BODY_VECTOR``: ``R_b local`` (an axis carried by the body's rotation only).
+
+Unknowns are 3-blocks: node i is block i, body b's translation is block ``n_nodes + 2b`` and its rotation
+increment ``n_nodes + 2b + 1``, a world-frame rotation vector ``d`` with ``R <- exp(d) R``. For a body
+endpoint with lever ``a = R local`` the point moves as ``dp = dc + d x a + 1/2 d x (d x a)``, which gives
+the exact gradient and Hessian below; ``project_spd`` keeps only the Gauss–Newton part ``J^T k J``
+(positive semi-definite), dropping the lever's second-order term.
+"""
+
+import warp as wp
+
+FIXED = wp.constant(0)
+NODE = wp.constant(1)
+BODY_POINT = wp.constant(2)
+BODY_VECTOR = wp.constant(3)
+
+SPRING_HESSIAN_BLOCKS = 16
+"""3x3 blocks written per spring: slots (A translation, A rotation, B translation, B rotation) squared."""
+
+
+@wp.func
+def endpoint_position(kind: int, index: int, local: wp.vec3d, x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d)):
+    if kind == NODE:
+        return x[index]
+    if kind == BODY_POINT:
+        return body_com[index] + body_rot[index] * local
+    if kind == BODY_VECTOR:
+        return body_rot[index] * local
+    return local
+
+
+@wp.func
+def endpoint_lever(kind: int, index: int, local: wp.vec3d, body_rot: wp.array(dtype=wp.mat33d)):
+    if kind == BODY_POINT or kind == BODY_VECTOR:
+        return body_rot[index] * local
+    return wp.vec3d()
+
+
+@wp.func
+def translation_dof(kind: int, index: int, n_nodes: int):
+    if kind == NODE:
+        return index
+    if kind == BODY_POINT:
+        return n_nodes + 2 * index
+    return -1
+
+
+@wp.func
+def rotation_dof(kind: int, index: int, n_nodes: int):
+    if kind == BODY_POINT or kind == BODY_VECTOR:
+        return n_nodes + 2 * index + 1
+    return -1
+
+
+@wp.func
+def slot_dof(slot: int, kind_a: int, index_a: int, kind_b: int, index_b: int, n_nodes: int):
+    if slot == 0:
+        return translation_dof(kind_a, index_a, n_nodes)
+    if slot == 1:
+        return rotation_dof(kind_a, index_a, n_nodes)
+    if slot == 2:
+        return translation_dof(kind_b, index_b, n_nodes)
+    return rotation_dof(kind_b, index_b, n_nodes)
+
+
+@wp.func
+def slot_jacobian(slot: int, lever_a: wp.vec3d, lever_b: wp.vec3d):
+    """d(p_A - p_B)/d(slot unknowns): +I, -[a_A]x, -I, +[a_B]x."""
+    if slot == 0:
+        return wp.identity(3, dtype=wp.float64)
+    if slot == 1:
+        return -wp.skew(lever_a)
+    if slot == 2:
+        return -wp.identity(3, dtype=wp.float64)
+    return wp.skew(lever_b)
+
+
+@wp.kernel
+def spring_pattern(
+    kind_a: wp.array(dtype=int),
+    index_a: wp.array(dtype=int),
+    kind_b: wp.array(dtype=int),
+    index_b: wp.array(dtype=int),
+    n_nodes: int,
+    rows_out: wp.array(dtype=int),
+    cols_out: wp.array(dtype=int),
+):
+    """Block (row, column) of each Hessian slot; slots without unknowns go to (0, 0) and stay zero."""
+    s, i, j = wp.tid()
+    r = slot_dof(i, kind_a[s], index_a[s], kind_b[s], index_b[s], n_nodes)
+    c = slot_dof(j, kind_a[s], index_a[s], kind_b[s], index_b[s], n_nodes)
+    k = s * 16 + 4 * i + j
+    if r < 0 or c < 0:
+        r = 0
+        c = 0
+    rows_out[k] = r
+    cols_out[k] = c
+
+
+@wp.kernel
+def spring_energy(
+    kind_a: wp.array(dtype=int),
+    index_a: wp.array(dtype=int),
+    local_a: wp.array(dtype=wp.vec3d),
+    kind_b: wp.array(dtype=int),
+    index_b: wp.array(dtype=int),
+    local_b: wp.array(dtype=wp.vec3d),
+    stiffness: wp.array(dtype=wp.float64),
+    x: wp.array(dtype=wp.vec3d),
+    body_com: wp.array(dtype=wp.vec3d),
+    body_rot: wp.array(dtype=wp.mat33d),
+    energy_out: wp.array(dtype=wp.float64),
+):
+    s = wp.tid()
+    d = endpoint_position(kind_a[s], index_a[s], local_a[s], x, body_com, body_rot) - endpoint_position(
+        kind_b[s], index_b[s], local_b[s], x, body_com, body_rot
+    )
+    wp.atomic_add(energy_out, 0, wp.float64(0.5) * stiffness[s] * wp.dot(d, d))
+
+
+@wp.kernel
+def spring_gradient_hessian(
+    kind_a: wp.array(dtype=int),
+    index_a: wp.array(dtype=int),
+    local_a: wp.array(dtype=wp.vec3d),
+    kind_b: wp.array(dtype=int),
+    index_b: wp.array(dtype=int),
+    local_b: wp.array(dtype=wp.vec3d),
+    stiffness: wp.array(dtype=wp.float64),
+    x: wp.array(dtype=wp.vec3d),
+    body_com: wp.array(dtype=wp.vec3d),
+    body_rot: wp.array(dtype=wp.mat33d),
+    n_nodes: int,
+    project_spd: int,
+    grad_out: wp.array(dtype=wp.vec3d),
+    hess_out: wp.array(dtype=wp.mat33d),
+):
+    """Add each spring's gradient to ``grad_out`` (per unknown block); write its 16 Hessian slots."""
+    s = wp.tid()
+    ka = kind_a[s]
+    kb = kind_b[s]
+    k = stiffness[s]
+    d = endpoint_position(ka, index_a[s], local_a[s], x, body_com, body_rot) - endpoint_position(
+        kb, index_b[s], local_b[s], x, body_com, body_rot
+    )
+    f = k * d  # gradient with respect to p_A (and -f with respect to p_B)
+    lever_a = endpoint_lever(ka, index_a[s], local_a[s], body_rot)
+    lever_b = endpoint_lever(kb, index_b[s], local_b[s], body_rot)
+    for i in range(4):
+        dof = slot_dof(i, ka, index_a[s], kb, index_b[s], n_nodes)
+        if dof >= 0:
+            wp.atomic_add(grad_out, dof, wp.transpose(slot_jacobian(i, lever_a, lever_b)) * f)
+    for i in range(4):
+        Ji = slot_jacobian(i, lever_a, lever_b)
+        for j in range(4):
+            H = k * wp.transpose(Ji) * slot_jacobian(j, lever_a, lever_b)
+            if project_spd == 0 and i == j and (i == 1 or i == 3):
+                # Second-order motion of the lever: sym(f_E a^T) - (f_E . a) I, f_E the endpoint's force.
+                a = lever_a
+                fe = f
+                if i == 3:
+                    a = lever_b
+                    fe = -f
+                H = H + wp.float64(0.5) * (wp.outer(fe, a) + wp.outer(a, fe)) - wp.dot(fe, a) * wp.identity(3, dtype=wp.float64)
+            if slot_dof(i, ka, index_a[s], kb, index_b[s], n_nodes) < 0 or slot_dof(j, ka, index_a[s], kb, index_b[s], n_nodes) < 0:
+                H = wp.mat33d()
+            hess_out[s * 16 + 4 * i + j] = H
