@@ -23,7 +23,8 @@ def skew(v: np.ndarray) -> np.ndarray:
 def axis_angle_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
     """Rotation by ``angle`` radians about the unit ``axis`` (Rodrigues' formula)."""
     k = skew(axis)
-    return np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * (k @ k)
+    # 2 sin^2(angle/2) is 1 - cos(angle) without its cancellation at small angles.
+    return np.eye(3) + np.sin(angle) * k + 2.0 * np.sin(0.5 * angle) ** 2 * (k @ k)
 
 
 def exp_so3(r: np.ndarray) -> np.ndarray:
@@ -38,11 +39,12 @@ def left_jacobian_so3(r: np.ndarray) -> np.ndarray:
     """Left Jacobian of SO(3): ``exp(r + dr) = exp(J_l(r) dr) exp(r)`` to first order."""
     theta = float(np.linalg.norm(r))
     k = skew(r)
-    if theta < 1e-6:
-        return np.eye(3) + 0.5 * k + (k @ k) / 6.0
+    if theta < 1e-3:
+        # Series of both coefficients: their closed forms lose digits to cancellation at small angles.
+        return np.eye(3) + (0.5 - theta**2 / 24.0) * k + (1.0 / 6.0 - theta**2 / 120.0) * (k @ k)
     return (
         np.eye(3)
-        + (1.0 - np.cos(theta)) / theta**2 * k
+        + 2.0 * np.sin(0.5 * theta) ** 2 / theta**2 * k
         + (theta - np.sin(theta)) / theta**3 * (k @ k)
     )
 

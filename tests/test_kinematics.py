@@ -167,3 +167,17 @@ def test_bad_pose_raises(hand, bad):
         hand.fingertips(bad)
     with pytest.raises(ValueError, match="q"):
         hand.fingertip_jacobian(bad)
+
+
+def test_left_jacobian_is_accurate_at_every_angle():
+    """exp(r + dr) = exp(J_l(r) dr) exp(r) to second order, also near the small-angle series switch."""
+    rng = np.random.default_rng(4)
+    from softhand.kinematics import left_jacobian_so3
+
+    for scale in (1e-7, 1e-6, 9.9e-4, 1.1e-3, 0.3, 2.5):
+        r = rng.normal(size=3)
+        r *= scale / np.linalg.norm(r)
+        dr = rng.normal(size=3) * 1e-6
+        lhs = exp_so3(r + dr)
+        rhs = exp_so3(left_jacobian_so3(r) @ dr) @ exp_so3(r)
+        assert np.abs(lhs - rhs).max() < 1e-11
