@@ -54,6 +54,36 @@ def snh_stress(F: wp.mat33d, mu: wp.float64, lam: wp.float64):
     return mu * F + (lam * (J - wp.float64(1.0)) - mu) * cofactor(F)
 
 
+@wp.kernel
+def tet_energy(
+    x_in: wp.array(dtype=wp.vec3d),
+    tets: wp.array(dtype=wp.vec4i),
+    dm_inv: wp.array(dtype=wp.mat33d),
+    rest_volume: wp.array(dtype=wp.float64),
+    mu: wp.float64,
+    lam: wp.float64,
+    energy_out: wp.array(dtype=wp.float64),
+):
+    """Add every tet's elastic energy (J) to ``energy_out[0]``."""
+    t = wp.tid()
+    idx = tets[t]
+    x0 = x_in[idx[0]]
+    F = wp.matrix_from_cols(x_in[idx[1]] - x0, x_in[idx[2]] - x0, x_in[idx[3]] - x0) * dm_inv[t]
+    wp.atomic_add(energy_out, 0, rest_volume[t] * snh_energy_density(F, mu, lam))
+
+
+@wp.kernel
+def count_inverted(
+    x_in: wp.array(dtype=wp.vec3d), tets: wp.array(dtype=wp.vec4i), count_out: wp.array(dtype=int)
+):
+    """Count tets with non-positive volume."""
+    t = wp.tid()
+    idx = tets[t]
+    x0 = x_in[idx[0]]
+    if wp.determinant(wp.matrix_from_cols(x_in[idx[1]] - x0, x_in[idx[2]] - x0, x_in[idx[3]] - x0)) <= wp.float64(0.0):
+        wp.atomic_add(count_out, 0, 1)
+
+
 @wp.func
 def _add_mode(blocks: mat16x9d, Q: wp.mat33d, bs: mat43d, weight: wp.float64):
     """Add ``weight (Q b_a)(Q b_b)^T`` to every node-pair block (a, b): one eigenmode's contribution."""
@@ -77,7 +107,7 @@ def _pair_matrix(U: wp.mat33d, V: wp.mat33d, i: int, j: int, sign: wp.float64):
 
 
 @wp.kernel
-def tet_elasticity(
+def tet_gradient_hessian(
     x_in: wp.array(dtype=wp.vec3d),
     tets: wp.array(dtype=wp.vec4i),
     dm_inv: wp.array(dtype=wp.mat33d),
@@ -85,11 +115,10 @@ def tet_elasticity(
     mu: wp.float64,
     lam: wp.float64,
     project_spd: int,
-    energy_out: wp.array(dtype=wp.float64),
     grad_out: wp.array(dtype=wp.vec3d),
     hess_out: wp.array(dtype=wp.mat33d),
 ):
-    """Per tet: add its energy to ``energy_out[0]``, its gradient to ``grad_out``; write its 16 blocks."""
+    """Per tet: add its gradient to ``grad_out`` and write its 16 Hessian blocks."""
     t = wp.tid()
     idx = tets[t]
     x0 = x_in[idx[0]]
@@ -97,7 +126,6 @@ def tet_elasticity(
     B = dm_inv[t]
     F = Ds * B
     vol = rest_volume[t]
-    wp.atomic_add(energy_out, 0, vol * snh_energy_density(F, mu, lam))
 
     b1 = wp.vec3d(B[0, 0], B[0, 1], B[0, 2])
     b2 = wp.vec3d(B[1, 0], B[1, 1], B[1, 2])

@@ -167,6 +167,18 @@ class RestGeometry:
 FINGER_BONE_START = {"index": 1, "middle": 4, "pinky": 7, "ring": 10, "thumb": 13}
 """Index of the first (most proximal) bone of each finger in MANO order."""
 
+METACARPAL_BASE = 0.1
+"""Distance of the metacarpal bases from the wrist crease, fraction of hand length."""
+
+
+def palm_metacarpals(joint_positions: np.ndarray, length: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(base, head) of the four finger metacarpals, the bones inside the palm (rest pose, metres)."""
+    out = []
+    for finger in FINGERS:
+        mcp = joint_positions[FINGER_BONE_START[finger]]
+        out.append((np.array([mcp[0], 0.0, -METACARPAL_BASE * length]), mcp))
+    return out
+
 
 def rest_geometry(length: float, proportions: HandProportions = DEFAULT_PROPORTIONS) -> RestGeometry:
     """Rest-pose joint centres, bone axes and skin capsules of a right hand ``length`` metres long."""

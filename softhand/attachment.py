@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .anthropometry import FINGER_BONE_START, FINGERS, RestGeometry
+from .anthropometry import RestGeometry, palm_metacarpals
 
 
 @dataclass(frozen=True)
@@ -39,9 +39,7 @@ def _relative_distances(vertices: np.ndarray, geometry: RestGeometry, length: fl
         rel[b] = d / (seg.r_start + t * (seg.r_end - seg.r_start))
     palm = np.full(len(vertices), np.inf)
     half_thickness = geometry.radii[0]
-    for f in FINGERS:
-        mcp = geometry.joint_positions[FINGER_BONE_START[f]]
-        base = np.array([mcp[0], 0.0, -0.1 * length])
+    for base, mcp in palm_metacarpals(geometry.joint_positions, length):
         palm = np.minimum(palm, _segment_distance(vertices, base, mcp)[0] / half_thickness)
     rel[0] = palm
     return rel

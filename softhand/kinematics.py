@@ -141,3 +141,31 @@ def fingertip_jacobian(skeleton: Skeleton, q: np.ndarray) -> np.ndarray:
             if bone in chain:
                 jac[rows, N_ROOT_DOFS + d] = np.cross(axes_world[d], tip - pos[bone])
     return jac
+
+
+def joint_angles(skeleton: Skeleton, transforms: np.ndarray) -> np.ndarray:
+    """The pose ``q`` whose :func:`bone_transforms` are ``transforms`` (16, 4, 4), for the joint DOFs
+    exactly where each joint's rotation lies on its axes (as in every kinematic pose); for a simulated
+    hand, whose joints are soft, the nearest angles. The root is the wrist's translation and rotation."""
+    T = np.asarray(transforms, dtype=np.float64)
+    if T.shape != (16, 4, 4) or not np.all(np.isfinite(T)):
+        raise ValueError(f"transforms must be finite with shape (16, 4, 4), got {T.shape}")
+    q = np.zeros(skeleton.n_dofs)
+    q[0:3] = T[0, :3, 3]
+    q[3:6] = log_so3(T[0, :3, :3])
+    for bone in range(1, 16):
+        dofs = np.flatnonzero(skeleton.dof_bones == bone)
+        R = T[PARENTS[bone], :3, :3].T @ T[bone, :3, :3]
+        axes = skeleton.dof_axes[dofs]
+        if len(dofs) == 1:
+            n = axes[0]
+            w = log_so3(R)
+            q[N_ROOT_DOFS + dofs[0]] = float(w @ n)
+        else:
+            a1, a2 = axes[0], axes[1]
+            c = np.cross(a1, a2)
+            w = R @ a2  # the child's a2 in the parent frame: cos(q1) a2 + sin(q1) (a1 x a2)
+            u = R.T @ a1  # the parent's a1 in the child frame: cos(q2) a1 + sin(q2) (a1 x a2)
+            q[N_ROOT_DOFS + dofs[0]] = np.arctan2(w @ c, w @ a2)
+            q[N_ROOT_DOFS + dofs[1]] = np.arctan2(u @ c, u @ a1)
+    return q

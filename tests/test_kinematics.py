@@ -181,3 +181,13 @@ def test_left_jacobian_is_accurate_at_every_angle():
         lhs = exp_so3(r + dr)
         rhs = exp_so3(left_jacobian_so3(r) @ dr) @ exp_so3(r)
         assert np.abs(lhs - rhs).max() < 1e-11
+
+
+def test_joint_angles_invert_bone_transforms(hand):
+    rng = np.random.default_rng(6)
+    from softhand.kinematics import joint_angles
+
+    for _ in range(5):
+        q = random_pose(hand, rng)
+        q[3:6] = q[3:6] / max(1.0, np.linalg.norm(q[3:6]) / 3.0)  # a rotation vector of norm < pi
+        np.testing.assert_allclose(joint_angles(hand.skeleton, hand.bone_transforms(q)), q, atol=1e-10)

@@ -1,0 +1,117 @@
+"""Implicit Euler bookkeeping: inertial targets at the start of a frame, trial states, velocities.
+
+Inertia, damping and gravity are one spring per unknown to a predicted target (kernels/springs.py):
+``m (1+ch)/(2h^2) |x - t|^2`` with ``t = x_n + (h v_n + h^2 g) / (1 + c h)`` for a node or a body's
+centre of mass (h the step, c the damping rate, g gravity), and for each principal axis ``e`` of a body
+``t = (exp(h w_n) R_n e + c h R_n e) / (1 + c h)``. State arrays are float64, SI units.
+"""
+
+import warp as wp
+
+
+@wp.func
+def rotation_exp(v: wp.vec3d):
+    """Rotation matrix of the rotation vector ``v`` (rad)."""
+    angle = wp.length(v)
+    if angle < wp.float64(1e-12):
+        return wp.identity(3, dtype=wp.float64) + wp.skew(v)
+    return wp.quat_to_matrix(wp.quat_from_axis_angle(v / angle, angle))
+
+
+@wp.func
+def rotation_log(R: wp.mat33d):
+    """Rotation vector (rad) of the rotation matrix ``R``."""
+    q = wp.quat_from_matrix(R)
+    axis = wp.vec3d()
+    angle = wp.float64(0.0)
+    wp.quat_to_axis_angle(q, axis, angle)
+    return axis * angle
+
+
+@wp.kernel
+def node_inertia_targets(
+    x_prev: wp.array(dtype=wp.vec3d),
+    v_prev: wp.array(dtype=wp.vec3d),
+    dt: wp.float64,
+    damping: wp.float64,
+    gravity: wp.vec3d,
+    offset: int,
+    target_out: wp.array(dtype=wp.vec3d),
+):
+    i = wp.tid()
+    s = wp.float64(1.0) / (wp.float64(1.0) + damping * dt)
+    target_out[offset + i] = x_prev[i] + s * (dt * v_prev[i] + dt * dt * gravity)
+
+
+@wp.kernel
+def body_inertia_targets(
+    com_prev: wp.array(dtype=wp.vec3d),
+    vel_prev: wp.array(dtype=wp.vec3d),
+    rot_prev: wp.array(dtype=wp.mat33d),
+    omega_prev: wp.array(dtype=wp.vec3d),
+    principal_axes: wp.array(dtype=wp.vec3d),
+    dt: wp.float64,
+    damping: wp.float64,
+    gravity: wp.vec3d,
+    translation_offset: int,
+    rotation_offset: int,
+    target_out: wp.array(dtype=wp.vec3d),
+):
+    b = wp.tid()
+    ch = damping * dt
+    s = wp.float64(1.0) / (wp.float64(1.0) + ch)
+    target_out[translation_offset + b] = com_prev[b] + s * (dt * vel_prev[b] + dt * dt * gravity)
+    R = rot_prev[b]
+    R_pred = rotation_exp(dt * omega_prev[b]) * R
+    for k in range(3):
+        e = principal_axes[3 * b + k]
+        target_out[rotation_offset + 3 * b + k] = s * (R_pred * e + ch * (R * e))
+
+
+@wp.kernel
+def apply_step(
+    x: wp.array(dtype=wp.vec3d),
+    com: wp.array(dtype=wp.vec3d),
+    rot: wp.array(dtype=wp.mat33d),
+    step: wp.array(dtype=wp.vec3d),
+    alpha: wp.array(dtype=wp.float64),
+    n_nodes: int,
+    x_out: wp.array(dtype=wp.vec3d),
+    com_out: wp.array(dtype=wp.vec3d),
+    rot_out: wp.array(dtype=wp.mat33d),
+):
+    """Trial state ``y + alpha step``: nodes and centres of mass add, rotations turn by exp(alpha d)."""
+    i = wp.tid()
+    a = alpha[0]
+    if i < n_nodes:
+        x_out[i] = x[i] + a * step[i]
+    else:
+        b = i - n_nodes
+        com_out[b] = com[b] + a * step[n_nodes + 2 * b]
+        rot_out[b] = rotation_exp(a * step[n_nodes + 2 * b + 1]) * rot[b]
+
+
+@wp.kernel
+def finish_nodes(x: wp.array(dtype=wp.vec3d), x_prev: wp.array(dtype=wp.vec3d), dt: wp.float64, v_out: wp.array(dtype=wp.vec3d)):
+    """v = (x - x_n)/h, then x_n = x."""
+    i = wp.tid()
+    v_out[i] = (x[i] - x_prev[i]) / dt
+    x_prev[i] = x[i]
+
+
+@wp.kernel
+def finish_bodies(
+    com: wp.array(dtype=wp.vec3d),
+    rot: wp.array(dtype=wp.mat33d),
+    com_prev: wp.array(dtype=wp.vec3d),
+    rot_prev: wp.array(dtype=wp.mat33d),
+    dt: wp.float64,
+    vel_out: wp.array(dtype=wp.vec3d),
+    omega_out: wp.array(dtype=wp.vec3d),
+):
+    """v = (c - c_n)/h, w = log(R R_n^T)/h, then the current state becomes the previous one."""
+    b = wp.tid()
+    vel_out[b] = (com[b] - com_prev[b]) / dt
+    omega_out[b] = rotation_log(rot[b] * wp.transpose(rot_prev[b])) / dt
+    com_prev[b] = com[b]
+    rot_prev[b] = rot[b]

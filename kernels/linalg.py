@@ -1,0 +1,113 @@
+"""Block-Jacobi preconditioned conjugate gradients on 3-vector blocks, with device-side scalars.
+
+Every scalar of the iteration lives in a small device array, so an iteration is a fixed sequence of
+launches (``bsr_mv`` then the kernels below) that can be replayed in a CUDA graph and looped with
+``wp.capture_while`` on the ``CG_CONTINUE`` flag. Scalars (``cg`` array, float64): ``RZ`` = r.z,
+``PAP`` = p.Ap, ``RZ_NEW``, ``RR`` = r.r, ``RR0`` = r0.r0, ``TOL2`` = relative tolerance squared.
+Counters (``cg_int`` array): ``CG_ITER`` (this solve), ``CG_CONTINUE`` (loop flag), ``CG_MAX``,
+``CG_TOTAL`` (iterations summed over a frame).
+"""
+
+import warp as wp
+
+RZ, PAP, RZ_NEW, RR, RR0, TOL2 = 0, 1, 2, 3, 4, 5
+CG_ITER, CG_CONTINUE, CG_MAX, CG_TOTAL = 0, 1, 2, 3
+N_CG_SCALARS, N_CG_INTS = 8, 4
+
+
+@wp.kernel
+def invert_blocks(diag: wp.array(dtype=wp.mat33d), inv_out: wp.array(dtype=wp.mat33d)):
+    """Block-Jacobi preconditioner: the inverse of each 3x3 diagonal block (identity if singular)."""
+    i = wp.tid()
+    D = diag[i]
+    if wp.abs(wp.determinant(D)) > wp.float64(1e-300):
+        inv_out[i] = wp.inverse(D)
+    else:
+        inv_out[i] = wp.identity(3, dtype=wp.float64)
+
+
+@wp.kernel
+def cg_begin(
+    grad: wp.array(dtype=wp.vec3d),
+    precond: wp.array(dtype=wp.mat33d),
+    cg: wp.array(dtype=wp.float64),
+    x_out: wp.array(dtype=wp.vec3d),
+    r_out: wp.array(dtype=wp.vec3d),
+    z_out: wp.array(dtype=wp.vec3d),
+    p_out: wp.array(dtype=wp.vec3d),
+):
+    """Solve H x = -grad from x = 0: r = -grad, z = M^-1 r, p = z; accumulate r.z and r.r."""
+    i = wp.tid()
+    r = -grad[i]
+    z = precond[i] * r
+    x_out[i] = wp.vec3d()
+    r_out[i] = r
+    z_out[i] = z
+    p_out[i] = z
+    wp.atomic_add(cg, RZ, wp.dot(r, z))
+    wp.atomic_add(cg, RR, wp.dot(r, r))
+
+
+@wp.kernel
+def cg_start(cg: wp.array(dtype=wp.float64), cg_int: wp.array(dtype=int)):
+    cg[RR0] = cg[RR]
+    cg[PAP] = wp.float64(0.0)
+    cg[RZ_NEW] = wp.float64(0.0)
+    cg[RR] = wp.float64(0.0)
+    cg_int[CG_ITER] = 0
+    cg_int[CG_CONTINUE] = wp.where(cg[RR0] > wp.float64(0.0) and cg_int[CG_MAX] > 0, 1, 0)
+
+
+@wp.kernel
+def dot_into(a: wp.array(dtype=wp.vec3d), b: wp.array(dtype=wp.vec3d), out: wp.array(dtype=wp.float64), slot: int):
+    i = wp.tid()
+    wp.atomic_add(out, slot, wp.dot(a[i], b[i]))
+
+
+@wp.kernel
+def cg_update(
+    p: wp.array(dtype=wp.vec3d),
+    Ap: wp.array(dtype=wp.vec3d),
+    precond: wp.array(dtype=wp.mat33d),
+    cg: wp.array(dtype=wp.float64),
+    x: wp.array(dtype=wp.vec3d),
+    r: wp.array(dtype=wp.vec3d),
+    z: wp.array(dtype=wp.vec3d),
+):
+    """x += alpha p, r -= alpha Ap, z = M^-1 r; accumulate the new r.z and r.r."""
+    i = wp.tid()
+    pap = cg[PAP]
+    alpha = wp.float64(0.0)
+    if pap > wp.float64(0.0):
+        alpha = cg[RZ] / pap
+    x[i] = x[i] + alpha * p[i]
+    ri = r[i] - alpha * Ap[i]
+    zi = precond[i] * ri
+    r[i] = ri
+    z[i] = zi
+    wp.atomic_add(cg, RZ_NEW, wp.dot(ri, zi))
+    wp.atomic_add(cg, RR, wp.dot(ri, ri))
+
+
+@wp.kernel
+def cg_direction(z: wp.array(dtype=wp.vec3d), cg: wp.array(dtype=wp.float64), p: wp.array(dtype=wp.vec3d)):
+    """p = z + beta p with beta = r.z (new) / r.z (old)."""
+    i = wp.tid()
+    beta = wp.float64(0.0)
+    if cg[RZ] > wp.float64(0.0):
+        beta = cg[RZ_NEW] / cg[RZ]
+    p[i] = z[i] + beta * p[i]
+
+
+@wp.kernel
+def cg_finish_iteration(cg: wp.array(dtype=wp.float64), cg_int: wp.array(dtype=int)):
+    """Advance the scalars; continue while ||r||^2 > tol^2 ||r0||^2, p.Ap > 0 and under the budget."""
+    it = cg_int[CG_ITER] + 1
+    cg_int[CG_ITER] = it
+    cg_int[CG_TOTAL] = cg_int[CG_TOTAL] + 1
+    keep = cg[RR] > cg[TOL2] * cg[RR0] and cg[PAP] > wp.float64(0.0) and it < cg_int[CG_MAX]
+    cg_int[CG_CONTINUE] = wp.where(keep, 1, 0)
+    cg[RZ] = cg[RZ_NEW]
+    cg[PAP] = wp.float64(0.0)
+    cg[RZ_NEW] = wp.float64(0.0)
+    cg[RR] = wp.float64(0.0)

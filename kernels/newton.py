@@ -1,0 +1,103 @@
+"""Newton-loop control on the device: backtracking line search on the energy and convergence tests.
+
+Scalars (``ls`` array, float64): ``E0`` energy of the current state, ``E_TRIAL`` energy of the trial
+state, ``SLOPE`` = grad . step, ``ALPHA`` step length, ``RESIDUAL`` the accepted step's infinity norm
+(m; rotation blocks count ``ROTATION_SCALE`` metres per radian), ``TOL`` its convergence threshold.
+Counters (``nt`` array): ``N_ITER``, ``N_CONTINUE``, ``N_MAX``, ``LS_TRIES``, ``LS_CONTINUE``,
+``LS_MAX``, ``ACCEPTED``, ``CONVERGED``.
+"""
+
+import warp as wp
+
+E0, E_TRIAL, SLOPE, ALPHA, RESIDUAL, TOL = 0, 1, 2, 3, 4, 5
+N_ITER, N_CONTINUE, N_MAX, LS_TRIES, LS_CONTINUE, LS_MAX, ACCEPTED, CONVERGED = 0, 1, 2, 3, 4, 5, 6, 7
+N_LS_SCALARS, N_NEWTON_INTS = 8, 8
+
+ARMIJO = 1e-4
+ROTATION_SCALE = 0.01
+"""Metres per radian when a rotation increment is measured against the residual tolerance."""
+
+
+@wp.kernel
+def newton_begin(ls: wp.array(dtype=wp.float64), nt: wp.array(dtype=int), history: wp.array(dtype=wp.float64)):
+    """Start a frame's Newton loop; ``history[k]`` will hold the energy after k iterations."""
+    history[0] = ls[E0]
+    nt[N_ITER] = 0
+    nt[N_CONTINUE] = wp.where(nt[N_MAX] > 0, 1, 0)
+    nt[CONVERGED] = 0
+
+
+@wp.kernel
+def line_search_begin(ls: wp.array(dtype=wp.float64), nt: wp.array(dtype=int)):
+    ls[ALPHA] = wp.float64(1.0)
+    ls[E_TRIAL] = wp.float64(0.0)
+    ls[SLOPE] = wp.float64(0.0)
+    ls[RESIDUAL] = wp.float64(0.0)
+    nt[LS_TRIES] = 0
+    nt[LS_CONTINUE] = 1
+    nt[ACCEPTED] = 0
+
+
+@wp.kernel
+def line_search_decide(ls: wp.array(dtype=wp.float64), nt: wp.array(dtype=int)):
+    """Accept the trial on sufficient decrease (Armijo), or when it matches E0 to round-off; else halve."""
+    e0 = ls[E0]
+    et = ls[E_TRIAL]
+    alpha = ls[ALPHA]
+    slope = wp.min(ls[SLOPE], wp.float64(0.0))
+    ok = et <= e0 + wp.float64(ARMIJO) * alpha * slope or et - e0 <= wp.float64(1e-13) * wp.abs(e0)
+    if ok:
+        nt[ACCEPTED] = 1
+        nt[LS_CONTINUE] = 0
+    else:
+        tries = nt[LS_TRIES] + 1
+        nt[LS_TRIES] = tries
+        ls[ALPHA] = wp.float64(0.5) * alpha
+        ls[E_TRIAL] = wp.float64(0.0)
+        nt[LS_CONTINUE] = wp.where(tries < nt[LS_MAX], 1, 0)
+
+
+@wp.kernel
+def step_norm(step: wp.array(dtype=wp.vec3d), n_nodes: int, ls: wp.array(dtype=wp.float64)):
+    """Residual: max over blocks of |alpha step| (rotation blocks scaled by ROTATION_SCALE)."""
+    i = wp.tid()
+    scale = wp.float64(1.0)
+    if i >= n_nodes and (i - n_nodes) % 2 == 1:
+        scale = wp.float64(ROTATION_SCALE)
+    wp.atomic_max(ls, RESIDUAL, scale * ls[ALPHA] * wp.length(step[i]))
+
+
+@wp.kernel
+def newton_decide(ls: wp.array(dtype=wp.float64), nt: wp.array(dtype=int), history: wp.array(dtype=wp.float64)):
+    """After a line search: commit its energy; stop when converged, stuck or out of iterations."""
+    it = nt[N_ITER] + 1
+    nt[N_ITER] = it
+    accepted = nt[ACCEPTED] != 0
+    if accepted:
+        ls[E0] = ls[E_TRIAL]
+    history[it] = ls[E0]
+    converged = accepted and ls[RESIDUAL] < ls[TOL]
+    nt[CONVERGED] = wp.where(converged, 1, 0)
+    nt[N_CONTINUE] = wp.where(accepted and not converged and it < nt[N_MAX], 1, 0)
+
+
+@wp.kernel
+def copy_if_accepted(
+    nt: wp.array(dtype=int),
+    n_nodes: int,
+    x_trial: wp.array(dtype=wp.vec3d),
+    com_trial: wp.array(dtype=wp.vec3d),
+    rot_trial: wp.array(dtype=wp.mat33d),
+    x: wp.array(dtype=wp.vec3d),
+    com: wp.array(dtype=wp.vec3d),
+    rot: wp.array(dtype=wp.mat33d),
+):
+    i = wp.tid()
+    if nt[ACCEPTED] == 0:
+        return
+    if i < n_nodes:
+        x[i] = x_trial[i]
+    else:
+        b = i - n_nodes
+        com[b] = com_trial[b]
+        rot[b] = rot_trial[b]

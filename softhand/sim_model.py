@@ -1,0 +1,338 @@
+"""The simulation model of a hand: masses, bone bodies and every energy term's static data (numpy).
+
+Built once from a :class:`~softhand.hand.Hand` and the material settings; the simulator copies it to the
+device. Unknown blocks follow kernels/springs.py: node i is block i, bone b's centre of mass block
+``N + 2b`` and its rotation increment block ``N + 2b + 1``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from kernels import springs
+from kernels.elasticity import snh_lame
+
+from .anthropometry import palm_metacarpals
+from .hand import Hand
+from .kinematics import axis_angle_matrix
+from .skeleton import N_ROOT_DOFS, PARENTS
+
+BONE_DENSITY = 1900.0
+"""kg/m^3, cortical bone."""
+BONE_RADIUS_FRACTION = 0.4
+"""Bone radius as a fraction of the skin radius around it."""
+
+
+@dataclass(frozen=True)
+class Material:
+    """Settings of the soft hand (SI units); the defaults are soft tissue and a firm skeleton.
+
+    Attributes:
+        youngs_modulus: skin Young's modulus, Pa (soft tissue: 10–100 kPa).
+        poisson_ratio: skin Poisson ratio (0.45–0.49).
+        density: skin density, kg/m^3.
+        damping: mass-proportional damping rate, 1/s (drag toward the last frame's positions).
+        coupling_stiffness: N/m of each skin node's tie to its bone.
+        joint_stiffness: N/m of each joint's anchor tie between parent and child.
+        axis_stiffness: N m of each joint-axis constraint (penalty on a dot product of unit axes).
+        limit_stiffness: N m of each joint limit (penalty on sin of the excess angle).
+        track_stiffness: N/m pulling each bone's centre of mass to the target pose.
+        track_rotation_stiffness: N m/rad pulling each bone's orientation to the target pose.
+    """
+
+    youngs_modulus: float = 50e3
+    poisson_ratio: float = 0.45
+    density: float = 1050.0
+    damping: float = 2.0
+    coupling_stiffness: float = 2000.0
+    joint_stiffness: float = 5e4
+    axis_stiffness: float = 100.0
+    limit_stiffness: float = 400.0
+    track_stiffness: float = 2000.0
+    track_rotation_stiffness: float = 4.0
+
+    def __post_init__(self) -> None:
+        for name in self.__dataclass_fields__:
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0.0:
+                raise ValueError(f"{name} must be a finite non-negative number, got {value!r}")
+        if not 0.0 <= self.poisson_ratio < 0.5:
+            raise ValueError(f"poisson_ratio must be in [0, 0.5), got {self.poisson_ratio!r}")
+        if self.youngs_modulus <= 0.0 or self.density <= 0.0:
+            raise ValueError("youngs_modulus and density must be positive")
+
+
+@dataclass
+class SpringSet:
+    """Zero-length springs (kernels/springs.py layout), appended in groups."""
+
+    kind_a: list = field(default_factory=list)
+    index_a: list = field(default_factory=list)
+    local_a: list = field(default_factory=list)
+    kind_b: list = field(default_factory=list)
+    index_b: list = field(default_factory=list)
+    local_b: list = field(default_factory=list)
+    stiffness: list = field(default_factory=list)
+
+    def add(self, kind_a, index_a, local_a, kind_b, index_b, local_b, stiffness) -> slice:
+        """Append springs (each argument broadcast to the group's size); return their index range."""
+        n = max(np.size(a) for a in (index_a, index_b, stiffness))
+        start = len(self.stiffness)
+        self.kind_a += [int(kind_a)] * n
+        self.index_a += list(np.broadcast_to(index_a, n).astype(int))
+        self.local_a += list(np.broadcast_to(local_a, (n, 3)))
+        self.kind_b += [int(kind_b)] * n
+        self.index_b += list(np.broadcast_to(index_b, n).astype(int))
+        self.local_b += list(np.broadcast_to(local_b, (n, 3)))
+        self.stiffness += list(np.broadcast_to(stiffness, n).astype(float))
+        return slice(start, start + n)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {
+            "kind_a": np.array(self.kind_a, dtype=np.int32),
+            "index_a": np.array(self.index_a, dtype=np.int32),
+            "local_a": np.array(self.local_a, dtype=np.float64).reshape(-1, 3),
+            "kind_b": np.array(self.kind_b, dtype=np.int32),
+            "index_b": np.array(self.index_b, dtype=np.int32),
+            "local_b": np.array(self.local_b, dtype=np.float64).reshape(-1, 3),
+            "stiffness": np.array(self.stiffness, dtype=np.float64),
+        }
+
+
+@dataclass(frozen=True)
+class BoneBodies:
+    """Rigid bone bodies: mass (kg), rest centre of mass (m), principal second moments (kg m^2)."""
+
+    mass: np.ndarray
+    rest_com: np.ndarray
+    moment_axes: np.ndarray  # (16, 3, 3): columns are the principal axes (body frame)
+    moments: np.ndarray  # (16, 3): second moments int rho (r . e_k)^2 dV about the centre of mass
+
+
+def _cylinder_parts(hand: Hand) -> list[list[tuple[np.ndarray, np.ndarray, float]]]:
+    """Each bone as cylinders (start, end, radius): one per phalanx, the four metacarpals for the palm."""
+    parts: list[list[tuple[np.ndarray, np.ndarray, float]]] = [[] for _ in range(16)]
+    joints = hand.joint_positions
+    for b in range(1, 16):
+        parts[b].append((joints[b], hand.bone_ends[b], BONE_RADIUS_FRACTION * hand.bone_radii[b]))
+    palm_r = BONE_RADIUS_FRACTION * 0.5 * hand.bone_radii[0]
+    for base, mcp in palm_metacarpals(joints, hand.length):
+        parts[0].append((base, mcp, palm_r))
+    return parts
+
+
+def bone_bodies(hand: Hand) -> BoneBodies:
+    """Mass, centre of mass and principal second moments of each bone, from cylinders of bone."""
+    mass = np.zeros(16)
+    com = np.zeros((16, 3))
+    axes = np.zeros((16, 3, 3))
+    moments = np.zeros((16, 3))
+    for b, cylinders in enumerate(_cylinder_parts(hand)):
+        ms, cs, Js = [], [], []
+        for start, end, r in cylinders:
+            axis = end - start
+            length = float(np.linalg.norm(axis))
+            d = axis / length
+            m = BONE_DENSITY * np.pi * r * r * length
+            # Second moment of a solid cylinder about its centre: m l^2/12 along the axis, m r^2/4 across.
+            J = m * length**2 / 12.0 * np.outer(d, d) + m * r * r / 4.0 * (np.eye(3) - np.outer(d, d))
+            ms.append(m)
+            cs.append(0.5 * (start + end))
+            Js.append(J)
+        mass[b] = sum(ms)
+        com[b] = sum(m * c for m, c in zip(ms, cs)) / mass[b]
+        J = sum(Ji + m * np.outer(c - com[b], c - com[b]) for m, c, Ji in zip(ms, cs, Js))
+        w, v = np.linalg.eigh(J)
+        moments[b] = w
+        axes[b] = v
+    return BoneBodies(mass, com, axes, moments)
+
+
+def node_masses(hand: Hand, density: float) -> np.ndarray:
+    """Lumped node masses (kg): a quarter of each adjacent tet's mass."""
+    from .tetmesh import signed_volumes
+
+    m = np.zeros(hand.n_vertices)
+    np.add.at(m, hand.tets.ravel(), np.repeat(signed_volumes(hand.rest_vertices, hand.tets) * density / 4.0, 4))
+    return m
+
+
+@dataclass(frozen=True)
+class AxisTerms:
+    """Dot-product joint terms (kernels/joint_axes.py layout)."""
+
+    body_a: np.ndarray
+    axis_a: np.ndarray
+    body_b: np.ndarray
+    axis_b: np.ndarray
+    target: np.ndarray
+    stiffness: np.ndarray
+    one_sided: np.ndarray
+
+
+def _perpendicular(a: np.ndarray) -> np.ndarray:
+    t = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    p = np.cross(a, t)
+    return p / np.linalg.norm(p)
+
+
+def joint_axis_terms(hand: Hand, material: Material) -> AxisTerms:
+    """Axis constraints and limits of every joint, from the skeleton's DOF axes (rest frame).
+
+    A DOF rotates by q about its axis ``n``; with ``b`` a child axis perpendicular to ``n`` the limit
+    ``q >= lo`` is ``b_q . (R(n, lo) (n x b)) = sin(q - lo) >= 0`` and ``q <= hi`` is
+    ``b_q . (-R(n, hi) (n x b)) = sin(hi - q) >= 0``.
+    """
+    sk = hand.skeleton
+    rows: list[tuple] = []
+    for bone in range(1, 16):
+        dofs = np.flatnonzero(sk.dof_bones == bone)
+        parent = int(PARENTS[bone])
+        limits = sk.dof_limits[N_ROOT_DOFS + dofs]
+        axes = sk.dof_axes[dofs]
+        if len(dofs) == 1:
+            n = axes[0]
+            b1 = _perpendicular(n)
+            b2 = np.cross(n, b1)
+            rows += [(parent, n, bone, b1, 0.0, material.axis_stiffness, 0), (parent, n, bone, b2, 0.0, material.axis_stiffness, 0)]
+            lo, hi = limits[0]
+            rows += [
+                (parent, axis_angle_matrix(n, lo) @ np.cross(n, b1), bone, b1, 0.0, material.limit_stiffness, 1),
+                (parent, -axis_angle_matrix(n, hi) @ np.cross(n, b1), bone, b1, 0.0, material.limit_stiffness, 1),
+            ]
+        elif len(dofs) == 2:
+            a1, a2 = axes
+            rows.append((parent, a1, bone, a2, float(a1 @ a2), material.axis_stiffness, 0))
+            # First rotation, about the parent's a1: the child's a2 turns by q1.
+            (lo1, hi1), (lo2, hi2) = limits
+            c1 = np.cross(a1, a2)
+            rows += [
+                (parent, axis_angle_matrix(a1, lo1) @ c1, bone, a2, 0.0, material.limit_stiffness, 1),
+                (parent, -axis_angle_matrix(a1, hi1) @ c1, bone, a2, 0.0, material.limit_stiffness, 1),
+            ]
+            # Second rotation, about the child's a2: seen from the child the parent's a1 turns by -q2,
+            # to cos(q2) a1 + sin(q2) (a1 x a2).
+            rows += [
+                (parent, a1, bone, np.cos(lo2) * c1 - np.sin(lo2) * a1, 0.0, material.limit_stiffness, 1),
+                (parent, a1, bone, -(np.cos(hi2) * c1 - np.sin(hi2) * a1), 0.0, material.limit_stiffness, 1),
+            ]
+        else:
+            raise ValueError(f"bone {hand.bone_names[bone]} has {len(dofs)} DOFs; joints of 1 or 2 are supported")
+    cols = list(zip(*rows))
+    return AxisTerms(
+        body_a=np.array(cols[0], dtype=np.int32),
+        axis_a=np.array(cols[1], dtype=np.float64),
+        body_b=np.array(cols[2], dtype=np.int32),
+        axis_b=np.array(cols[3], dtype=np.float64),
+        target=np.array(cols[4], dtype=np.float64),
+        stiffness=np.array(cols[5], dtype=np.float64),
+        one_sided=np.array(cols[6], dtype=np.int32),
+    )
+
+
+@dataclass(frozen=True)
+class HandModel:
+    """Everything static about a simulated hand (numpy arrays, SI units).
+
+    The springs come in named groups (``groups``): node inertia, bone translational inertia, bone
+    rotational inertia (3 per bone, along the principal axes), tracking position, tracking orientation
+    (3 per bone), whose fixed ends are rewritten every frame, then the static ties (coupling, joint
+    anchors).
+    """
+
+    n_nodes: int
+    rest_positions: np.ndarray
+    tets: np.ndarray
+    dm_inv: np.ndarray
+    rest_volume: np.ndarray
+    mu: float
+    lam: float
+    node_mass: np.ndarray
+    bodies: BoneBodies
+    springs: dict[str, np.ndarray]
+    groups: dict[str, slice]
+    axes: AxisTerms
+
+    @property
+    def n_blocks(self) -> int:
+        return self.n_nodes + 2 * len(self.bodies.mass)
+
+
+def build_hand_model(hand: Hand, material: Material, dt: float) -> HandModel:
+    """The model of ``hand`` with ``material`` for time step ``dt`` (s); targets of springs start at rest.
+
+    Inertia with mass-proportional damping ``c`` is a spring to the predicted position: ``m/(2h^2)
+    |x - x_pred|^2 + c m/(2h) |x - x_n|^2`` equals ``m (1 + c h)/(2h^2) |x - x_target|^2`` up to a constant,
+    so the inertia springs get stiffness ``m (1 + c h) / h^2`` (and second moments for rotations).
+    """
+    from .tetmesh import signed_volumes
+
+    x = hand.rest_vertices
+    tets = hand.tets
+    d = x[tets[:, 1:]] - x[tets[:, :1]]
+    dm = np.transpose(d, (0, 2, 1))
+    bodies = bone_bodies(hand)
+    masses = node_masses(hand, material.density)
+    mu, lam = snh_lame(material.youngs_modulus, material.poisson_ratio)
+    n = hand.n_vertices
+    bones = np.arange(16)
+    zero = np.zeros(3)
+    inertia = (1.0 + material.damping * dt) / dt**2
+
+    s = SpringSet()
+    groups = {
+        "node_inertia": s.add(springs.NODE, np.arange(n), zero, springs.FIXED, 0, x, inertia * masses),
+        "bone_inertia": s.add(springs.BODY_POINT, bones, zero, springs.FIXED, 0, bodies.rest_com, inertia * bodies.mass),
+        "bone_rot_inertia": s.add(
+            springs.BODY_VECTOR,
+            np.repeat(bones, 3),
+            bodies.moment_axes.transpose(0, 2, 1).reshape(-1, 3),
+            springs.FIXED,
+            0,
+            bodies.moment_axes.transpose(0, 2, 1).reshape(-1, 3),
+            inertia * bodies.moments.reshape(-1),
+        ),
+        "track": s.add(springs.BODY_POINT, bones, zero, springs.FIXED, 0, bodies.rest_com, material.track_stiffness),
+        "track_rot": s.add(
+            springs.BODY_VECTOR,
+            np.repeat(bones, 3),
+            np.tile(np.eye(3), (16, 1)),
+            springs.FIXED,
+            0,
+            np.tile(np.eye(3), (16, 1)),
+            # sum_k k/2 |R e_k - R_t e_k|^2 = k |d|^2 for a small turn d: k = stiffness / 2.
+            0.5 * material.track_rotation_stiffness,
+        ),
+    }
+    a = hand.attachment
+    groups["coupling"] = s.add(
+        springs.BODY_POINT, a.bones, x[a.nodes] - bodies.rest_com[a.bones], springs.NODE, a.nodes, zero, material.coupling_stiffness
+    )
+    children = np.arange(1, 16)
+    parents = PARENTS[1:]
+    joints = hand.joint_positions[children]
+    groups["joint_anchor"] = s.add(
+        springs.BODY_POINT,
+        parents,
+        joints - bodies.rest_com[parents],
+        springs.BODY_POINT,
+        children,
+        joints - bodies.rest_com[children],
+        material.joint_stiffness,
+    )
+    return HandModel(
+        n_nodes=n,
+        rest_positions=x.copy(),
+        tets=tets.astype(np.int32),
+        dm_inv=np.linalg.inv(dm),
+        rest_volume=signed_volumes(x, tets),
+        mu=mu,
+        lam=lam,
+        node_mass=masses,
+        bodies=bodies,
+        springs=s.arrays(),
+        groups=groups,
+        axes=joint_axis_terms(hand, material),
+    )

@@ -1,0 +1,160 @@
+"""``Simulator``: the soft hand stepped one implicit frame at a time (DESIGN.md, "Simulation").
+
+Each frame minimises the incremental potential over skin nodes and the 16 bones: inertia and damping,
+gravity, stable Neo-Hookean skin, skin–bone coupling, joint anchors, joint axes and limits, and the
+tracking springs that pull every bone toward the pose given to :meth:`Simulator.set_target`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+import numpy as np
+import warp as wp
+
+from kernels import linalg, newton
+
+from .hand import Hand
+from .kinematics import check_pose
+from .sim_model import Material, build_hand_model
+from .solver import NewtonSolver, SolverSettings
+
+
+def _vector3(name: str, value) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
+    return arr
+
+
+def _device(name) -> wp.context.Device:
+    try:
+        return wp.get_device(name)
+    except (RuntimeError, ValueError) as e:
+        raise ValueError(f"device {name!r} is not available here ({e})") from None
+
+
+class Simulator:
+    """A soft hand (and, with grasping, rigid objects) simulated by implicit Euler steps in Warp.
+
+    After each :meth:`step`, ``stats`` holds ``newton_iterations``, ``linear_iterations`` (CG, summed),
+    ``residual`` (infinity norm of the last accepted Newton step, m), ``converged``, ``energy`` (the
+    frame's incremental potential up to a constant, J) and ``energy_history`` (after each Newton
+    iteration), ``max_penetration`` (m), ``inverted_tets`` and ``seconds`` (wall time of the step).
+
+    Args:
+        hand: the hand to simulate (:func:`softhand.load_hand`).
+        objects: rigid objects; contact with them is not implemented yet, so this must be empty.
+        floor: height of the floor plane y = floor (m); the hand does not touch it (as in the paper).
+        gravity: (3,) m/s^2.
+        dt: time step (s), one frame per :meth:`step`.
+        friction: Coulomb coefficient for contacts.
+        device: Warp device, ``"cpu"`` or ``"cuda"`` (``"cuda:N"``).
+        material: skin and skeleton settings (:class:`~softhand.sim_model.Material`).
+        settings: iteration budget and tolerances (:class:`~softhand.solver.SolverSettings`).
+    """
+
+    def __init__(
+        self,
+        hand: Hand,
+        objects: Sequence = (),
+        floor: float = 0.0,
+        gravity: Sequence[float] = (0.0, -9.81, 0.0),
+        dt: float = 1.0 / 90.0,
+        friction: float = 0.8,
+        device: str = "cpu",
+        material: Material | None = None,
+        settings: SolverSettings | None = None,
+    ) -> None:
+        if not isinstance(hand, Hand):
+            raise ValueError(f"hand must be a softhand.Hand, got {type(hand).__name__}")
+        if objects is None:
+            objects = ()
+        if len(objects) > 0:
+            raise ValueError("objects: rigid objects and contact are not implemented yet (grasping issue)")
+        if not np.isfinite(dt) or dt <= 0.0:
+            raise ValueError(f"dt must be a positive time step in seconds, got {dt!r}")
+        if not np.isfinite(friction) or friction < 0.0:
+            raise ValueError(f"friction must be a non-negative number, got {friction!r}")
+        if not np.isfinite(floor):
+            raise ValueError(f"floor must be a finite height in metres, got {floor!r}")
+        self.hand = hand
+        self.dt = float(dt)
+        self.floor = float(floor)
+        self.friction = float(friction)
+        self.gravity = _vector3("gravity", gravity)
+        self.material = material or Material()
+        self.settings = settings or SolverSettings()
+        self.device = _device(device)
+        self.model = build_hand_model(hand, self.material, self.dt)
+        self.frame = 0
+        self.stats: dict = {}
+        with wp.ScopedDevice(self.device):
+            self._solver = NewtonSolver(self.model, self.settings, self.device)
+        self._graph = None
+        self._joint_minus_com = hand.joint_positions - self.model.bodies.rest_com
+        self.set_target(hand.zero_pose())
+
+    # --- driving --------------------------------------------------------------------------------
+    def set_target(self, q: np.ndarray) -> None:
+        """Pull the bones toward pose ``q`` (the retargeted intermediate hand) from the next step on."""
+        q = check_pose(self.hand.skeleton, q)
+        T = self.hand.bone_transforms(q)
+        R = T[:, :3, :3]
+        com = T[:, :3, 3] - np.einsum("bij,bj->bi", R, self._joint_minus_com)
+        axes = np.transpose(R, (0, 2, 1)).reshape(-1, 3)  # R e_k for k = 0, 1, 2 (columns of R)
+        local_b = self._solver.springs["local_b"]
+        for group, values in (("track", com), ("track_rot", axes)):
+            rows = self.model.groups[group]
+            wp.copy(local_b[rows.start : rows.stop], wp.array(values, dtype=wp.vec3d, device=self.device))
+
+    def step(self) -> None:
+        """Advance one frame of ``dt`` seconds."""
+        solver = self._solver
+        start = time.perf_counter()
+        with wp.ScopedDevice(self.device):
+            if self.device.is_cuda:
+                if self._graph is None:
+                    with wp.ScopedCapture(self.device) as capture:
+                        solver.frame(self.dt, self.material.damping, self.gravity)
+                    self._graph = capture.graph
+                wp.capture_launch(self._graph)
+            else:
+                solver.frame(self.dt, self.material.damping, self.gravity)
+            nt = solver.nt.numpy()
+            ls = solver.ls.numpy()
+            cg_int = solver.cg_int.numpy()
+            inverted = int(solver.inverted.numpy()[0])
+            history = solver.energy_history.numpy()[: int(nt[newton.N_ITER]) + 1].copy()
+        self.frame += 1
+        self.stats = {
+            "newton_iterations": int(nt[newton.N_ITER]),
+            "linear_iterations": int(cg_int[linalg.CG_TOTAL]),
+            "residual": float(ls[newton.RESIDUAL]),
+            "converged": bool(nt[newton.CONVERGED]),
+            "energy": float(ls[newton.E0]),
+            "energy_history": history,
+            "max_penetration": 0.0,
+            "inverted_tets": inverted,
+            "seconds": time.perf_counter() - start,
+        }
+
+    # --- reading the state ----------------------------------------------------------------------
+    def vertices(self) -> np.ndarray:
+        """(N, 3) tet node positions (m), a copy."""
+        return self._solver.x.numpy().copy()
+
+    def bone_transforms(self) -> np.ndarray:
+        """(16, 4, 4) world transforms of the bone frames (origin at each bone's proximal joint)."""
+        R = self._solver.rot.numpy()
+        com = self._solver.com.numpy()
+        T = np.zeros((16, 4, 4))
+        T[:, :3, :3] = R
+        T[:, :3, 3] = com + np.einsum("bij,bj->bi", R, self._joint_minus_com)
+        T[:, 3, 3] = 1.0
+        return T
+
+    def object_transforms(self) -> np.ndarray:
+        """(n_objects, 4, 4) object transforms; empty until rigid objects are supported."""
+        return np.zeros((0, 4, 4))

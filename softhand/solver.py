@@ -1,0 +1,288 @@
+"""The per-frame Newton solve of the incremental potential, on the device, as a fixed launch sequence.
+
+One Newton iteration: gradient and SPD-projected Hessian blocks of every term, refilled into a BSR matrix
+of fixed sparsity, a block-Jacobi preconditioned CG solve, and a backtracking line search on the total
+energy. All decisions (CG convergence, step acceptance, Newton convergence) are made by kernels on
+device-side scalars and looped with ``wp.capture_while``, so on CUDA the whole frame is one graph.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+import warp.sparse as wsp
+
+from kernels import elasticity, integrator, joint_axes, linalg, newton, springs
+
+from .sim_model import HandModel
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Iteration budget and tolerances of one frame.
+
+    Attributes:
+        max_newton: Newton iterations per frame at most.
+        newton_tol: converged when the accepted step's infinity norm is below this (m; rotations count
+            ``kernels.newton.ROTATION_SCALE`` m/rad).
+        max_cg: CG iterations per Newton iteration at most.
+        cg_tol: CG stops at this relative residual.
+        max_line_search: step halvings at most.
+    """
+
+    max_newton: int = 8
+    newton_tol: float = 1e-5
+    max_cg: int = 100
+    cg_tol: float = 1e-4
+    max_line_search: int = 10
+
+    def __post_init__(self) -> None:
+        for name in ("max_newton", "max_cg", "max_line_search"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
+        for name in ("newton_tol", "cg_tol"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0.0:
+                raise ValueError(f"{name} must be a positive number, got {value!r}")
+
+
+def _hessian_pattern(model: HandModel, spring_arrays: dict, device) -> tuple[np.ndarray, np.ndarray]:
+    """Block rows and columns of every Hessian block the kernels write, in their output order."""
+    tets = model.tets
+    tet_rows = np.repeat(tets, 4, axis=1).ravel()
+    tet_cols = np.tile(tets, (1, 4)).ravel()
+    n_springs = len(model.springs["stiffness"])
+    rows = wp.zeros(n_springs * 16, dtype=int, device=device)
+    cols = wp.zeros(n_springs * 16, dtype=int, device=device)
+    wp.launch(
+        springs.spring_pattern,
+        (n_springs, 4, 4),
+        [spring_arrays["kind_a"], spring_arrays["index_a"], spring_arrays["kind_b"], spring_arrays["index_b"], model.n_nodes, rows, cols],
+        device=device,
+    )
+    ra = model.n_nodes + 2 * model.axes.body_a + 1
+    rb = model.n_nodes + 2 * model.axes.body_b + 1
+    axis_rows = np.stack([ra, ra, rb, rb], axis=1).ravel()
+    axis_cols = np.stack([ra, rb, ra, rb], axis=1).ravel()
+    return (
+        np.concatenate([tet_rows, rows.numpy(), axis_rows]).astype(np.int32),
+        np.concatenate([tet_cols, cols.numpy(), axis_cols]).astype(np.int32),
+    )
+
+
+class NewtonSolver:
+    """Device arrays and the launch sequence of one implicit frame for a :class:`HandModel`."""
+
+    def __init__(self, model: HandModel, settings: SolverSettings, device: wp.context.Device) -> None:
+        self.model = model
+        self.settings = settings
+        self.device = device
+        d = device
+        n, nb = model.n_nodes, len(model.bodies.mass)
+        self.n_nodes, self.n_bodies, self.n_blocks = n, nb, model.n_blocks
+
+        def vec(a):
+            return wp.array(np.asarray(a, dtype=np.float64).reshape(-1, 3), dtype=wp.vec3d, device=d)
+
+        # State: current, previous frame, velocities, trial.
+        self.x = vec(model.rest_positions)
+        self.x_prev = vec(model.rest_positions)
+        self.v = wp.zeros(n, dtype=wp.vec3d, device=d)
+        rest_rot = np.broadcast_to(np.eye(3), (nb, 3, 3))
+        self.com = vec(model.bodies.rest_com)
+        self.com_prev = vec(model.bodies.rest_com)
+        self.rot = wp.array(rest_rot, dtype=wp.mat33d, device=d)
+        self.rot_prev = wp.array(rest_rot, dtype=wp.mat33d, device=d)
+        self.vel = wp.zeros(nb, dtype=wp.vec3d, device=d)
+        self.omega = wp.zeros(nb, dtype=wp.vec3d, device=d)
+        self.x_trial = wp.zeros_like(self.x)
+        self.com_trial = wp.zeros_like(self.com)
+        self.rot_trial = wp.zeros_like(self.rot)
+
+        # Static data.
+        self.tets = wp.array(model.tets, dtype=wp.vec4i, device=d)
+        self.dm_inv = wp.array(model.dm_inv, dtype=wp.mat33d, device=d)
+        self.rest_volume = wp.array(model.rest_volume, dtype=wp.float64, device=d)
+        s = model.springs
+        self.springs = {
+            "kind_a": wp.array(s["kind_a"], dtype=int, device=d),
+            "index_a": wp.array(s["index_a"], dtype=int, device=d),
+            "local_a": vec(s["local_a"]),
+            "kind_b": wp.array(s["kind_b"], dtype=int, device=d),
+            "index_b": wp.array(s["index_b"], dtype=int, device=d),
+            "local_b": vec(s["local_b"]),
+            "stiffness": wp.array(s["stiffness"], dtype=wp.float64, device=d),
+        }
+        a = model.axes
+        self.axes = [
+            wp.array(a.body_a, dtype=int, device=d),
+            vec(a.axis_a),
+            wp.array(a.body_b, dtype=int, device=d),
+            vec(a.axis_b),
+            wp.array(a.target, dtype=wp.float64, device=d),
+            wp.array(a.stiffness, dtype=wp.float64, device=d),
+            wp.array(a.one_sided, dtype=int, device=d),
+        ]
+        axes_local = model.bodies.moment_axes.transpose(0, 2, 1).reshape(-1, 3)
+        self.principal_axes = vec(axes_local)
+
+        # Linear system with a fixed sparsity pattern.
+        self.n_springs = len(s["stiffness"])
+        self.n_axes = len(a.stiffness)
+        n_values = len(model.tets) * 16 + self.n_springs * 16 + self.n_axes * 4
+        self.hess_values = wp.zeros(n_values, dtype=wp.mat33d, device=d)
+        t_end = len(model.tets) * 16
+        s_end = t_end + self.n_springs * 16
+        self.hess_tets = self.hess_values[0:t_end]
+        self.hess_springs = self.hess_values[t_end:s_end]
+        self.hess_axes = self.hess_values[s_end:n_values]
+        rows, cols = _hessian_pattern(model, self.springs, d)
+        self.matrix = wsp.bsr_zeros(self.n_blocks, self.n_blocks, wp.mat33d, device=d)
+        self.mapping = wsp.bsr_set_from_triplets(
+            self.matrix,
+            wp.array(rows, dtype=int, device=d),
+            wp.array(cols, dtype=int, device=d),
+            self.hess_values,
+            prune_numerical_zeros=False,
+            build_mapping=True,
+        )
+        self.matrix.nnz_sync()
+        self.grad = wp.zeros(self.n_blocks, dtype=wp.vec3d, device=d)
+        self.step = wp.zeros_like(self.grad)
+        self.r = wp.zeros_like(self.grad)
+        self.z = wp.zeros_like(self.grad)
+        self.p = wp.zeros_like(self.grad)
+        self.Ap = wp.zeros_like(self.grad)
+        self.diag = wp.zeros(self.n_blocks, dtype=wp.mat33d, device=d)
+        self.precond = wp.zeros_like(self.diag)
+
+        # Device-side scalars.
+        cg = np.zeros(linalg.N_CG_SCALARS)
+        cg[linalg.TOL2] = settings.cg_tol**2
+        self.cg = wp.array(cg, dtype=wp.float64, device=d)
+        cg_int = np.zeros(linalg.N_CG_INTS, dtype=np.int32)
+        cg_int[linalg.CG_MAX] = settings.max_cg
+        self.cg_int = wp.array(cg_int, dtype=int, device=d)
+        ls = np.zeros(newton.N_LS_SCALARS)
+        ls[newton.TOL] = settings.newton_tol
+        self.ls = wp.array(ls, dtype=wp.float64, device=d)
+        nt = np.zeros(newton.N_NEWTON_INTS, dtype=np.int32)
+        nt[newton.N_MAX] = settings.max_newton
+        nt[newton.LS_MAX] = settings.max_line_search
+        self.nt = wp.array(nt, dtype=int, device=d)
+        self.energy_history = wp.zeros(settings.max_newton + 1, dtype=wp.float64, device=d)
+        self.inverted = wp.zeros(1, dtype=int, device=d)
+
+    # --- energy terms -------------------------------------------------------------------------
+    def _energy(self, x, com, rot, slot: int) -> None:
+        """Total energy of the state (x, com, rot) into ``ls[slot]`` (which the caller zeroed)."""
+        m, d = self.model, self.device
+        out = self.ls[slot : slot + 1]
+        wp.launch(elasticity.tet_energy, len(m.tets), [x, self.tets, self.dm_inv, self.rest_volume, m.mu, m.lam, out], device=d)
+        sp = self.springs
+        wp.launch(
+            springs.spring_energy,
+            self.n_springs,
+            [sp["kind_a"], sp["index_a"], sp["local_a"], sp["kind_b"], sp["index_b"], sp["local_b"], sp["stiffness"], x, com, rot, out],
+            device=d,
+        )
+        wp.launch(joint_axes.axis_energy, self.n_axes, [*self.axes, rot, out], device=d)
+
+    def _gradient_hessian(self) -> None:
+        m, d = self.model, self.device
+        self.grad.zero_()
+        wp.launch(
+            elasticity.tet_gradient_hessian,
+            len(m.tets),
+            [self.x, self.tets, self.dm_inv, self.rest_volume, m.mu, m.lam, 1, self.grad, self.hess_tets],
+            device=d,
+        )
+        sp = self.springs
+        wp.launch(
+            springs.spring_gradient_hessian,
+            self.n_springs,
+            [
+                sp["kind_a"], sp["index_a"], sp["local_a"], sp["kind_b"], sp["index_b"], sp["local_b"], sp["stiffness"],
+                self.x, self.com, self.rot, self.n_nodes, 1, self.grad, self.hess_springs,
+            ],
+            device=d,
+        )  # fmt: skip
+        wp.launch(
+            joint_axes.axis_gradient_hessian,
+            self.n_axes,
+            [*self.axes, self.rot, self.n_nodes, 1, self.grad, self.hess_axes],
+            device=d,
+        )
+
+    # --- linear solve -------------------------------------------------------------------------
+    def _cg_iteration(self) -> None:
+        d, nb = self.device, self.n_blocks
+        wsp.bsr_mv(self.matrix, self.p, self.Ap, alpha=1.0, beta=0.0)
+        wp.launch(linalg.dot_into, nb, [self.p, self.Ap, self.cg, linalg.PAP], device=d)
+        wp.launch(linalg.cg_update, nb, [self.p, self.Ap, self.precond, self.cg, self.step, self.r, self.z], device=d)
+        wp.launch(linalg.cg_direction, nb, [self.z, self.cg, self.p], device=d)
+        wp.launch(linalg.cg_finish_iteration, 1, [self.cg, self.cg_int], device=d)
+
+    def _linear_solve(self) -> None:
+        d, nb = self.device, self.n_blocks
+        wsp.bsr_set_from_mapped_values(self.matrix, self.mapping, self.hess_values)
+        wsp.bsr_get_diag(self.matrix, self.diag)
+        wp.launch(linalg.invert_blocks, nb, [self.diag, self.precond], device=d)
+        self.cg[0 : linalg.TOL2].zero_()
+        wp.launch(linalg.cg_begin, nb, [self.grad, self.precond, self.cg, self.step, self.r, self.z, self.p], device=d)
+        wp.launch(linalg.cg_start, 1, [self.cg, self.cg_int], device=d)
+        wp.capture_while(self.cg_int[linalg.CG_CONTINUE : linalg.CG_CONTINUE + 1], self._cg_iteration)
+
+    # --- line search --------------------------------------------------------------------------
+    def _line_search_trial(self) -> None:
+        d = self.device
+        wp.launch(
+            integrator.apply_step,
+            self.n_nodes + self.n_bodies,
+            [self.x, self.com, self.rot, self.step, self.ls[newton.ALPHA : newton.ALPHA + 1], self.n_nodes, self.x_trial, self.com_trial, self.rot_trial],
+            device=d,
+        )
+        self._energy(self.x_trial, self.com_trial, self.rot_trial, newton.E_TRIAL)
+        wp.launch(newton.line_search_decide, 1, [self.ls, self.nt], device=d)
+
+    def _newton_iteration(self) -> None:
+        d = self.device
+        self._gradient_hessian()
+        self._linear_solve()
+        wp.launch(newton.line_search_begin, 1, [self.ls, self.nt], device=d)
+        wp.launch(linalg.dot_into, self.n_blocks, [self.grad, self.step, self.ls, newton.SLOPE], device=d)
+        wp.capture_while(self.nt[newton.LS_CONTINUE : newton.LS_CONTINUE + 1], self._line_search_trial)
+        wp.launch(newton.step_norm, self.n_blocks, [self.step, self.n_nodes, self.ls], device=d)
+        wp.launch(
+            newton.copy_if_accepted,
+            self.n_nodes + self.n_bodies,
+            [self.nt, self.n_nodes, self.x_trial, self.com_trial, self.rot_trial, self.x, self.com, self.rot],
+            device=d,
+        )
+        wp.launch(newton.newton_decide, 1, [self.ls, self.nt, self.energy_history], device=d)
+
+    # --- one frame ----------------------------------------------------------------------------
+    def frame(self, dt: float, damping: float, gravity: np.ndarray) -> None:
+        """Launch one implicit Euler frame: inertial targets, the Newton loop, velocities."""
+        d, m = self.device, self.model
+        g = m.groups
+        sp_target = self.springs["local_b"]
+        gvec = wp.vec3d(*gravity)
+        wp.launch(integrator.node_inertia_targets, self.n_nodes, [self.x_prev, self.v, dt, damping, gvec, g["node_inertia"].start, sp_target], device=d)
+        wp.launch(
+            integrator.body_inertia_targets,
+            self.n_bodies,
+            [self.com_prev, self.vel, self.rot_prev, self.omega, self.principal_axes, dt, damping, gvec, g["bone_inertia"].start, g["bone_rot_inertia"].start, sp_target],
+            device=d,
+        )
+        self.cg_int[linalg.CG_TOTAL : linalg.CG_TOTAL + 1].zero_()
+        self.ls[newton.E0 : newton.E0 + 1].zero_()
+        self._energy(self.x, self.com, self.rot, newton.E0)
+        wp.launch(newton.newton_begin, 1, [self.ls, self.nt, self.energy_history], device=d)
+        wp.capture_while(self.nt[newton.N_CONTINUE : newton.N_CONTINUE + 1], self._newton_iteration)
+        wp.launch(integrator.finish_nodes, self.n_nodes, [self.x, self.x_prev, dt, self.v], device=d)
+        wp.launch(integrator.finish_bodies, self.n_bodies, [self.com, self.rot, self.com_prev, self.rot_prev, dt, self.vel, self.omega], device=d)
+        self.inverted.zero_()
+        wp.launch(elasticity.count_inverted, len(m.tets), [self.x, self.tets, self.inverted], device=d)

@@ -1,0 +1,121 @@
+"""The soft-hand simulator on the CPU: holding a pose, tracking, limits, robustness, determinism."""
+
+import numpy as np
+import pytest
+
+import softhand as sh
+from softhand.kinematics import joint_angles
+
+FIST_DEG = {
+    "mcp_flexion": 80.0,
+    "pip_flexion": 95.0,
+    "dip_flexion": 60.0,
+}
+
+
+def fist_pose(hand: sh.Hand) -> np.ndarray:
+    q = hand.zero_pose()
+    for i, name in enumerate(hand.dof_names):
+        for joint, deg in FIST_DEG.items():
+            if name.endswith(joint) and not name.startswith("thumb"):
+                q[i] = np.radians(deg)
+    for name, deg in (("thumb_cmc_flexion", 30.0), ("thumb_mcp_flexion", 40.0), ("thumb_ip_flexion", 50.0)):
+        q[hand.dof_names.index(name)] = np.radians(deg)
+    return q
+
+
+def run(sim: sh.Simulator, frames: int, target=None) -> list[dict]:
+    stats = []
+    for _ in range(frames):
+        if target is not None:
+            sim.set_target(target(sim.frame) if callable(target) else target)
+        sim.step()
+        stats.append(sim.stats)
+    return stats
+
+
+def bone_error(sim: sh.Simulator, q: np.ndarray) -> np.ndarray:
+    """Distance (m) of each simulated bone's joint from the target pose's."""
+    return np.linalg.norm(sim.bone_transforms()[:, :3, 3] - sim.hand.bone_transforms(q)[:, :3, 3], axis=1)
+
+
+def test_rest_pose_settles_and_stays(hand):
+    sim = sh.Simulator(hand)
+    stats = run(sim, 60)
+    settled = sim.vertices()
+    stats += run(sim, 60)
+    drift = np.linalg.norm(sim.vertices() - settled, axis=1).max()
+    assert drift < 1e-4, f"drift {drift * 1e3:.3f} mm over 60 frames"
+    assert all(s["converged"] for s in stats[60:])
+    assert np.all(bone_error(sim, hand.zero_pose()) < 2e-3)
+
+
+def test_energy_never_increases_within_a_solve(hand):
+    sim = sh.Simulator(hand)
+    fist = fist_pose(hand)
+    stats = run(sim, 15, lambda f: fist * min(1.0, f / 10.0))
+    for s in stats:
+        h = s["energy_history"]
+        assert len(h) == s["newton_iterations"] + 1
+        assert np.all(np.diff(h) <= 1e-12 * np.abs(h).max()), h
+
+
+def test_fist_is_tracked_within_2mm_without_inverted_tets(hand):
+    sim = sh.Simulator(hand)
+    fist = fist_pose(hand)
+    stats = run(sim, 90, lambda f: fist * min(1.0, f / 30.0))
+    err = bone_error(sim, fist)
+    assert err.max() < 2e-3, f"bone errors (mm): {np.round(err * 1e3, 2)}"
+    assert all(s["inverted_tets"] == 0 for s in stats)
+    q_sim = joint_angles(hand.skeleton, sim.bone_transforms())
+    np.testing.assert_allclose(q_sim[6:], fist[6:], atol=np.radians(5.0))
+
+
+def test_target_past_the_limits_stays_near_the_limits(hand):
+    sim = sh.Simulator(hand)
+    lo, hi = hand.dof_limits[6:].T
+    beyond = hand.zero_pose()
+    beyond[6:] = np.where(np.arange(len(lo)) % 2 == 0, hi + np.radians(50.0), lo - np.radians(50.0))
+    stats = run(sim, 60, lambda f: beyond * min(1.0, f / 20.0))
+    q_sim = joint_angles(hand.skeleton, sim.bone_transforms())[6:]
+    excess = np.maximum(q_sim - hi, lo - q_sim)
+    assert np.degrees(excess.max()) < 5.0, dict(zip(hand.dof_names[6:], np.round(np.degrees(excess), 1)))
+    assert all(s["inverted_tets"] == 0 for s in stats)
+
+
+def test_a_30cm_jump_of_the_target_recovers_within_a_second(hand):
+    sim = sh.Simulator(hand)
+    run(sim, 20)
+    jumped = hand.zero_pose()
+    jumped[0:3] = [0.3, 0.0, 0.0]
+    stats = run(sim, 90, jumped)
+    assert all(np.all(np.isfinite(sim.vertices())) for _ in [0])
+    assert all(np.isfinite(s["energy"]) for s in stats)
+    assert bone_error(sim, jumped).max() < 2e-3
+    assert stats[-1]["inverted_tets"] == 0
+
+
+def test_cpu_result_is_deterministic(hand):
+    fist = fist_pose(hand)
+    a, b = sh.Simulator(hand), sh.Simulator(hand)
+    run(a, 8, lambda f: fist * f / 8.0)
+    run(b, 8, lambda f: fist * f / 8.0)
+    np.testing.assert_array_equal(a.vertices(), b.vertices())
+    np.testing.assert_array_equal(a.bone_transforms(), b.bone_transforms())
+
+
+def test_bad_arguments_raise(hand):
+    with pytest.raises(ValueError, match="dt"):
+        sh.Simulator(hand, dt=0.0)
+    with pytest.raises(ValueError, match="gravity"):
+        sh.Simulator(hand, gravity=(0.0, np.nan, 0.0))
+    with pytest.raises(ValueError, match="device"):
+        sh.Simulator(hand, device="tpu")
+    sim = sh.Simulator(hand)
+    before = sim.vertices()
+    with pytest.raises(ValueError, match="q"):
+        sim.set_target(np.full(hand.n_dofs, np.nan))
+    with pytest.raises(ValueError, match="q"):
+        sim.set_target(np.zeros(3))
+    sim.step()
+    assert np.all(np.isfinite(sim.vertices())) and np.abs(sim.vertices() - before).max() < 1e-3
