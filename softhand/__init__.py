@@ -4,10 +4,13 @@ SI units throughout (metres, kilograms, seconds, radians), +Y up. See DESIGN.md 
 """
 
 from .hand import FORMAT_VERSION, RESOLUTIONS, Hand, build_hand, load_hand, mirror_hand
+from .retarget import Retargeter
 from .sim_model import Material
 from .simulator import Simulator
 from .solver import SolverSettings
+from .tracking import TrackedHand, read_tracking
 
 __all__ = ["FORMAT_VERSION", "RESOLUTIONS", "Hand", "build_hand", "load_hand", "mirror_hand"]
+__all__ += ["Retargeter", "TrackedHand", "read_tracking"]
 __all__ += ["Material", "Simulator", "SolverSettings"]
 __version__ = "0.1.0"

@@ -1,0 +1,367 @@
+"""Tracked hands from real trackers (OpenXR / WebXR, Leap Motion, MediaPipe) in one common joint set.
+
+Every tracker is reduced to the 21 joints MediaPipe also uses, in metres in the tracker's world frame:
+wrist, then per digit (thumb, index, middle, ring, pinky) four joints from the palm to the tip. For the
+thumb they are CMC, MCP, IP, tip; for the long fingers MCP, PIP, DIP, tip. The fingertips are skin tips,
+like OpenXR's ``*_TIP`` joints. Retargeting needs only these positions, so every format is treated
+alike (joint orientations, where a tracker gives them, are checked but not used).
+
+A tracked hand with NaN joints, joints flagged untracked, or a frame without a hand is *invalid*
+(tracking loss): ``TrackedHand.valid`` is False and the retargeter holds its last good pose.
+
+Left and right: each TrackedHand keeps the side the tracker reported and its coordinates as measured.
+A left tracked hand driving a right simulated hand (or vice versa) is mirrored x -> -x first
+(:meth:`TrackedHand.mirrored`); see :class:`softhand.retarget.Retargeter`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .anthropometry import DEFAULT_PROPORTIONS, FINGER_BONE_START, TIP_ORDER
+
+N_JOINTS = 21
+DIGIT_JOINTS = {name: np.arange(1 + 4 * k, 5 + 4 * k) for k, name in enumerate(TIP_ORDER)}
+"""Rows of each digit's chain (palm to tip) in the 21-joint layout."""
+TIP_ROWS = np.array([4, 8, 12, 16, 20])
+BASE_ROWS = np.array([5, 9, 13, 17])  # index, middle, ring, pinky MCP
+SIDES = ("right", "left")
+FORMATS = ("leap", "openxr", "mediapipe")
+
+# OpenXR XR_EXT_hand_tracking (26 joints: PALM, WRIST, thumb x4, then 5 per finger from the metacarpal
+# base). The long fingers' metacarpal-base joints are not used: the simulated palm is one rigid bone.
+_OPENXR26_ROWS = np.array([1, 2, 3, 4, 5, 7, 8, 9, 10, 12, 13, 14, 15, 17, 18, 19, 20, 22, 23, 24, 25])
+_MM = 1e-3
+
+
+def _check_side(side: str, name: str = "side") -> str:
+    if side not in SIDES:
+        raise ValueError(f"{name} must be 'right' or 'left', got {side!r}")
+    return side
+
+
+class TrackedHand:
+    """One tracked hand in one frame: 21 joints (metres, tracker world frame), its side, validity.
+
+    Build one with :meth:`from_openxr`, :meth:`from_leap`, :meth:`from_mediapipe` or
+    :meth:`from_pose`; the constructor takes the common layout directly.
+
+    Args:
+        joints: (21, 3) wrist then thumb CMC, MCP, IP, tip, then MCP, PIP, DIP, tip of index, middle,
+            ring and pinky, metres. NaN anywhere makes the hand invalid.
+        side: ``"right"`` or ``"left"``.
+        valid: False for tracking loss (also forced False by non-finite joints).
+        radii: optional (21,) joint radii, metres.
+    """
+
+    def __init__(self, joints: np.ndarray, side: str = "right", valid: bool = True, radii: np.ndarray | None = None):
+        arr = np.array(joints, dtype=np.float64)
+        if arr.shape != (N_JOINTS, 3):
+            raise ValueError(f"joints must have shape ({N_JOINTS}, 3), got {arr.shape}")
+        self.side = _check_side(side)
+        self.valid = bool(valid) and bool(np.all(np.isfinite(arr)))
+        arr.setflags(write=False)
+        self.joints = arr
+        if radii is not None:
+            radii = np.array(radii, dtype=np.float64)
+            if radii.shape != (N_JOINTS,):
+                raise ValueError(f"radii must have shape ({N_JOINTS},), got {radii.shape}")
+            radii.setflags(write=False)
+        self.radii = radii
+
+    # --- the joint set ------------------------------------------------------------------------
+    @property
+    def wrist(self) -> np.ndarray:
+        """(3,) wrist centre, metres."""
+        return self.joints[0].copy()
+
+    @property
+    def fingertips(self) -> np.ndarray:
+        """(5, 3) skin fingertips, thumb, index, middle, ring, pinky, metres."""
+        return self.joints[TIP_ROWS].copy()
+
+    @property
+    def finger_bases(self) -> np.ndarray:
+        """(4, 3) MCP joints of index, middle, ring and pinky, metres."""
+        return self.joints[BASE_ROWS].copy()
+
+    @property
+    def thumb_base(self) -> np.ndarray:
+        """(3,) thumb CMC joint, metres."""
+        return self.joints[1].copy()
+
+    def chain(self, digit: str) -> np.ndarray:
+        """(4, 3) joints of ``digit`` (a name of ``TIP_ORDER``) from the palm to the tip, metres."""
+        if digit not in DIGIT_JOINTS:
+            raise ValueError(f"digit must be one of {', '.join(TIP_ORDER)}, got {digit!r}")
+        return self.joints[DIGIT_JOINTS[digit]].copy()
+
+    @property
+    def length(self) -> float:
+        """Hand length (wrist to middle MCP plus the middle finger's bones), metres; pose-invariant."""
+        c = self.joints[[0, *DIGIT_JOINTS["middle"]]]
+        return float(np.linalg.norm(np.diff(c, axis=0), axis=1).sum())
+
+    def mirrored(self) -> "TrackedHand":
+        """The mirror image x -> -x, with the other side's label."""
+        return TrackedHand(
+            self.joints * np.array([-1.0, 1.0, 1.0]), "left" if self.side == "right" else "right", self.valid, self.radii
+        )
+
+    def palm_frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rotation (3, 3) and origin (3,) of the palm frame, see :func:`palm_frame`."""
+        return palm_frame(self.joints[0], self.joints[BASE_ROWS], self.side)
+
+    def __repr__(self) -> str:
+        state = f"length={self.length:.3f} m" if self.valid else "invalid"
+        return f"TrackedHand(side={self.side!r}, {state})"
+
+    # --- constructors -------------------------------------------------------------------------
+    @classmethod
+    def invalid(cls, side: str = "right") -> "TrackedHand":
+        """A frame with no usable hand (tracking loss)."""
+        return cls(np.full((N_JOINTS, 3), np.nan), side, valid=False)
+
+    @classmethod
+    def from_openxr(
+        cls,
+        transforms_or_positions: Any,
+        radius: Any = None,
+        side: str = "right",
+        valid: Any = True,
+    ) -> "TrackedHand":
+        """An OpenXR ``XR_EXT_hand_tracking`` hand (26 joints, PALM first) or a WebXR one (25, no PALM).
+
+        Args:
+            transforms_or_positions: per joint, in the runtime's order, either (J, 4, 4) row-major
+                joint-to-world matrices (translation in the last column), (J, 7) poses
+                ``(x, y, z, qx, qy, qz, qw)`` (metres, unit quaternion, scalar last as in ``XrPosef``),
+                or (J, 3) positions; J = 26 or 25. Metres, world (reference space) frame.
+            radius: None, or (J,) joint radii in metres (``XrHandJointLocationEXT::radius``).
+            side: ``"right"`` or ``"left"``.
+            valid: False, or a (J,) bool array of per-joint position-valid flags; any False joint
+                makes the hand invalid.
+        """
+        _check_side(side)
+        name = "transforms_or_positions"
+        arr = np.asarray(transforms_or_positions, dtype=np.float64)
+        if arr.ndim < 2 or arr.shape[0] not in (25, 26) or arr.shape[1:] not in ((4, 4), (7,), (3,)):
+            raise ValueError(f"{name} must have shape (26|25, 4, 4), (26|25, 7) or (26|25, 3), got {arr.shape}")
+        n = arr.shape[0]
+        if arr.shape[1:] == (4, 4):
+            bottom = arr[:, 3, :]
+            ok = np.all(np.isfinite(bottom), axis=1)
+            if not np.allclose(bottom[ok], [0.0, 0.0, 0.0, 1.0], atol=1e-6):
+                raise ValueError(f"{name}: 4x4 transforms must be row-major with bottom row (0, 0, 0, 1)")
+            positions = arr[:, :3, 3]
+        elif arr.shape[1:] == (7,):
+            qn = np.linalg.norm(arr[:, 3:], axis=1)
+            ok = np.isfinite(qn)
+            if np.any(np.abs(qn[ok] - 1.0) > 1e-3):
+                raise ValueError(f"{name}: the quaternions (qx, qy, qz, qw) of (J, 7) poses must be unit length")
+            positions = arr[:, :3]
+        else:
+            positions = arr
+        rows = _OPENXR26_ROWS if n == 26 else _OPENXR26_ROWS - 1
+        flags = np.asarray(valid, dtype=bool)
+        if flags.shape not in ((), (n,)):
+            raise ValueError(f"valid must be a bool or have shape ({n},), got {flags.shape}")
+        flags = np.broadcast_to(flags, (n,))
+        radii = None
+        if radius is not None:
+            r = np.asarray(radius, dtype=np.float64)
+            if r.shape != (n,):
+                raise ValueError(f"radius must have shape ({n},), got {r.shape}")
+            radii = r[rows]
+        return cls(positions[rows], side, bool(np.all(flags[rows])), radii)
+
+    @classmethod
+    def from_leap(cls, frame: dict, side: str | None = None) -> "TrackedHand":
+        """One LeapJS / Leap WebSocket frame (protocol 6): millimetres in the device frame -> metres.
+
+        The device frame is kept as the world frame (right-handed, +Y up from the device, +Z toward
+        the user). Leap reports true left and right hands (``hands[i].type``); the result carries that
+        side. With ``side`` None the first hand of the frame is taken, otherwise the first of that side;
+        a frame without one is tracking loss.
+
+        Leap's thumb metacarpal has zero length (``carpPosition == mcpPosition``): its thumb "MCP",
+        "PIP" and "DIP" are the anatomical CMC, MCP and IP. Tips are ``btipPosition`` (the end of the
+        distal bone) where present, else ``tipPosition`` (older frames; about 5 mm shorter). The wrist
+        is the mean of the long fingers' ``carpPosition`` (metacarpal bases); older frames without it
+        get the wrist from the hand's ``direction``, behind the middle MCP at the default proportions.
+        """
+        if not isinstance(frame, dict):
+            raise ValueError(f"frame must be a dict (one LeapJS frame), got {type(frame).__name__}")
+        if side is not None:
+            _check_side(side)
+        hands = frame.get("hands") or []
+        hands = [h for h in hands if side is None or h.get("type") == side]
+        if not hands:
+            return cls.invalid(side or "right")
+        h = hands[0]
+        hand_side = h.get("type", side or "right")
+        _check_side(hand_side, "frame's hands[].type")
+        digits: dict[int, dict] = {}
+        for p in frame.get("pointables") or []:
+            if p.get("handId") == h.get("id") and not p.get("tool", False):
+                # Frames without "type": Leap finger ids are hand id * 10 + type.
+                digits[int(p.get("type", int(p.get("id", -1)) % 10))] = p
+        try:
+            chains = [
+                [d["mcpPosition"], d["pipPosition"], d["dipPosition"], d.get("btipPosition", d["tipPosition"])]
+                for d in (digits[k] for k in range(5))
+            ]
+            joints = np.array(chains, dtype=np.float64).reshape(20, 3) * _MM
+            if all("carpPosition" in digits[k] for k in range(1, 5)):
+                wrist = np.mean([digits[k]["carpPosition"] for k in range(1, 5)], axis=0) * _MM
+            else:
+                wrist = _wrist_from_direction(joints, np.asarray(h["direction"], dtype=np.float64))
+        except (KeyError, ValueError, TypeError):
+            return cls.invalid(hand_side)
+        return cls(np.vstack([wrist, joints]), hand_side, valid=float(h.get("confidence", 1.0)) > 0.0)
+
+    @classmethod
+    def from_mediapipe(cls, landmarks: Any, side: str = "right") -> "TrackedHand":
+        """MediaPipe Hands' 21 world landmarks (metres, origin near the hand's centre).
+
+        MediaPipe's world frame follows the image (+X right, +Y down, +Z away from the camera); it is
+        turned half a turn about X (y -> -y, z -> -z, a rotation, so a left hand stays a left hand) to
+        give +Y up. ``side`` is the user's real hand (MediaPipe's handedness label assumes a mirrored
+        selfie image: swap it for an unmirrored camera).
+        """
+        _check_side(side)
+        arr = np.asarray(landmarks, dtype=np.float64)
+        if arr.shape != (N_JOINTS, 3):
+            raise ValueError(f"landmarks must have shape ({N_JOINTS}, 3), got {arr.shape}")
+        return cls(arr * np.array([1.0, -1.0, -1.0]), side)
+
+    @classmethod
+    def from_pose(cls, hand, q: np.ndarray) -> "TrackedHand":
+        """The joints of the simulated ``hand`` (a :class:`softhand.Hand`) at pose ``q``, as a tracked hand."""
+        origins = hand.bone_transforms(q)[:, :3, 3]
+        tips = hand.fingertips(q)
+        joints = [origins[0]]
+        for k, digit in enumerate(TIP_ORDER):
+            b = FINGER_BONE_START[digit]
+            joints += [origins[b], origins[b + 1], origins[b + 2], tips[k]]
+        return cls(np.array(joints), hand.side)
+
+
+def palm_frame(wrist: np.ndarray, finger_bases: np.ndarray, side: str) -> tuple[np.ndarray, np.ndarray]:
+    """The palm frame of a hand: rotation (3, 3) with the axes as columns, and origin (the wrist).
+
+    +Z points from the four finger MCPs back to the wrist, +X across the knuckles (index to pinky for
+    a right hand, pinky to index for a left one), +Y = Z x X out of the back of the hand; for a rest
+    hand of softhand (fingers along -Z, back up) it is close to the identity. Batched: ``wrist``
+    (..., 3) and ``finger_bases`` (..., 4, 3) give rotations (..., 3, 3).
+    """
+    z = wrist - finger_bases.mean(axis=-2)
+    z = z / np.linalg.norm(z, axis=-1, keepdims=True)
+    across = finger_bases[..., 3, :] - finger_bases[..., 0, :]
+    x = across if side == "right" else -across
+    x = x - np.sum(x * z, axis=-1, keepdims=True) * z
+    x = x / np.linalg.norm(x, axis=-1, keepdims=True)
+    # Z x X written out: np.cross costs more than the rest of the frame for one hand.
+    y = np.stack([z[..., 1] * x[..., 2] - z[..., 2] * x[..., 1], z[..., 2] * x[..., 0] - z[..., 0] * x[..., 2],
+                  z[..., 0] * x[..., 1] - z[..., 1] * x[..., 0]], axis=-1)  # fmt: skip
+    return np.stack([x, y, z], axis=-1), np.array(wrist, dtype=np.float64)
+
+
+def _wrist_from_direction(joints20: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """Wrist behind the middle MCP along the hand direction, at the default palm-to-finger ratio."""
+    middle = joints20[8:12]  # middle MCP..tip in the 20 digit joints
+    finger = np.linalg.norm(np.diff(middle, axis=0), axis=1).sum()
+    f = DEFAULT_PROPORTIONS.fingers["middle"]
+    palm = finger * f.mcp[2] / sum(f.phalanges)
+    return middle[0] - palm * direction / np.linalg.norm(direction)
+
+
+# --- recordings ----------------------------------------------------------------------------------
+def read_tracking(path: str | os.PathLike, format: str, side: str | None = None) -> list[TrackedHand]:
+    """Read a whole recording as one :class:`TrackedHand` per frame (invalid ones for tracking loss).
+
+    Layouts:
+        ``"leap"``: JSON ``{"frames": [frame, ...]}`` (LeapJS playback recordings, decoded) or a bare
+        list of frames; each frame as :meth:`TrackedHand.from_leap`. ``side`` picks the hand
+        (None: the first hand of each frame).
+
+        ``"openxr"``: ``.npy`` of shape (F, 26|25, 4, 4), (F, 26|25, 7) or (F, 26|25, 3) (NaN frames are
+        tracking loss); or ``.json`` ``{"hand": "left"|"right", "frames": [frame, ...]}`` or
+        ``{"hand": ..., "poses": {name: frame, ...}}`` (Meta's IWER hand-pose files), where a frame is a
+        list of joints, null (no hand), or ``{"transforms"|"poses"|"positions": joints,
+        "radius"|"radii": (J,), "valid": bool}``. Joints as :meth:`TrackedHand.from_openxr`.
+
+        ``"mediapipe"``: ``.npy`` of shape (F, 21, 3) world landmarks, or ``.json``
+        ``{"hand": ..., "frames": [(21, 3) list or null, ...]}``; as :meth:`TrackedHand.from_mediapipe`.
+
+    For ``.npy`` files, which carry no side, ``side`` gives it (default ``"right"``); for JSON files
+    with a ``"hand"`` entry, ``side`` (if given) must agree with it.
+    """
+    if format not in FORMATS:
+        raise ValueError(f"format must be one of {', '.join(map(repr, FORMATS))}, got {format!r}")
+    if side is not None:
+        _check_side(side)
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"path: no tracking file at {str(p)!r}")
+    suffix = p.suffix.lower()
+    if suffix not in (".json", ".npy") or (format == "leap" and suffix != ".json"):
+        kinds = ".json" if format == "leap" else ".json or .npy"
+        raise ValueError(f"path: a {format!r} recording must be a {kinds} file, got {str(p)!r}")
+    if suffix == ".npy":
+        try:
+            data = np.load(p, allow_pickle=False)
+        except (OSError, ValueError) as e:
+            raise ValueError(f"path: {str(p)!r} is not a readable .npy file ({e})") from None
+        return _frames_from_array(data, format, side or "right", str(p))
+    try:
+        data = json.loads(p.read_text())
+    except (OSError, ValueError) as e:
+        raise ValueError(f"path: {str(p)!r} is not a readable JSON file ({e})") from None
+    if format == "leap":
+        frames = data.get("frames") if isinstance(data, dict) else data
+        if not isinstance(frames, list):
+            raise ValueError(f"path: {str(p)!r} has no list of Leap frames")
+        return [TrackedHand.from_leap(f, side) for f in frames]
+    return _frames_from_json(data, format, side, str(p))
+
+
+def _frames_from_array(data: np.ndarray, format: str, side: str, where: str) -> list[TrackedHand]:
+    if format == "openxr":
+        ok = data.ndim >= 3 and data.shape[1] in (25, 26) and data.shape[2:] in ((4, 4), (7,), (3,))
+        if not ok:
+            raise ValueError(f"path: {where!r} must hold (F, 26|25, 4|7|3[, 4]) OpenXR joints, got {data.shape}")
+        return [TrackedHand.from_openxr(f, side=side) for f in data]
+    if data.ndim != 3 or data.shape[1:] != (N_JOINTS, 3):
+        raise ValueError(f"path: {where!r} must hold (F, 21, 3) MediaPipe landmarks, got {data.shape}")
+    return [TrackedHand.from_mediapipe(f, side) for f in data]
+
+
+def _frames_from_json(data: Any, format: str, side: str | None, where: str) -> list[TrackedHand]:
+    if not isinstance(data, dict) or not isinstance(data.get("frames", data.get("poses")), (list, dict)):
+        raise ValueError(f"path: {where!r} must be a JSON object with a 'frames' list (or 'poses')")
+    file_side = data.get("hand", side or "right")
+    _check_side(file_side, "the file's 'hand'")
+    if side is not None and side != file_side:
+        raise ValueError(f"side: {side!r} disagrees with {where!r}, which holds a {file_side!r} hand")
+    frames: Sequence = data["frames"] if "frames" in data else list(data["poses"].values())
+    out = []
+    for f in frames:
+        if f is None:
+            out.append(TrackedHand.invalid(file_side))
+        elif format == "mediapipe":
+            out.append(TrackedHand.from_mediapipe(f, file_side))
+        elif isinstance(f, dict):
+            joints = next((f[k] for k in ("transforms", "poses", "positions") if k in f), None)
+            if joints is None:
+                raise ValueError(f"path: {where!r} has a frame without 'transforms', 'poses' or 'positions'")
+            radius = f.get("radius", f.get("radii"))
+            out.append(TrackedHand.from_openxr(joints, radius, file_side, f.get("valid", True)))
+        else:
+            out.append(TrackedHand.from_openxr(f, side=file_side))
+    return out

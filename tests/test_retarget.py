@@ -1,0 +1,266 @@
+"""Retargeting (paper §3.1): the solver's kinematics, accuracy on own and foreign hands, real recordings,
+limits, smoothness, tracking loss, left/right, the batch path and bad input."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import warp as wp
+
+import softhand as sh
+from kernels import retarget_kernels as rk
+from softhand.kinematics import exp_so3, log_so3
+from softhand.tracking_synthetic import SyntheticHand, varied_proportions
+from tests.conftest import random_pose
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+def need(path: Path) -> Path:
+    if not path.is_file():
+        pytest.skip(f"shared tracking data {path} is absent (tests read ../shared/data beside the checkout)")
+    return path
+
+
+def within_limits(hand: sh.Hand, q: np.ndarray) -> bool:
+    lo, hi = hand.dof_limits.T
+    return bool(np.all(q >= lo - 1e-12) and np.all(q <= hi + 1e-12))
+
+
+def thumb_index(tips: np.ndarray) -> float:
+    return float(np.linalg.norm(tips[0] - tips[1]))
+
+
+def tracked_gap(rt: sh.Retargeter, tracked: sh.TrackedHand) -> float:
+    """The scaled tracked thumb-index distance: what the simulated hand should reproduce."""
+    return rt.scale * thumb_index(tracked.fingertips)
+
+
+def test_solver_kinematics_match_softhand_kinematics(hand):
+    rt = sh.Retargeter(hand)
+    m = rt._solver.model
+    rng = np.random.default_rng(5)
+    qs = np.array([random_pose(hand, rng) for _ in range(6)])
+    qs[0, 3:6] = [np.pi - 1e-3, 0.0, 0.0]  # near a half turn of the root
+    n = len(qs)
+    z = lambda shape, dtype=wp.float64: wp.zeros(shape, dtype=dtype, device="cpu")  # noqa: E731
+    tips, jac = z((n, 5), wp.vec3d), z((n, 15, 27))
+    wp.launch(
+        rk.fingertips_and_jacobian,
+        dim=n,
+        inputs=[*m[:6], m[8], m[9], wp.array(qs, dtype=wp.float64), z((n, 16), wp.mat33d), z((n, 16), wp.vec3d),
+                z((n, 21), wp.vec3d)],  # fmt: skip
+        outputs=[tips, jac],
+        device="cpu",
+    )
+    for k, q in enumerate(qs):
+        np.testing.assert_allclose(tips.numpy()[k], hand.fingertips(q), atol=1e-14)
+        np.testing.assert_allclose(jac.numpy()[k], hand.fingertip_jacobian(q), atol=1e-14)
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_own_fingertips_are_recovered(hand, side):
+    sim = hand if side == "right" else sh.mirror_hand(hand)
+    rt = sh.Retargeter(sim)
+    rt.calibrate(sh.TrackedHand.from_pose(sim, sim.zero_pose()))
+    assert rt.scale == pytest.approx(1.0, abs=1e-12)
+    rng = np.random.default_rng(11)
+    worst = 0.0
+    for _ in range(12):
+        q_true = random_pose(sim, rng)
+        rt.reset()  # a cold start each time: the first-frame initialisation must find the basin
+        q = rt.retarget(sh.TrackedHand.from_pose(sim, q_true))
+        err = np.linalg.norm(sim.fingertips(q) - sim.fingertips(q_true), axis=1)
+        np.testing.assert_allclose(err, rt.last_stats["fingertip_error"], atol=1e-9)
+        worst = max(worst, err.max())
+        assert within_limits(sim, q)
+    assert worst < 0.5e-3
+
+
+def test_foreign_hands_ours_beats_naive_and_keeps_pinches(hand):
+    """Tracked hands of other sizes and skeletons (mobile metacarpals, oblique axes), both sides."""
+    rng = np.random.default_rng(2)
+    ours_err, naive_err, pinch_err = [], [], []
+    for trial, length in enumerate(np.linspace(0.16, 0.205, 4)):
+        syn = SyntheticHand(length, varied_proportions(rng), side=("right", "left")[trial % 2])
+        poses = [syn.pinch_pose(rng.uniform(0.0, 0.015), rng) for _ in range(5)]
+        poses += [syn.random_pose(rng) for _ in range(5)]
+        for strategy, errors in (("ours", ours_err), ("naive", naive_err)):
+            rt = sh.Retargeter(hand, strategy)
+            rt.calibrate(syn.tracked(syn.open_pose()))
+            assert rt.scale == pytest.approx(hand.length / length, rel=0.1)
+            for k, pose in enumerate(poses):
+                tracked = syn.tracked(pose)
+                rt.reset()
+                q = rt.retarget(tracked)
+                assert within_limits(hand, q)
+                errors.append(rt.last_stats["fingertip_error"].mean())
+                if strategy == "ours" and k < 5:
+                    pinch_err.append(abs(thumb_index(hand.fingertips(q)) - tracked_gap(rt, tracked)))
+    ours, naive = np.mean(ours_err), np.mean(naive_err)
+    assert naive > 3 * ours, (ours, naive)
+    assert max(pinch_err) < 1e-3
+
+
+def leap_run(hand, path, strategy):
+    frames = sh.read_tracking(need(path), format="leap")
+    rt = sh.Retargeter(hand, strategy)
+    sim, user = [], []
+    for f in frames:
+        q = rt.retarget(f)
+        assert within_limits(hand, q)
+        sim.append(thumb_index(hand.fingertips(q)))
+        user.append(tracked_gap(rt, f))
+    return np.array(sim), np.array(user)
+
+
+@pytest.mark.parametrize("name", ["pinch-57fps.json", "pinch.json"])
+def test_real_leap_pinches_are_followed(hand, name):
+    sim, user = leap_run(hand, DATA / "leap" / name, "ours")
+    assert np.corrcoef(sim, user)[0, 1] > 0.999
+    assert np.max(np.abs(sim - user)) < 1e-3
+    # The pinch closes when the user's closes, and opens when it opens.
+    closed, opened = user < np.quantile(user, 0.1), user > np.quantile(user, 0.9)
+    assert sim[closed].max() < sim[opened].min()
+    naive_sim, _ = leap_run(hand, DATA / "leap" / name, "naive")
+    assert np.median(np.abs(naive_sim - user)) > 3 * np.median(np.abs(sim - user))
+
+
+def test_quest_left_poses_drive_the_right_hand(hand):
+    poses = sh.read_tracking(need(DATA / "openxr" / "quest_hand_poses_left.json"), format="openxr")
+    pinch, point, relaxed = poses
+    rt = sh.Retargeter(hand)
+    rt.calibrate(relaxed)
+    for tracked in poses:
+        rt.reset()
+        q = rt.retarget(tracked)
+        assert within_limits(hand, q)
+        assert abs(thumb_index(hand.fingertips(q)) - tracked_gap(rt, tracked)) < 1e-3
+        assert rt.last_stats["fingertip_error"].max() < 1e-3
+    rt.reset()
+    assert thumb_index(hand.fingertips(rt.retarget(pinch))) < 0.004
+    # Mirrored: the simulated right hand's thumb is on -x, so the left user's is mirrored onto it.
+    tips = hand.fingertips(rt.retarget(point))
+    assert tips[0, 0] < tips[4, 0] or tips[0, 0] < tips[1, 0]
+
+
+def test_left_tracked_hand_drives_a_right_hand_as_its_mirror_image(hand):
+    syn = SyntheticHand(0.18, side="left")
+    tracked = syn.tracked(syn.pinch_pose(0.005, np.random.default_rng(4)))
+    right, left = sh.Retargeter(hand), sh.Retargeter(sh.mirror_hand(hand))
+    q_right, q_left = right.retarget(tracked), left.retarget(tracked)
+    mirror = np.array([-1.0, 1.0, 1.0])
+    np.testing.assert_allclose(hand.fingertips(q_right) * mirror, sh.mirror_hand(hand).fingertips(q_left), atol=1e-6)
+
+
+def smooth_sequence(syn: SyntheticHand, rng, frames: int = 90) -> list[sh.TrackedHand]:
+    a, b = syn.random_pose(rng), syn.random_pose(rng)
+    s = 0.5 - 0.5 * np.cos(np.linspace(0.0, np.pi, frames))
+    return [syn.tracked(a + (b - a) * t) for t in s]
+
+
+def pose_steps(q: np.ndarray) -> np.ndarray:
+    """Per frame: the largest joint-angle change or root turn (geodesic, rad) since the last frame."""
+    turn = [np.linalg.norm(log_so3(exp_so3(a).T @ exp_so3(b))) for a, b in zip(q[:-1, 3:6], q[1:, 3:6])]
+    return np.maximum(np.abs(np.diff(q[:, 6:], axis=0)).max(axis=1), turn)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_smooth_input_gives_smooth_output(hand, seed):
+    """Pinch, open, pinch again, on a foreign hand: the output moves no faster than the input."""
+    rng = np.random.default_rng(seed)
+    syn = SyntheticHand(rng.uniform(0.16, 0.205), varied_proportions(rng))
+    pinch, other = syn.pinch_pose(0.0, rng), syn.random_pose(rng)
+    other[:6] = pinch[:6] + 0.3 * (other[:6] - pinch[:6])
+    blend = 0.5 - 0.5 * np.cos(np.linspace(0.0, 2 * np.pi, 120))
+    poses = np.array([pinch + (other - pinch) * t for t in blend])
+    rt = sh.Retargeter(hand)
+    q = np.array([rt.retarget(syn.tracked(p)) for p in poses])
+    assert pose_steps(q).max() < 2.0 * pose_steps(poses).max()
+    # Measured 0.001-0.022 rad for these seeds; a jump between solution branches is 0.2 rad and more.
+    assert np.abs(np.diff(q[:, 6:], 2, axis=0)).max() < 0.05
+
+
+def test_tracking_loss_holds_the_last_good_pose(hand):
+    rng = np.random.default_rng(9)
+    frames = smooth_sequence(SyntheticHand(0.18), rng, frames=12)
+    rt = sh.Retargeter(hand)
+    lost = sh.TrackedHand.invalid()
+    assert np.array_equal(rt.retarget(lost), hand.zero_pose())  # nothing good seen yet: the rest pose
+    assert rt.last_stats["held"]
+    q_prev = None
+    for k, f in enumerate(frames):
+        if k in (4, 5, 9):
+            joints = f.joints.copy()
+            joints[7] = np.nan
+            f = sh.TrackedHand(joints, f.side)
+        q = rt.retarget(f)
+        if k in (4, 5, 9):
+            np.testing.assert_array_equal(q, q_prev)
+            assert rt.last_stats["held"] and rt.last_stats["iterations"] == 0
+            assert np.all(np.isnan(rt.last_stats["fingertip_error"]))
+        else:
+            assert not rt.last_stats["held"] and rt.last_stats["iterations"] >= 1
+            assert rt.last_stats["fingertip_error"].max() < 1e-3
+        q_prev = q
+
+
+def test_stats(hand):
+    rt = sh.Retargeter(hand)
+    q_true = hand.zero_pose()
+    for finger in ("index", "middle", "ring", "pinky"):  # hyperextended past the -15 degree limit
+        q_true[hand.dof_names.index(f"{finger}_mcp_flexion")] = np.radians(-40)
+    q_true[hand.dof_names.index("middle_pip_flexion")] = np.radians(40)
+    q = rt.retarget(sh.TrackedHand.from_pose(hand, q_true))
+    st = rt.last_stats
+    assert set(st) >= {"iterations", "seconds", "fingertip_error", "active_limits"}
+    assert 1 <= st["iterations"] <= 30 and 0 < st["seconds"] < 1
+    assert st["fingertip_error"].shape == (5,) and not st["held"]
+    lo, hi = hand.dof_limits.T
+    at_limit = {hand.dof_names[j] for j in np.flatnonzero((q == lo) | (q == hi))}
+    assert set(st["active_limits"]) == at_limit
+    assert "index_mcp_flexion" in at_limit and "middle_pip_flexion" not in at_limit
+
+
+def test_batch_matches_one_stream_at_a_time(hand):
+    rng = np.random.default_rng(10)
+    streams = [smooth_sequence(SyntheticHand(L, varied_proportions(rng)), rng, frames=6) for L in (0.165, 0.2, 0.18)]
+    streams[1][3] = sh.TrackedHand.invalid()
+    batch = sh.Retargeter(hand)
+    batch.calibrate(streams[0][0])
+    got = np.array([batch.retarget_batch([s[t] for s in streams]) for t in range(6)])
+    assert batch.last_stats["fingertip_error"].shape == (3, 5)
+    assert list(batch.last_stats["held"]) == [False, False, False]
+    for k, stream in enumerate(streams):
+        single = sh.Retargeter(hand)
+        single.calibrate(streams[0][0])
+        want = np.array([single.retarget(f) for f in stream])
+        np.testing.assert_allclose(got[:, k], want, atol=1e-12)
+
+
+def test_naive_recovers_its_own_poses_exactly(hand):
+    rng = np.random.default_rng(12)
+    rt = sh.Retargeter(hand, "naive")
+    for _ in range(4):
+        q_true = random_pose(hand, rng)
+        q = rt.retarget(sh.TrackedHand.from_pose(hand, q_true))
+        np.testing.assert_allclose(q, q_true, atol=1e-9)
+        assert rt.last_stats["fingertip_error"].max() < 1e-9
+
+
+def test_bad_input_raises(hand):
+    with pytest.raises(ValueError, match="strategy"):
+        sh.Retargeter(hand, strategy="magic")
+    with pytest.raises(ValueError, match="tip_weights"):
+        sh.Retargeter(hand, tip_weights=(1, 1, 1))
+    with pytest.raises(ValueError, match="temporal"):
+        sh.Retargeter(hand, temporal=-1.0)
+    with pytest.raises(ValueError, match="hand"):
+        sh.Retargeter("hand")
+    rt = sh.Retargeter(hand)
+    with pytest.raises(ValueError, match="tracked"):
+        rt.retarget(np.zeros((21, 3)))
+    with pytest.raises(ValueError, match="tracked"):
+        rt.retarget_batch([])
+    with pytest.raises(ValueError, match="open_palm"):
+        rt.calibrate(sh.TrackedHand.invalid())
