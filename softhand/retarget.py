@@ -355,15 +355,18 @@ def _to_frame(q: np.ndarray, rot: np.ndarray, origin: np.ndarray) -> np.ndarray:
 def naive_pose(hand: Hand, tracked: TrackedHand) -> np.ndarray:
     """The paper's naive retargeting of ``tracked`` (same side as ``hand``, already scaled).
 
-    The palm is the rigid fit of the simulated finger MCPs onto the tracked ones, so the thumb base
-    sits where the simulated hand's own dimensions put it; then, parent before child, each bone's
+    The palm is the rigid fit of the simulated finger MCPs onto the tracked ones (their centroids
+    coincide; the wrist joins the rotation fit, since four knuckles on a nearly straight line leave
+    the turn about that line undetermined), so the thumb base sits where the simulated hand's own
+    dimensions put it; then, parent before child, each bone's
     tracked direction is expressed in the simulated parent bone's frame and turned into that joint's
     angles (two-DOF joints: the first angle about the first axis, the rest about the second), each
     clamped to its limits.
     """
     sk = hand.skeleton
     sim_bases = sk.joint_positions[[FINGER_BONE_START[f] for f in TIP_ORDER[1:]]]
-    rot, trans = _rigid_fit(sim_bases, tracked.finger_bases)
+    rot = _rotation_fit(np.vstack([sim_bases, sk.joint_positions[0]]), np.vstack([tracked.finger_bases, tracked.wrist]))
+    trans = tracked.finger_bases.mean(axis=0) - rot @ sim_bases.mean(axis=0)
     q = hand.zero_pose()
     q[:3], q[3:6] = trans, kinematics.log_so3(rot)
     lo, hi = sk.dof_limits[N_ROOT_DOFS:].T
@@ -384,10 +387,8 @@ def naive_pose(hand: Hand, tracked: TrackedHand) -> np.ndarray:
     return q
 
 
-def _rigid_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rotation and translation minimising |R src + t - dst|^2 (Kabsch)."""
-    cs, cd = src.mean(axis=0), dst.mean(axis=0)
-    u, _, vt = np.linalg.svd((dst - cd).T @ (src - cs))
+def _rotation_fit(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """The rotation R minimising |R (src - mean) - (dst - mean)|^2 (Kabsch)."""
+    u, _, vt = np.linalg.svd((dst - dst.mean(axis=0)).T @ (src - src.mean(axis=0)))
     d = np.sign(np.linalg.det(u @ vt))
-    rot = u @ np.diag([1.0, 1.0, d]) @ vt
-    return rot, cd - rot @ cs
+    return u @ np.diag([1.0, 1.0, d]) @ vt

@@ -1,0 +1,164 @@
+"""Retargeting figures: ms per frame, iterations, fingertip and pinch error, ours against naive.
+
+    python benchmarks/retarget.py [--device cpu] [--hands 6] [--batch 1,16,64,256]
+
+Data: synthetic tracked hands of other sizes and skeletons (softhand.tracking_synthetic: 0.16-0.205 m,
+varied proportions, mobile metacarpals, oblique flexion axes) doing pinch / open motions, and, where
+``../shared/data`` is beside the checkout, the real Leap Motion pinch recordings and the Quest poses.
+Errors: fingertip error is the simulated tip's distance to the scaled tracked tip; pinch error is
+|simulated thumb-index distance - scaled tracked one| over frames where the tracked one is < 20 mm.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import warp as wp
+
+import softhand as sh
+from kernels import retarget_kernels as rk
+from softhand.tracking_synthetic import SyntheticHand, varied_proportions
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+PINCH_GAP = 0.02
+
+
+def synthetic_recordings(count: int, frames: int = 120, seed: int = 0) -> list[tuple[str, list, sh.TrackedHand]]:
+    """(name, frames, open-palm frame) of foreign hands pinching, opening and pinching again."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(count):
+        length = 0.16 + 0.045 * k / max(count - 1, 1)
+        syn = SyntheticHand(length, varied_proportions(rng), side=("right", "left")[k % 2])
+        pinch, other = syn.pinch_pose(rng.uniform(0.0, 0.01), rng), syn.random_pose(rng)
+        other[:6] = pinch[:6] + 0.3 * (other[:6] - pinch[:6])
+        blend = 0.5 - 0.5 * np.cos(np.linspace(0.0, 2 * np.pi, frames))
+        out.append((f"synthetic {length:.3f} m {syn.side}", [syn.tracked(pinch + (other - pinch) * t) for t in blend],
+                    syn.tracked(syn.open_pose())))  # fmt: skip
+    return out
+
+
+def run(hand: sh.Hand, strategy: str, frames: list, open_palm: sh.TrackedHand | None, device: str) -> dict:
+    rt = sh.Retargeter(hand, strategy, device=device)
+    if open_palm is not None:
+        rt.calibrate(open_palm)
+    seconds, iterations, tip_err, pinch_err = [], [], [], []
+    for f in frames:
+        start = time.perf_counter()
+        q = rt.retarget(f)
+        seconds.append(time.perf_counter() - start)
+        st = rt.last_stats
+        if st["held"]:
+            continue
+        iterations.append(st["iterations"])
+        tip_err.append(st["fingertip_error"])
+        tracked = f if f.side == hand.side else f.mirrored()
+        gap = rt.scale * np.linalg.norm(tracked.fingertips[0] - tracked.fingertips[1])
+        if gap < PINCH_GAP:
+            tips = hand.fingertips(q)
+            pinch_err.append(abs(np.linalg.norm(tips[0] - tips[1]) - gap))
+    return {
+        "seconds": np.array(seconds[1:] if len(seconds) > 1 else seconds),  # the first frame also compiles
+        "iterations": np.array(iterations),
+        "tip_err": np.array(tip_err),
+        "pinch_err": np.array(pinch_err),
+    }
+
+
+def report(name: str, results: dict[str, dict]) -> None:
+    for strategy, r in results.items():
+        ms = r["seconds"] * 1e3
+        tip = r["tip_err"] * 1e3
+        pinch = r["pinch_err"] * 1e3
+        pinch_text = f"{np.median(pinch):6.2f} {pinch.max():6.2f}" if len(pinch) else "     -      -"
+        print(
+            f"{name:28s} {strategy:5s} {np.median(ms):7.3f} {np.mean(ms):7.3f} {np.quantile(ms, 0.95):7.3f} "
+            f"{r['iterations'].mean():5.1f} {r['iterations'].max():4d}  {tip.mean():6.2f} {tip[:, :2].mean():6.2f} "
+            f"{np.quantile(tip, 0.95):6.2f}  {pinch_text}"
+        )
+
+
+def kinematics_speed(hand: sh.Hand, device: str, repeats: int = 200) -> None:
+    """The numpy reference Jacobian against the solver's own FK + Jacobian kernel, one pose."""
+    q = hand.zero_pose()
+    start = time.perf_counter()
+    for _ in range(repeats):
+        hand.fingertip_jacobian(q)
+    numpy_ms = (time.perf_counter() - start) / repeats * 1e3
+    rt = sh.Retargeter(hand, device=device)
+    m = rt._solver.model
+    z = lambda shape, dtype=wp.float64: wp.zeros(shape, dtype=dtype, device=device)  # noqa: E731
+    cmd = wp.launch(
+        rk.fingertips_and_jacobian,
+        dim=1,
+        inputs=[*m[:6], m[8], m[9], wp.array(q[None], dtype=wp.float64, device=device), z((1, 16), wp.mat33d),
+                z((1, 16), wp.vec3d), z((1, 21), wp.vec3d)],  # fmt: skip
+        outputs=[z((1, 5), wp.vec3d), z((1, 15, 27))],
+        device=device,
+        record_cmd=True,
+    )
+    cmd.launch()
+    wp.synchronize_device(device)
+    start = time.perf_counter()
+    for _ in range(repeats):
+        cmd.launch()
+    wp.synchronize_device(device)
+    kernel_ms = (time.perf_counter() - start) / repeats * 1e3
+    print(f"fingertips + Jacobian, one pose: numpy kinematics {numpy_ms:.3f} ms, Warp kernel launch {kernel_ms:.4f} ms")
+
+
+def batch_speed(hand: sh.Hand, sizes: list[int], device: str, frames: int = 30) -> None:
+    """retarget_batch: n independent streams per call (one thread per hand)."""
+    recordings = synthetic_recordings(4, frames=frames, seed=1)
+    print("\nbatch (ours): streams  ms/call  us/hand/frame  mean iterations")
+    for n in sizes:
+        streams = [recordings[k % len(recordings)][1] for k in range(n)]
+        rt = sh.Retargeter(hand, device=device)
+        rt.calibrate(recordings[0][2])
+        rt.retarget_batch([s[0] for s in streams])
+        seconds, its = [], []
+        for t in range(1, frames):
+            start = time.perf_counter()
+            rt.retarget_batch([s[t] for s in streams])
+            seconds.append(time.perf_counter() - start)
+            its.append(rt.last_stats["iterations"].mean())
+        ms = np.median(seconds) * 1e3
+        print(f"{n:21d} {ms:8.3f} {ms * 1e3 / n:14.2f} {np.mean(its):16.2f}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--hands", type=int, default=6, help="synthetic recordings")
+    parser.add_argument("--batch", default="1,16,64,256", help="stream counts of the batch benchmark")
+    args = parser.parse_args()
+    hand = sh.load_hand()
+    print(f"softhand retargeting on {args.device} ({platform.processor() or platform.machine()}, "
+          f"{len(__import__('os').sched_getaffinity(0))} cores), sim hand {hand.length:.3f} m {hand.side}")  # fmt: skip
+    sh.Retargeter(hand, device=args.device).retarget(sh.TrackedHand.from_pose(hand, hand.zero_pose()))  # compile
+    kinematics_speed(hand, args.device)
+    print(f"\n{'data':28s} strat  ms/frame: med    mean     p95   its  max   tip err mm: mean thumb+index p95"
+          f"  pinch err mm: med max")  # fmt: skip
+    datasets = [(name, frames, open_palm) for name, frames, open_palm in synthetic_recordings(args.hands)]
+    for path in (DATA / "leap" / "pinch-57fps.json", DATA / "leap" / "pinch.json"):
+        if path.is_file():
+            datasets.append((f"Leap {path.name}", sh.read_tracking(path, format="leap"), None))
+    quest = DATA / "openxr" / "quest_hand_poses_left.json"
+    for name, frames, open_palm in datasets:
+        report(name, {s: run(hand, s, frames, open_palm, args.device) for s in ("ours", "naive")})
+    if quest.is_file():
+        poses = sh.read_tracking(quest, format="openxr")
+        for pose, label in zip(poses, ("pinch", "point", "relaxed")):
+            # Static captures: each one is a first frame (cold start from the naive pose).
+            report(f"Quest {label} (cold)", {s: run(hand, s, [pose], poses[2], args.device) for s in ("ours", "naive")})
+    else:
+        print(f"(no real recordings: {DATA} is absent)")
+    batch_speed(hand, [int(x) for x in args.batch.split(",")], args.device)
+
+
+if __name__ == "__main__":
+    main()
