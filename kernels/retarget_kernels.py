@@ -3,8 +3,9 @@
 Each thread runs the whole per-frame solve of its hand: forward kinematics and the analytic fingertip
 Jacobian (tangent-space rotation derivatives, as ``softhand.kinematics``), the normal matrix
 ``J^T W J + d2R`` and its Cholesky factor, then joint limits as active constraints whose Lagrange
-multipliers come from the Schur complement ``C H^-1 C^T`` (paper eq. 2), and a backtracking line
-search on the objective. Skeleton arrays are shared by all threads; per-hand arrays have the hand as
+multipliers come from the Schur complement ``C H^-1 C^T`` (paper eq. 2). A step that does not lower
+the objective is retried with Marquardt damping (Levenberg–Marquardt): plain Gauss–Newton overshoots
+when targets are out of reach. Skeleton arrays are shared by all threads; per-hand arrays have the hand as
 their first index. Lengths in metres, angles in radians, float64 throughout.
 
 A pose row holds root translation (3), root rotation vector (3), then the joint DOFs; ``dof_*`` arrays
@@ -374,12 +375,12 @@ def fingertip_fit(
     solves: wp.array3d(dtype=wp.float64),
     schur: wp.array3d(dtype=wp.float64),
     multipliers: wp.array3d(dtype=wp.float64),
+    active: wp.array2d(dtype=int),
     active_dofs: wp.array2d(dtype=int),
     q_trial: wp.array2d(dtype=wp.float64),
     # per hand, out
     q_out: wp.array2d(dtype=wp.float64),
     q_world_out: wp.array2d(dtype=wp.float64),
-    active_out: wp.array2d(dtype=int),
     iterations_out: wp.array(dtype=int),
     error_out: wp.array2d(dtype=wp.float64),
 ):
@@ -387,8 +388,9 @@ def fingertip_fit(
 
     The fit runs in the hand's frame ``F`` (``frame_rot_in``, ``frame_pos_in``: world from solver
     coordinates), where the root prior is the identity; ``start_in``, ``prior_in`` and ``q_out`` are
-    in that frame, ``q_world_out`` is ``q_out`` with the root carried to the world. ``active_out`` holds +1 (at the lower limit), -1 (upper) or 0 per pose DOF; ``solves`` rows
-    0..n-1 hold H^-1 C^T columns and row n the unconstrained step.
+    in that frame, ``q_world_out`` is ``q_out`` with the root carried to the world. ``active`` holds
+    +1 (held at the lower limit), -1 (upper) or 0 per pose DOF; ``solves`` rows 0..n-1 hold H^-1 C^T
+    columns and row n the unconstrained step.
     """
     tid = wp.tid()
     if solve_in[tid] == 0:
@@ -401,12 +403,12 @@ def fingertip_fit(
         target[tid, i] = frame_t @ (target_in[tid, i] - frame_pos_in[tid])
     for j in range(n):
         q_out[tid, j] = start_in[tid, j]
-        active_out[tid, j] = 0
+        active[tid, j] = 0
         if j >= N_ROOT:
             if q_out[tid, j] <= lower[j] + tiny:
-                active_out[tid, j] = 1
+                active[tid, j] = 1
             elif q_out[tid, j] >= upper[j] - tiny:
-                active_out[tid, j] = -1
+                active[tid, j] = -1
     forward(tid, q_out, parent, rest_offset, bone_dof_start, dof_axis, tip_bone, tip_local, rot, pos, axis_world, tips)
     energy = objective(tid, q_out, tips, target, tip_weight, prior_weight_in, prior_in, smooth_a, smooth_b, smooth_weight)
     it = int(0)
@@ -428,7 +430,7 @@ def fingertip_fit(
                 solves[tid, n, j] = -gradient[tid, j]
             cholesky(tid, hess, n)
             cholesky_solve(tid, hess, n, solves, n)
-            constrained_step(tid, q_out, hess, solves, schur, multipliers, active_dofs, active_out, lower, upper, q_trial)
+            constrained_step(tid, q_out, hess, solves, schur, multipliers, active_dofs, active, lower, upper, q_trial)
             # Converged when the full step would move no fingertip by more than the tolerance: what
             # is left of it only trades regulariser terms along directions the fingertips do not see.
             predicted = wp.float64(0.0)
@@ -440,9 +442,9 @@ def fingertip_fit(
             for j in range(n):
                 qj = q_out[tid, j] + q_trial[tid, j]
                 # The step is feasible and puts active DOFs on their limit: this only trims rounding.
-                if active_out[tid, j] > 0:
+                if active[tid, j] > 0:
                     qj = lower[j]
-                elif active_out[tid, j] < 0:
+                elif active[tid, j] < 0:
                     qj = upper[j]
                 elif j >= N_ROOT:
                     qj = wp.clamp(qj, lower[j], upper[j])

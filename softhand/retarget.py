@@ -277,10 +277,10 @@ class _FitSolver:
         scratch = [
             z((n, 5), wp.vec3d), z((n, 16), wp.mat33d), z((n, 16), wp.vec3d), z((n, nd - N_ROOT_DOFS), wp.vec3d),
             z((n, 5), wp.vec3d), z((n, 15, nd)), z((n, nd, nd)), z((n, nd)), z((n, nd, nd)), z((n, nd + 1, nd)),
-            z((n, nd, nd)), z((n, 1, nd)), z((n, nd), int), z((n, nd)),
+            z((n, nd, nd)), z((n, 1, nd)), z((n, nd), int), z((n, nd), int), z((n, nd)),
         ]  # fmt: skip
         self.q_local, self.q_world = z((n, nd)), z((n, nd))
-        self.active, self.iterations, self.error = z((n, nd), int), z(n, int), z((n, 5))
+        self.iterations, self.error = z(n, int), z((n, 5))
         self._inputs = [self.target, self.frame_rot, self.frame_pos, self.prior, self.prior_weight, self.start,
                         self.solve_flag]  # fmt: skip
         self._outputs = [self.q_world, self.q_local, self.iterations, self.error]
@@ -290,7 +290,7 @@ class _FitSolver:
             rk.fingertip_fit,
             dim=n,
             inputs=[*self.model, *self.objective, *self._inputs, *scratch],
-            outputs=[self.q_local, self.q_world, self.active, self.iterations, self.error],
+            outputs=[self.q_local, self.q_world, self.iterations, self.error],
             device=d,
             record_cmd=True,
         )

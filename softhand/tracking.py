@@ -19,11 +19,14 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
 from .anthropometry import DEFAULT_PROPORTIONS, FINGER_BONE_START, TIP_ORDER
+
+if TYPE_CHECKING:
+    from .hand import Hand
 
 N_JOINTS = 21
 DIGIT_JOINTS = {name: np.arange(1 + 4 * k, 5 + 4 * k) for k, name in enumerate(TIP_ORDER)}
@@ -241,8 +244,8 @@ class TrackedHand:
         return cls(arr * np.array([1.0, -1.0, -1.0]), side)
 
     @classmethod
-    def from_pose(cls, hand, q: np.ndarray) -> "TrackedHand":
-        """The joints of the simulated ``hand`` (a :class:`softhand.Hand`) at pose ``q``, as a tracked hand."""
+    def from_pose(cls, hand: "Hand", q: np.ndarray) -> "TrackedHand":
+        """The joints of the simulated ``hand`` at pose ``q``, as a tracked hand of its side."""
         origins = hand.bone_transforms(q)[:, :3, 3]
         tips = hand.fingertips(q)
         joints = [origins[0]]

@@ -98,6 +98,8 @@ def test_foreign_hands_ours_beats_naive_and_keeps_pinches(hand):
                 if strategy == "ours" and k < 5:
                     pinch_err.append(abs(thumb_index(hand.fingertips(q)) - tracked_gap(rt, tracked)))
     ours, naive = np.mean(ours_err), np.mean(naive_err)
+    print(f"mean fingertip error: ours {ours * 1e3:.3f} mm, naive {naive * 1e3:.2f} mm; "
+          f"worst pinch error {max(pinch_err) * 1e3:.3f} mm")  # fmt: skip
     assert naive > 3 * ours, (ours, naive)
     assert max(pinch_err) < 1e-3
 
@@ -139,9 +141,11 @@ def test_quest_left_poses_drive_the_right_hand(hand):
         assert rt.last_stats["fingertip_error"].max() < 1e-3
     rt.reset()
     assert thumb_index(hand.fingertips(rt.retarget(pinch))) < 0.004
-    # Mirrored: the simulated right hand's thumb is on -x, so the left user's is mirrored onto it.
-    tips = hand.fingertips(rt.retarget(point))
-    assert tips[0, 0] < tips[4, 0] or tips[0, 0] < tips[1, 0]
+    # The right hand reaches the left user's fingertips mirrored x -> -x and scaled about the wrist.
+    mirrored = point.mirrored()
+    want = mirrored.wrist + rt.scale * (mirrored.fingertips - mirrored.wrist)
+    rt.reset()  # static captures, not a sequence: no temporal prior from the pinch
+    np.testing.assert_allclose(hand.fingertips(rt.retarget(point)), want, atol=1e-3)
 
 
 def test_left_tracked_hand_drives_a_right_hand_as_its_mirror_image(hand):
