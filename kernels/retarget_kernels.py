@@ -410,7 +410,9 @@ def fingertip_fit(
             elif q_out[tid, j] >= upper[j] - tiny:
                 active[tid, j] = -1
     forward(tid, q_out, parent, rest_offset, bone_dof_start, dof_axis, tip_bone, tip_local, rot, pos, axis_world, tips)
-    energy = objective(tid, q_out, tips, target, tip_weight, prior_weight_in, prior_in, smooth_a, smooth_b, smooth_weight)
+    energy = objective(
+        tid, q_out, tips, target, tip_weight, prior_weight_in, prior_in, smooth_a, smooth_b, smooth_weight
+    )
     it = int(0)
     mu = wp.float64(MU_START)
     while it < max_iterations:
@@ -437,7 +439,8 @@ def fingertip_fit(
             for i in range(N_TIPS):
                 moved = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
                 for j in range(n):
-                    moved += q_trial[tid, j] * wp.vec3d(jac[tid, 3 * i, j], jac[tid, 3 * i + 1, j], jac[tid, 3 * i + 2, j])
+                    column = wp.vec3d(jac[tid, 3 * i, j], jac[tid, 3 * i + 1, j], jac[tid, 3 * i + 2, j])
+                    moved += q_trial[tid, j] * column
                 predicted = wp.max(predicted, wp.length(moved) * (one + mu))
             for j in range(n):
                 qj = q_out[tid, j] + q_trial[tid, j]
@@ -449,8 +452,12 @@ def fingertip_fit(
                 elif j >= N_ROOT:
                     qj = wp.clamp(qj, lower[j], upper[j])
                 q_trial[tid, j] = qj
-            forward(tid, q_trial, parent, rest_offset, bone_dof_start, dof_axis, tip_bone, tip_local, rot, pos, axis_world, tips)
-            e = objective(tid, q_trial, tips, target, tip_weight, prior_weight_in, prior_in, smooth_a, smooth_b, smooth_weight)
+            forward(
+                tid, q_trial, parent, rest_offset, bone_dof_start, dof_axis, tip_bone, tip_local, rot, pos, axis_world, tips
+            )
+            e = objective(
+                tid, q_trial, tips, target, tip_weight, prior_weight_in, prior_in, smooth_a, smooth_b, smooth_weight
+            )
             if e <= energy:
                 energy = e
                 accepted = 1
@@ -458,7 +465,9 @@ def fingertip_fit(
                 break
             mu = mu * wp.float64(MU_UP)
         if accepted == 0:
-            forward(tid, q_out, parent, rest_offset, bone_dof_start, dof_axis, tip_bone, tip_local, rot, pos, axis_world, tips)
+            forward(
+                tid, q_out, parent, rest_offset, bone_dof_start, dof_axis, tip_bone, tip_local, rot, pos, axis_world, tips
+            )
             break
         for j in range(n):
             q_out[tid, j] = q_trial[tid, j]
@@ -495,5 +504,7 @@ def fingertips_and_jacobian(
 ):
     """Fingertips and their Jacobian at each pose row (the solver's own kinematics, for checking)."""
     tid = wp.tid()
-    forward(tid, q_in, parent, rest_offset, bone_dof_start, dof_axis, tip_bone, tip_local, rot, pos, axis_world, tips_out)
+    forward(
+        tid, q_in, parent, rest_offset, bone_dof_start, dof_axis, tip_bone, tip_local, rot, pos, axis_world, tips_out
+    )
     jacobian(tid, q_in, dof_bone, dof_tip, pos, axis_world, tips_out, jac_out)

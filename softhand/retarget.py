@@ -98,8 +98,10 @@ class Retargeter:
         self._scale: float | None = None
         self._rest = TrackedHand.from_pose(hand, hand.zero_pose())
         self._rest_frame = self._rest.palm_frame()[0]
-        self._solver = _FitSolver(hand, w, temporal, spatial, abduction, root_translation, root_rotation,
-                                  int(max_iterations), tolerance, self.device) if strategy == "ours" else None  # fmt: skip
+        self._solver = None
+        if strategy == "ours":
+            self._solver = _FitSolver(hand, w, temporal, spatial, abduction, root_translation, root_rotation,
+                                      int(max_iterations), tolerance, self.device)  # fmt: skip
         self._streams: dict[int, _Streams] = {}
         self.last_stats: dict = {}
 

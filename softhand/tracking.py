@@ -112,9 +112,8 @@ class TrackedHand:
 
     def mirrored(self) -> "TrackedHand":
         """The mirror image x -> -x, with the other side's label."""
-        return TrackedHand(
-            self.joints * np.array([-1.0, 1.0, 1.0]), "left" if self.side == "right" else "right", self.valid, self.radii
-        )
+        other = "left" if self.side == "right" else "right"
+        return TrackedHand(self.joints * np.array([-1.0, 1.0, 1.0]), other, self.valid, self.radii)
 
     def palm_frame(self) -> tuple[np.ndarray, np.ndarray]:
         """Rotation (3, 3) and origin (3,) of the palm frame, see :func:`palm_frame`."""
