@@ -373,19 +373,22 @@ def naive_pose(hand: Hand, tracked: TrackedHand) -> np.ndarray:
     q[:3], q[3:6] = trans, kinematics.log_so3(rot)
     lo, hi = sk.dof_limits[N_ROOT_DOFS:].T
     rest_dirs = hand.bone_ends - sk.joint_positions
-    for level in range(3):
-        bone_rot, _, _ = kinematics.forward_kinematics(sk, q)
-        for digit in TIP_ORDER:
+    bone_rot = {0: rot}
+    for digit in TIP_ORDER:
+        chain = tracked.chain(digit)
+        for level in range(3):
             b = FINGER_BONE_START[digit] + level
-            chain = tracked.chain(digit)
-            v = bone_rot[PARENTS[b]].T @ (chain[level + 1] - chain[level])
+            R = bone_rot[int(PARENTS[b])]
+            v = R.T @ (chain[level + 1] - chain[level])
             d0 = rest_dirs[b] / np.linalg.norm(rest_dirs[b])
             for d in np.flatnonzero(sk.dof_bones == b):
                 a = sk.dof_axes[d]
-                angle = np.arctan2(v @ np.cross(a, d0), v @ d0)
-                angle = float(np.clip(angle, lo[d], hi[d]))
+                angle = float(np.clip(np.arctan2(v @ np.cross(a, d0), v @ d0), lo[d], hi[d]))
                 q[N_ROOT_DOFS + d] = angle
-                v = kinematics.axis_angle_matrix(a, -angle) @ v
+                turn = kinematics.axis_angle_matrix(a, angle)
+                v = turn.T @ v
+                R = R @ turn  # the bone's rotation as forward kinematics composes it
+            bone_rot[b] = R
     return q
 
 
