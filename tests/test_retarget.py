@@ -169,7 +169,7 @@ def pose_steps(q: np.ndarray) -> np.ndarray:
     return np.maximum(np.abs(np.diff(q[:, 6:], axis=0)).max(axis=1), turn)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+@pytest.mark.parametrize("seed", range(8))
 def test_smooth_input_gives_smooth_output(hand, seed):
     """Pinch, open, pinch again, on a foreign hand: the output moves no faster than the input."""
     rng = np.random.default_rng(seed)
