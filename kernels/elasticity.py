@@ -24,8 +24,16 @@ import warp as wp
 TET_HESSIAN_BLOCKS = 16
 """3x3 Hessian blocks written per tet, (a, b) at ``tet * 16 + 4 a + b``."""
 
-mat16x9d = wp.types.matrix(shape=(16, 9), dtype=wp.float64)
-mat43d = wp.types.matrix(shape=(4, 3), dtype=wp.float64)
+@wp.struct
+class NodeBlocks:
+    """The six distinct 3x3 Hessian blocks among a tet's nodes 1..3 (the rest follow by symmetry)."""
+
+    h11: wp.mat33d
+    h12: wp.mat33d
+    h13: wp.mat33d
+    h22: wp.mat33d
+    h23: wp.mat33d
+    h33: wp.mat33d
 
 
 @wp.func
@@ -85,16 +93,23 @@ def count_inverted(
 
 
 @wp.func
-def _add_mode(blocks: mat16x9d, Q: wp.mat33d, bs: mat43d, weight: wp.float64):
-    """Add ``weight (Q b_a)(Q b_b)^T`` to every node-pair block (a, b): one eigenmode's contribution."""
-    for a in range(4):
-        wa = Q * bs[a]
-        for b in range(4):
-            wb = Q * bs[b]
-            for r in range(3):
-                for c in range(3):
-                    blocks[4 * a + b, 3 * r + c] += weight * wa[r] * wb[c]
-    return blocks
+def _add_mode(blocks: NodeBlocks, Q: wp.mat33d, B: wp.mat33d, weight: wp.float64):
+    """Add ``weight (Q b_a)(Q b_b)^T`` to the blocks of nodes a, b = 1..3 (``b_a`` = row a-1 of B)."""
+    W = Q * wp.transpose(B)
+    w1 = wp.vec3d(W[0, 0], W[1, 0], W[2, 0])
+    w2 = wp.vec3d(W[0, 1], W[1, 1], W[2, 1])
+    w3 = wp.vec3d(W[0, 2], W[1, 2], W[2, 2])
+    v1 = weight * w1
+    v2 = weight * w2
+    v3 = weight * w3
+    out = blocks
+    out.h11 = blocks.h11 + wp.outer(v1, w1)
+    out.h12 = blocks.h12 + wp.outer(v1, w2)
+    out.h13 = blocks.h13 + wp.outer(v1, w3)
+    out.h22 = blocks.h22 + wp.outer(v2, w2)
+    out.h23 = blocks.h23 + wp.outer(v2, w3)
+    out.h33 = blocks.h33 + wp.outer(v3, w3)
+    return out
 
 
 @wp.func
@@ -130,14 +145,14 @@ def tet_gradient_hessian(
     b1 = wp.vec3d(B[0, 0], B[0, 1], B[0, 2])
     b2 = wp.vec3d(B[1, 0], B[1, 1], B[1, 2])
     b3 = wp.vec3d(B[2, 0], B[2, 1], B[2, 2])
-    bs = mat43d()
-    bs[0] = -(b1 + b2 + b3)
-    bs[1] = b1
-    bs[2] = b2
-    bs[3] = b3
     P = snh_stress(F, mu, lam)
-    for a in range(4):
-        wp.atomic_add(grad_out, idx[a], vol * (P * bs[a]))
+    g1 = vol * (P * b1)
+    g2 = vol * (P * b2)
+    g3 = vol * (P * b3)
+    wp.atomic_add(grad_out, idx[0], -(g1 + g2 + g3))
+    wp.atomic_add(grad_out, idx[1], g1)
+    wp.atomic_add(grad_out, idx[2], g2)
+    wp.atomic_add(grad_out, idx[3], g3)
 
     # Analytic eigensystem of d2Psi/dF2 (module docstring).
     U = wp.mat33d()
@@ -154,7 +169,7 @@ def tet_gradient_hessian(
     c = lam * (J - wp.float64(1.0)) - mu
     zero = wp.float64(0.0)
 
-    out = mat16x9d()
+    out = NodeBlocks()
     for k in range(3):
         i = (k + 1) % 3
         j = (k + 2) % 3
@@ -165,8 +180,8 @@ def tet_gradient_hessian(
             l_flip = wp.max(l_flip, zero)
         Qt = _pair_matrix(U, V, i, j, wp.float64(-1.0))
         Qf = _pair_matrix(U, V, i, j, wp.float64(1.0))
-        out = _add_mode(out, Qt, bs, vol * l_twist)
-        out = _add_mode(out, Qf, bs, vol * l_flip)
+        out = _add_mode(out, Qt, B, vol * l_twist)
+        out = _add_mode(out, Qf, B, vol * l_flip)
 
     dJ = wp.vec3d(S[1] * S[2], S[0] * S[2], S[0] * S[1])
     A = mu * wp.identity(3, dtype=wp.float64) + lam * wp.outer(dJ, dJ)
@@ -179,13 +194,32 @@ def tet_gradient_hessian(
         if project_spd != 0:
             l_scale = wp.max(l_scale, zero)
         Qm = U * wp.diag(wp.vec3d(Qs[0, m], Qs[1, m], Qs[2, m])) * wp.transpose(V)
-        out = _add_mode(out, Qm, bs, vol * l_scale)
+        out = _add_mode(out, Qm, B, vol * l_scale)
 
-    for r in range(16):
-        hess_out[t * 16 + r] = wp.mat33d(
-            out[r, 0], out[r, 1], out[r, 2], out[r, 3], out[r, 4], out[r, 5], out[r, 6], out[r, 7], out[r, 8]
-        )
-
+    # Node 0 moves F by -(b1 + b2 + b3): its blocks are minus the sums of the others'.
+    h21 = wp.transpose(out.h12)
+    h31 = wp.transpose(out.h13)
+    h32 = wp.transpose(out.h23)
+    h10 = -(out.h11 + out.h12 + out.h13)
+    h20 = -(h21 + out.h22 + out.h23)
+    h30 = -(h31 + h32 + out.h33)
+    base = t * 16
+    hess_out[base + 0] = -(h10 + h20 + h30)
+    hess_out[base + 1] = wp.transpose(h10)
+    hess_out[base + 2] = wp.transpose(h20)
+    hess_out[base + 3] = wp.transpose(h30)
+    hess_out[base + 4] = h10
+    hess_out[base + 5] = out.h11
+    hess_out[base + 6] = out.h12
+    hess_out[base + 7] = out.h13
+    hess_out[base + 8] = h20
+    hess_out[base + 9] = h21
+    hess_out[base + 10] = out.h22
+    hess_out[base + 11] = out.h23
+    hess_out[base + 12] = h30
+    hess_out[base + 13] = h31
+    hess_out[base + 14] = h32
+    hess_out[base + 15] = out.h33
 
 def snh_lame(youngs_modulus: float, poisson_ratio: float) -> tuple[float, float]:
     """``(mu, lam)`` of :func:`snh_energy_density` that match linear elasticity of (E Pa, nu) at rest."""

@@ -17,6 +17,7 @@ the exact gradient and Hessian below; ``project_spd`` keeps only the Gauss–New
 (positive semi-definite), dropping the lever's second-order term.
 """
 
+import numpy as np
 import warp as wp
 
 FIXED = wp.constant(0)
@@ -24,8 +25,12 @@ NODE = wp.constant(1)
 BODY_POINT = wp.constant(2)
 BODY_VECTOR = wp.constant(3)
 
-SPRING_HESSIAN_BLOCKS = 16
-"""3x3 blocks written per spring: slots (A translation, A rotation, B translation, B rotation) squared."""
+SLOTS_PER_KIND = {0: 0, 1: 1, 2: 2, 3: 1}
+"""Unknown blocks an endpoint of each kind moves (FIXED, NODE, BODY_POINT, BODY_VECTOR).
+
+A spring with ``n = SLOTS_PER_KIND[kind_a] + SLOTS_PER_KIND[kind_b]`` unknown blocks writes ``n * n``
+Hessian blocks, from its ``hess_offset`` on, row-major over its slots in the order (A translation,
+A rotation, B translation, B rotation), skipping the slots its endpoints do not have."""
 
 
 @wp.func
@@ -74,6 +79,20 @@ def slot_dof(slot: int, kind_a: int, index_a: int, kind_b: int, index_b: int, n_
 
 
 @wp.func
+def _kind_slots(kind: int):
+    if kind == BODY_POINT:
+        return 2
+    if kind == NODE or kind == BODY_VECTOR:
+        return 1
+    return 0
+
+
+@wp.func
+def slot_count(kind_a: int, kind_b: int):
+    return _kind_slots(kind_a) + _kind_slots(kind_b)
+
+
+@wp.func
 def slot_jacobian(slot: int, lever_a: wp.vec3d, lever_b: wp.vec3d):
     """d(p_A - p_B)/d(slot unknowns): +I, -[a_A]x, -I, +[a_B]x."""
     if slot == 0:
@@ -91,20 +110,26 @@ def spring_pattern(
     index_a: wp.array(dtype=int),
     kind_b: wp.array(dtype=int),
     index_b: wp.array(dtype=int),
+    hess_offset: wp.array(dtype=int),
     n_nodes: int,
     rows_out: wp.array(dtype=int),
     cols_out: wp.array(dtype=int),
 ):
-    """Block (row, column) of each Hessian slot; slots without unknowns go to (0, 0) and stay zero."""
-    s, i, j = wp.tid()
-    r = slot_dof(i, kind_a[s], index_a[s], kind_b[s], index_b[s], n_nodes)
-    c = slot_dof(j, kind_a[s], index_a[s], kind_b[s], index_b[s], n_nodes)
-    k = s * 16 + 4 * i + j
-    if r < 0 or c < 0:
-        r = 0
-        c = 0
-    rows_out[k] = r
-    cols_out[k] = c
+    """Block (row, column) of each Hessian block a spring writes (see SLOTS_PER_KIND)."""
+    s = wp.tid()
+    n = slot_count(kind_a[s], kind_b[s])
+    ri = int(0)
+    for i in range(4):
+        r = slot_dof(i, kind_a[s], index_a[s], kind_b[s], index_b[s], n_nodes)
+        if r >= 0:
+            rj = int(0)
+            for j in range(4):
+                c = slot_dof(j, kind_a[s], index_a[s], kind_b[s], index_b[s], n_nodes)
+                if c >= 0:
+                    rows_out[hess_offset[s] + ri * n + rj] = r
+                    cols_out[hess_offset[s] + ri * n + rj] = c
+                    rj += 1
+            ri += 1
 
 
 @wp.kernel
@@ -140,12 +165,13 @@ def spring_gradient_hessian(
     x: wp.array(dtype=wp.vec3d),
     body_com: wp.array(dtype=wp.vec3d),
     body_rot: wp.array(dtype=wp.mat33d),
+    hess_offset: wp.array(dtype=int),
     n_nodes: int,
     project_spd: int,
     grad_out: wp.array(dtype=wp.vec3d),
     hess_out: wp.array(dtype=wp.mat33d),
 ):
-    """Add each spring's gradient to ``grad_out`` (per unknown block); write its 16 Hessian slots."""
+    """Add each spring's gradient to ``grad_out`` (per unknown block); write its Hessian blocks."""
     s = wp.tid()
     ka = kind_a[s]
     kb = kind_b[s]
@@ -160,9 +186,16 @@ def spring_gradient_hessian(
         dof = slot_dof(i, ka, index_a[s], kb, index_b[s], n_nodes)
         if dof >= 0:
             wp.atomic_add(grad_out, dof, wp.transpose(slot_jacobian(i, lever_a, lever_b)) * f)
+    n = slot_count(ka, kb)
+    ri = int(0)
     for i in range(4):
+        if slot_dof(i, ka, index_a[s], kb, index_b[s], n_nodes) < 0:
+            continue
         Ji = slot_jacobian(i, lever_a, lever_b)
+        rj = int(0)
         for j in range(4):
+            if slot_dof(j, ka, index_a[s], kb, index_b[s], n_nodes) < 0:
+                continue
             H = k * wp.transpose(Ji) * slot_jacobian(j, lever_a, lever_b)
             if project_spd == 0 and i == j and (i == 1 or i == 3):
                 # Second-order motion of the lever: sym(f_E a^T) - (f_E . a) I, f_E the endpoint's force.
@@ -172,6 +205,14 @@ def spring_gradient_hessian(
                     a = lever_b
                     fe = -f
                 H = H + wp.float64(0.5) * (wp.outer(fe, a) + wp.outer(a, fe)) - wp.dot(fe, a) * wp.identity(3, dtype=wp.float64)
-            if slot_dof(i, ka, index_a[s], kb, index_b[s], n_nodes) < 0 or slot_dof(j, ka, index_a[s], kb, index_b[s], n_nodes) < 0:
-                H = wp.mat33d()
-            hess_out[s * 16 + 4 * i + j] = H
+            hess_out[hess_offset[s] + ri * n + rj] = H
+            rj += 1
+        ri += 1
+
+
+def hessian_offsets(kind_a, kind_b):
+    """Where each spring's Hessian blocks start in the output, and the total number of blocks."""
+    slots = np.array([SLOTS_PER_KIND[int(a)] + SLOTS_PER_KIND[int(b)] for a, b in zip(kind_a, kind_b)], dtype=np.int64)
+    counts = slots * slots
+    offsets = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int32)
+    return offsets, int(counts.sum())

@@ -25,7 +25,8 @@ from .skeleton import BONE_NAMES, PARENTS, Skeleton, build_skeleton
 FORMAT_VERSION = 1
 """Version of the ``.npz`` hand format; ``load_hand`` refuses any other."""
 
-DEFAULT_ASSET = "hand_right_0214_default.npz"
+SHIPPED_ASSETS = {res: f"hand_right_0214_{res}.npz" for res in ("coarse", "default", "fine")}
+"""The paper's simulated hand (right, 0.214 m) prebuilt at each resolution, in assets/."""
 SIDES = ("right", "left")
 MIN_LENGTH, MAX_LENGTH = 0.10, 0.30
 
@@ -336,10 +337,12 @@ _REQUIRED_KEYS = (
 )  # fmt: skip
 
 
-def load_hand(path: str | os.PathLike | None = None) -> Hand:
-    """Read a hand saved by :meth:`Hand.save`; with no ``path``, the shipped default right hand."""
+def load_hand(path: str | os.PathLike | None = None, *, resolution: str = "default") -> Hand:
+    """Read a hand saved by :meth:`Hand.save`; with no ``path``, the shipped right hand of 0.214 m
+    at ``resolution`` ("coarse", "default" or "fine")."""
     if path is None:
-        source = resources.files("softhand.assets").joinpath(DEFAULT_ASSET)
+        _check_choice("resolution", resolution, tuple(SHIPPED_ASSETS))
+        source = resources.files("softhand.assets").joinpath(SHIPPED_ASSETS[resolution])
         with resources.as_file(source) as p:
             return _read(Path(p))
     p = Path(path)

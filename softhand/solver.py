@@ -48,20 +48,23 @@ class SolverSettings:
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
 
 
-def _hessian_pattern(model: HandModel, spring_arrays: dict, device) -> tuple[np.ndarray, np.ndarray]:
+def _hessian_pattern(model: HandModel, spring_arrays: dict, spring_blocks: int, device) -> tuple[np.ndarray, np.ndarray]:
     """Block rows and columns of every Hessian block the kernels write, in their output order."""
     tets = model.tets
     tet_rows = np.repeat(tets, 4, axis=1).ravel()
     tet_cols = np.tile(tets, (1, 4)).ravel()
     n_springs = len(model.springs["stiffness"])
-    rows = wp.zeros(n_springs * 16, dtype=int, device=device)
-    cols = wp.zeros(n_springs * 16, dtype=int, device=device)
+    rows = wp.zeros(spring_blocks, dtype=int, device=device)
+    cols = wp.zeros(spring_blocks, dtype=int, device=device)
     wp.launch(
         springs.spring_pattern,
-        (n_springs, 4, 4),
-        [spring_arrays["kind_a"], spring_arrays["index_a"], spring_arrays["kind_b"], spring_arrays["index_b"], model.n_nodes, rows, cols],
+        n_springs,
+        [
+            spring_arrays["kind_a"], spring_arrays["index_a"], spring_arrays["kind_b"], spring_arrays["index_b"],
+            spring_arrays["hess_offset"], model.n_nodes, rows, cols,
+        ],
         device=device,
-    )
+    )  # fmt: skip
     ra = model.n_nodes + 2 * model.axes.body_a + 1
     rb = model.n_nodes + 2 * model.axes.body_b + 1
     axis_rows = np.stack([ra, ra, rb, rb], axis=1).ravel()
@@ -115,6 +118,8 @@ class NewtonSolver:
             "local_b": vec(s["local_b"]),
             "stiffness": wp.array(s["stiffness"], dtype=wp.float64, device=d),
         }
+        offsets, spring_blocks = springs.hessian_offsets(s["kind_a"], s["kind_b"])
+        self.springs["hess_offset"] = wp.array(offsets, dtype=int, device=d)
         a = model.axes
         self.axes = [
             wp.array(a.body_a, dtype=int, device=d),
@@ -131,14 +136,14 @@ class NewtonSolver:
         # Linear system with a fixed sparsity pattern.
         self.n_springs = len(s["stiffness"])
         self.n_axes = len(a.stiffness)
-        n_values = len(model.tets) * 16 + self.n_springs * 16 + self.n_axes * 4
+        n_values = len(model.tets) * 16 + spring_blocks + self.n_axes * 4
         self.hess_values = wp.zeros(n_values, dtype=wp.mat33d, device=d)
         t_end = len(model.tets) * 16
-        s_end = t_end + self.n_springs * 16
+        s_end = t_end + spring_blocks
         self.hess_tets = self.hess_values[0:t_end]
         self.hess_springs = self.hess_values[t_end:s_end]
         self.hess_axes = self.hess_values[s_end:n_values]
-        rows, cols = _hessian_pattern(model, self.springs, d)
+        rows, cols = _hessian_pattern(model, self.springs, spring_blocks, d)
         self.matrix = wsp.bsr_zeros(self.n_blocks, self.n_blocks, wp.mat33d, device=d)
         self.mapping = wsp.bsr_set_from_triplets(
             self.matrix,
@@ -205,7 +210,7 @@ class NewtonSolver:
             self.n_springs,
             [
                 sp["kind_a"], sp["index_a"], sp["local_a"], sp["kind_b"], sp["index_b"], sp["local_b"], sp["stiffness"],
-                self.x, self.com, self.rot, self.n_nodes, 1, self.grad, self.hess_springs,
+                self.x, self.com, self.rot, sp["hess_offset"], self.n_nodes, 1, self.grad, self.hess_springs,
             ],
             device=d,
         )  # fmt: skip

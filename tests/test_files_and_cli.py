@@ -126,3 +126,14 @@ def test_cli_build_hand_end_to_end(tmp_path):
     hand = sh.load_hand(out)
     assert hand.length == pytest.approx(0.19) and hand.resolution == "coarse"
     assert np.linalg.norm(hand.fingertips(hand.zero_pose())[2]) == pytest.approx(0.19, rel=0.015)
+
+
+@pytest.mark.parametrize("resolution", ["coarse", "fine"])
+def test_shipped_resolutions(resolution):
+    hand = sh.load_hand(resolution=resolution)
+    assert hand.resolution == resolution and hand.side == "right"
+    assert hand.volume() == pytest.approx(hand.design_volume, rel=0.02)
+    if resolution == "fine":
+        assert hand.n_tets >= 15000
+    with pytest.raises(ValueError, match="resolution"):
+        sh.load_hand(resolution="ultra")

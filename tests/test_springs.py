@@ -61,12 +61,14 @@ def evaluate(case, state, project=False):
     energy = wp.zeros(1, dtype=wp.float64, device=dev)
     wp.launch(springs.spring_energy, n, [*arrays, energy], device=dev)
     n_blocks = N_NODES + 2 * N_BODIES
+    offsets, total = springs.hessian_offsets(case["kind_a"], case["kind_b"])
+    offsets = wp.array(offsets, dtype=int, device=dev)
     grad = wp.zeros(n_blocks, dtype=wp.vec3d, device=dev)
-    hess = wp.zeros(n * springs.SPRING_HESSIAN_BLOCKS, dtype=wp.mat33d, device=dev)
-    wp.launch(springs.spring_gradient_hessian, n, [*arrays, N_NODES, int(project), grad, hess], device=dev)
-    rows = wp.zeros(n * 16, dtype=int, device=dev)
-    cols = wp.zeros(n * 16, dtype=int, device=dev)
-    wp.launch(springs.spring_pattern, (n, 4, 4), [arrays[0], arrays[1], arrays[3], arrays[4], N_NODES, rows, cols], device=dev)
+    hess = wp.zeros(total, dtype=wp.mat33d, device=dev)
+    wp.launch(springs.spring_gradient_hessian, n, [*arrays, offsets, N_NODES, int(project), grad, hess], device=dev)
+    rows = wp.zeros(total, dtype=int, device=dev)
+    cols = wp.zeros(total, dtype=int, device=dev)
+    wp.launch(springs.spring_pattern, n, [arrays[0], arrays[1], arrays[3], arrays[4], offsets, N_NODES, rows, cols], device=dev)
     H = np.zeros((3 * n_blocks, 3 * n_blocks))
     for r, c, block in zip(rows.numpy(), cols.numpy(), hess.numpy()):
         H[3 * r : 3 * r + 3, 3 * c : 3 * c + 3] += block
