@@ -33,9 +33,9 @@ class SolverSettings:
     """
 
     max_newton: int = 8
-    newton_tol: float = 1e-5
-    max_cg: int = 100
-    cg_tol: float = 1e-4
+    newton_tol: float = 5e-5
+    max_cg: int = 50
+    cg_tol: float = 1e-2
     max_line_search: int = 10
 
     def __post_init__(self) -> None:
