@@ -1,13 +1,14 @@
 """Block-Jacobi preconditioned conjugate gradients on 3-vector blocks, with device-side scalars.
 
 Every scalar of the iteration lives in a small device array, so an iteration is a fixed sequence of
-launches (``bsr_mv`` then the kernels below) that can be replayed in a CUDA graph and looped with
+launches (the kernels below) that can be replayed in a CUDA graph and looped with
 ``wp.capture_while`` on the ``CG_CONTINUE`` flag. Scalars (``cg`` array, float64): ``RZ`` = r.z,
 ``PAP`` = p.Ap, ``RZ_NEW``, ``RR`` = r.r, ``RR0`` = r0.r0, ``TOL2`` = relative tolerance squared.
 Counters (``cg_int`` array): ``CG_ITER`` (this solve), ``CG_CONTINUE`` (loop flag), ``CG_MAX``,
 ``CG_TOTAL`` (iterations summed over a frame).
 """
 
+import numpy as np
 import warp as wp
 
 RZ, PAP, RZ_NEW, RR, RR0, TOL2 = 0, 1, 2, 3, 4, 5
@@ -16,10 +17,43 @@ N_CG_SCALARS, N_CG_INTS = 8, 4
 
 
 @wp.kernel
-def invert_blocks(diag: wp.array(dtype=wp.mat33d), inv_out: wp.array(dtype=wp.mat33d)):
+def gather_blocks(
+    dest_offsets: wp.array(dtype=int),
+    source_order: wp.array(dtype=int),
+    source_values: wp.array(dtype=wp.mat33d),
+    values_out: wp.array(dtype=wp.mat33d),
+):
+    """Refill a BSR matrix of fixed pattern: block k is the sum of the sources listed for it."""
+    k = wp.tid()
+    acc = wp.mat33d()
+    for j in range(dest_offsets[k], dest_offsets[k + 1]):
+        acc += source_values[source_order[j]]
+    values_out[k] = acc
+
+
+@wp.kernel
+def bsr_matvec_dot(
+    offsets: wp.array(dtype=int),
+    columns: wp.array(dtype=int),
+    values: wp.array(dtype=wp.mat33d),
+    p: wp.array(dtype=wp.vec3d),
+    Ap_out: wp.array(dtype=wp.vec3d),
+    cg: wp.array(dtype=wp.float64),
+):
+    """Ap = A p for a BSR matrix (one row of blocks per thread), and p.Ap accumulated into cg[PAP]."""
+    i = wp.tid()
+    acc = wp.vec3d()
+    for k in range(offsets[i], offsets[i + 1]):
+        acc += values[k] * p[columns[k]]
+    Ap_out[i] = acc
+    wp.atomic_add(cg, PAP, wp.dot(p[i], acc))
+
+
+@wp.kernel
+def invert_blocks(values: wp.array(dtype=wp.mat33d), diag_index: wp.array(dtype=int), inv_out: wp.array(dtype=wp.mat33d)):
     """Block-Jacobi preconditioner: the inverse of each 3x3 diagonal block (identity if singular)."""
     i = wp.tid()
-    D = diag[i]
+    D = values[diag_index[i]]
     if wp.abs(wp.determinant(D)) > wp.float64(1e-300):
         inv_out[i] = wp.inverse(D)
     else:
@@ -111,3 +145,25 @@ def cg_finish_iteration(cg: wp.array(dtype=wp.float64), cg_int: wp.array(dtype=i
     cg[PAP] = wp.float64(0.0)
     cg[RZ_NEW] = wp.float64(0.0)
     cg[RR] = wp.float64(0.0)
+
+
+def refill_plan(rows: np.ndarray, cols: np.ndarray, bsr_offsets: np.ndarray, bsr_columns: np.ndarray):
+    """For :func:`gather_blocks`: the sources of each BSR block, given every source block's (row, col).
+
+    Returns ``(dest_offsets, source_order, diag_index)``: the sources of block k are
+    ``source_order[dest_offsets[k]:dest_offsets[k+1]]``; ``diag_index[i]`` is block (i, i)'s index.
+    """
+    n_rows = len(bsr_offsets) - 1
+    row_of_block = np.repeat(np.arange(n_rows), np.diff(bsr_offsets))
+    key_blocks = row_of_block.astype(np.int64) * n_rows + bsr_columns
+    key_sources = rows.astype(np.int64) * n_rows + cols
+    order = np.argsort(key_blocks, kind="stable")
+    dest = order[np.searchsorted(key_blocks[order], key_sources)]
+    if not np.array_equal(key_blocks[dest], key_sources):
+        raise ValueError("a source block lies outside the matrix pattern")
+    source_order = np.argsort(dest, kind="stable").astype(np.int32)
+    counts = np.bincount(dest, minlength=len(bsr_columns))
+    dest_offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+    diag_keys = np.arange(n_rows, dtype=np.int64) * n_rows + np.arange(n_rows)
+    diag_index = order[np.searchsorted(key_blocks[order], diag_keys)].astype(np.int32)
+    return dest_offsets, source_order, diag_index

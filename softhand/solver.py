@@ -144,24 +144,31 @@ class NewtonSolver:
         self.hess_springs = self.hess_values[t_end:s_end]
         self.hess_axes = self.hess_values[s_end:n_values]
         rows, cols = _hessian_pattern(model, self.springs, spring_blocks, d)
+        # warp.sparse builds the pattern once; every iteration refills its values by a gather.
         self.matrix = wsp.bsr_zeros(self.n_blocks, self.n_blocks, wp.mat33d, device=d)
-        self.mapping = wsp.bsr_set_from_triplets(
+        wsp.bsr_set_from_triplets(
             self.matrix,
             wp.array(rows, dtype=int, device=d),
             wp.array(cols, dtype=int, device=d),
             self.hess_values,
             prune_numerical_zeros=False,
-            build_mapping=True,
         )
         self.matrix.nnz_sync()
+        nnz = self.matrix.nnz
+        dest_offsets, source_order, diag_index = linalg.refill_plan(
+            rows, cols, self.matrix.offsets.numpy()[: self.n_blocks + 1], self.matrix.columns.numpy()[:nnz]
+        )
+        self.nnz = nnz
+        self.dest_offsets = wp.array(dest_offsets, dtype=int, device=d)
+        self.source_order = wp.array(source_order, dtype=int, device=d)
+        self.diag_index = wp.array(diag_index, dtype=int, device=d)
         self.grad = wp.zeros(self.n_blocks, dtype=wp.vec3d, device=d)
         self.step = wp.zeros_like(self.grad)
         self.r = wp.zeros_like(self.grad)
         self.z = wp.zeros_like(self.grad)
         self.p = wp.zeros_like(self.grad)
         self.Ap = wp.zeros_like(self.grad)
-        self.diag = wp.zeros(self.n_blocks, dtype=wp.mat33d, device=d)
-        self.precond = wp.zeros_like(self.diag)
+        self.precond = wp.zeros(self.n_blocks, dtype=wp.mat33d, device=d)
 
         # Device-side scalars.
         cg = np.zeros(linalg.N_CG_SCALARS)
@@ -223,18 +230,16 @@ class NewtonSolver:
 
     # --- linear solve -------------------------------------------------------------------------
     def _cg_iteration(self) -> None:
-        d, nb = self.device, self.n_blocks
-        wsp.bsr_mv(self.matrix, self.p, self.Ap, alpha=1.0, beta=0.0)
-        wp.launch(linalg.dot_into, nb, [self.p, self.Ap, self.cg, linalg.PAP], device=d)
+        d, nb, A = self.device, self.n_blocks, self.matrix
+        wp.launch(linalg.bsr_matvec_dot, nb, [A.offsets, A.columns, A.values, self.p, self.Ap, self.cg], device=d)
         wp.launch(linalg.cg_update, nb, [self.p, self.Ap, self.precond, self.cg, self.step, self.r, self.z], device=d)
         wp.launch(linalg.cg_direction, nb, [self.z, self.cg, self.p], device=d)
         wp.launch(linalg.cg_finish_iteration, 1, [self.cg, self.cg_int], device=d)
 
     def _linear_solve(self) -> None:
         d, nb = self.device, self.n_blocks
-        wsp.bsr_set_from_mapped_values(self.matrix, self.mapping, self.hess_values)
-        wsp.bsr_get_diag(self.matrix, self.diag)
-        wp.launch(linalg.invert_blocks, nb, [self.diag, self.precond], device=d)
+        wp.launch(linalg.gather_blocks, self.nnz, [self.dest_offsets, self.source_order, self.hess_values, self.matrix.values], device=d)
+        wp.launch(linalg.invert_blocks, nb, [self.matrix.values, self.diag_index, self.precond], device=d)
         self.cg[0 : linalg.TOL2].zero_()
         wp.launch(linalg.cg_begin, nb, [self.grad, self.precond, self.cg, self.step, self.r, self.z, self.p], device=d)
         wp.launch(linalg.cg_start, 1, [self.cg, self.cg_int], device=d)
