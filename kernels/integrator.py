@@ -37,10 +37,13 @@ def node_inertia_targets(
     gravity: wp.vec3d,
     offset: int,
     target_out: wp.array(dtype=wp.vec3d),
+    x_out: wp.array(dtype=wp.vec3d),
 ):
+    """Inertial targets of the nodes, and the Newton start: the positions the velocities carry to."""
     i = wp.tid()
     s = wp.float64(1.0) / (wp.float64(1.0) + damping * dt)
     target_out[offset + i] = x_prev[i] + s * (dt * v_prev[i] + dt * dt * gravity)
+    x_out[i] = x_prev[i] + dt * v_prev[i]
 
 
 @wp.kernel
@@ -56,7 +59,10 @@ def body_inertia_targets(
     translation_offset: int,
     rotation_offset: int,
     target_out: wp.array(dtype=wp.vec3d),
+    com_out: wp.array(dtype=wp.vec3d),
+    rot_out: wp.array(dtype=wp.mat33d),
 ):
+    """Inertial targets of the bodies, and their Newton start (carried by their velocities)."""
     b = wp.tid()
     ch = damping * dt
     s = wp.float64(1.0) / (wp.float64(1.0) + ch)
@@ -66,6 +72,8 @@ def body_inertia_targets(
     for k in range(3):
         e = principal_axes[3 * b + k]
         target_out[rotation_offset + 3 * b + k] = s * (R_pred * e + ch * (R * e))
+    com_out[b] = com_prev[b] + dt * vel_prev[b]
+    rot_out[b] = R_pred
 
 
 @wp.kernel

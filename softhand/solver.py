@@ -280,11 +280,11 @@ class NewtonSolver:
         g = m.groups
         sp_target = self.springs["local_b"]
         gvec = wp.vec3d(*gravity)
-        wp.launch(integrator.node_inertia_targets, self.n_nodes, [self.x_prev, self.v, dt, damping, gvec, g["node_inertia"].start, sp_target], device=d)
+        wp.launch(integrator.node_inertia_targets, self.n_nodes, [self.x_prev, self.v, dt, damping, gvec, g["node_inertia"].start, sp_target, self.x], device=d)
         wp.launch(
             integrator.body_inertia_targets,
             self.n_bodies,
-            [self.com_prev, self.vel, self.rot_prev, self.omega, self.principal_axes, dt, damping, gvec, g["bone_inertia"].start, g["bone_rot_inertia"].start, sp_target],
+            [self.com_prev, self.vel, self.rot_prev, self.omega, self.principal_axes, dt, damping, gvec, g["bone_inertia"].start, g["bone_rot_inertia"].start, sp_target, self.com, self.rot],
             device=d,
         )
         self.cg_int[linalg.CG_TOTAL : linalg.CG_TOTAL + 1].zero_()
