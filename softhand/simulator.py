@@ -114,14 +114,14 @@ class Simulator:
         solver = self._solver
         start = time.perf_counter()
         with wp.ScopedDevice(self.device):
-            if self.device.is_cuda:
-                if self._graph is None:
-                    with wp.ScopedCapture(self.device) as capture:
-                        solver.frame(self.dt, self.material.damping, self.gravity)
-                    self._graph = capture.graph
-                wp.capture_launch(self._graph)
-            else:
-                solver.frame(self.dt, self.material.damping, self.gravity)
+            # The whole frame is one captured graph on either device (Newton, CG and line-search loops
+            # included, as conditional nodes); on the CPU replaying it measured ~20% faster than
+            # launching (default hand, 39 -> 31 ms per frame) with bitwise equal results.
+            if self._graph is None:
+                with wp.ScopedCapture(self.device) as capture:
+                    solver.frame(self.dt, self.material.damping, self.gravity)
+                self._graph = capture.graph
+            wp.capture_launch(self._graph)
             nt = solver.nt.numpy()
             ls = solver.ls.numpy()
             cg_int = solver.cg_int.numpy()
