@@ -113,6 +113,52 @@ def _add_mode(blocks: NodeBlocks, Q: wp.mat33d, B: wp.mat33d, weight: wp.float64
 
 
 @wp.func
+def _rotation_variant_svd(F: wp.mat33d, single_precision: int):
+    """F = U diag(S) V^T with U, V rotations (S[2] takes det F's sign); in float32 when asked.
+
+    The projected Hessian only steers Newton's step, so it may use float32 decompositions (Warp's
+    iterative svd3/eig3 cost twice as much in float64 on the CPU); the exact path stays float64.
+    """
+    U = wp.mat33d()
+    S = wp.vec3d()
+    V = wp.mat33d()
+    if single_precision != 0:
+        Uf = wp.mat33()
+        Sf = wp.vec3()
+        Vf = wp.mat33()
+        wp.svd3(wp.mat33(F), Uf, Sf, Vf)
+        U = wp.mat33d(Uf)
+        S = wp.vec3d(Sf)
+        V = wp.mat33d(Vf)
+    else:
+        wp.svd3(F, U, S, V)
+    flip = wp.diag(wp.vec3d(wp.float64(1.0), wp.float64(1.0), wp.float64(-1.0)))
+    if wp.determinant(U) < wp.float64(0.0):
+        U = U * flip
+        S[2] = -S[2]
+    if wp.determinant(V) < wp.float64(0.0):
+        V = V * flip
+        S[2] = -S[2]
+    return U, S, V
+
+
+@wp.func
+def _symmetric_eigen(A: wp.mat33d, single_precision: int):
+    """Eigenvectors (columns) and eigenvalues of the symmetric A, in float32 when asked."""
+    Q = wp.mat33d()
+    d = wp.vec3d()
+    if single_precision != 0:
+        Qf = wp.mat33()
+        df = wp.vec3()
+        wp.eig3(wp.mat33(A), Qf, df)
+        Q = wp.mat33d(Qf)
+        d = wp.vec3d(df)
+    else:
+        wp.eig3(A, Q, d)
+    return Q, d
+
+
+@wp.func
 def _pair_matrix(U: wp.mat33d, V: wp.mat33d, i: int, j: int, sign: wp.float64):
     M = wp.mat33d()
     s = wp.float64(0.70710678118654752440)
@@ -155,16 +201,7 @@ def tet_gradient_hessian(
     wp.atomic_add(grad_out, idx[3], g3)
 
     # Analytic eigensystem of d2Psi/dF2 (module docstring).
-    U = wp.mat33d()
-    S = wp.vec3d()
-    V = wp.mat33d()
-    wp.svd3(F, U, S, V)
-    if wp.determinant(U) < wp.float64(0.0):
-        U = U * wp.diag(wp.vec3d(wp.float64(1.0), wp.float64(1.0), wp.float64(-1.0)))
-        S[2] = -S[2]
-    if wp.determinant(V) < wp.float64(0.0):
-        V = V * wp.diag(wp.vec3d(wp.float64(1.0), wp.float64(1.0), wp.float64(-1.0)))
-        S[2] = -S[2]
+    U, S, V = _rotation_variant_svd(F, project_spd)
     J = S[0] * S[1] * S[2]
     c = lam * (J - wp.float64(1.0)) - mu
     zero = wp.float64(0.0)
@@ -186,9 +223,7 @@ def tet_gradient_hessian(
     dJ = wp.vec3d(S[1] * S[2], S[0] * S[2], S[0] * S[1])
     A = mu * wp.identity(3, dtype=wp.float64) + lam * wp.outer(dJ, dJ)
     A = A + c * wp.mat33d(zero, S[2], S[1], S[2], zero, S[0], S[1], S[0], zero)
-    Qs = wp.mat33d()
-    ls = wp.vec3d()
-    wp.eig3(A, Qs, ls)
+    Qs, ls = _symmetric_eigen(A, project_spd)
     for m in range(3):
         l_scale = ls[m]
         if project_spd != 0:
