@@ -342,7 +342,11 @@ def load_hand(path: str | os.PathLike | None = None, *, resolution: str = "defau
     at ``resolution`` ("coarse", "default" or "fine")."""
     if path is None:
         _check_choice("resolution", resolution, tuple(SHIPPED_ASSETS))
-        source = resources.files("softhand.assets").joinpath(SHIPPED_ASSETS[resolution])
+        try:
+            source = resources.files("softhand.assets").joinpath(SHIPPED_ASSETS[resolution])
+        except ModuleNotFoundError:
+            # Not installed, imported from a source checkout: the assets folder beside the package.
+            return _read(Path(__file__).resolve().parents[1] / "assets" / SHIPPED_ASSETS[resolution])
         with resources.as_file(source) as p:
             return _read(Path(p))
     p = Path(path)
