@@ -62,6 +62,13 @@ def snh_stress(F: wp.mat33d, mu: wp.float64, lam: wp.float64):
     return mu * F + (lam * (J - wp.float64(1.0)) - mu) * cofactor(F)
 
 
+@wp.func
+def deformation_gradient(x: wp.array(dtype=wp.vec3d), idx: wp.vec4i, dm_inv: wp.mat33d):
+    """F = Ds Dm^-1 of one tet."""
+    x0 = x[idx[0]]
+    return wp.matrix_from_cols(x[idx[1]] - x0, x[idx[2]] - x0, x[idx[3]] - x0) * dm_inv
+
+
 @wp.kernel
 def tet_energy(
     x_in: wp.array(dtype=wp.vec3d),
@@ -74,9 +81,7 @@ def tet_energy(
 ):
     """Add every tet's elastic energy (J) to ``energy_out[0]``."""
     t = wp.tid()
-    idx = tets[t]
-    x0 = x_in[idx[0]]
-    F = wp.matrix_from_cols(x_in[idx[1]] - x0, x_in[idx[2]] - x0, x_in[idx[3]] - x0) * dm_inv[t]
+    F = deformation_gradient(x_in, tets[t], dm_inv[t])
     wp.atomic_add(energy_out, 0, rest_volume[t] * snh_energy_density(F, mu, lam))
 
 
@@ -182,10 +187,8 @@ def tet_gradient_hessian(
     """Per tet: add its gradient to ``grad_out`` and write its 16 Hessian blocks."""
     t = wp.tid()
     idx = tets[t]
-    x0 = x_in[idx[0]]
-    Ds = wp.matrix_from_cols(x_in[idx[1]] - x0, x_in[idx[2]] - x0, x_in[idx[3]] - x0)
     B = dm_inv[t]
-    F = Ds * B
+    F = deformation_gradient(x_in, idx, B)
     vol = rest_volume[t]
 
     b1 = wp.vec3d(B[0, 0], B[0, 1], B[0, 2])

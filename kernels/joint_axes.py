@@ -21,11 +21,17 @@ AXIS_HESSIAN_BLOCKS = 4
 
 
 @wp.func
-def _penalty_slope(c: wp.float64, c0: wp.float64, k: wp.float64, one_sided: int):
+def _excess(c: wp.float64, c0: wp.float64, one_sided: int):
+    """How far c is from its target: all of it for an equality, only below c0 for a limit."""
     e = c - c0
     if one_sided != 0 and e > wp.float64(0.0):
         return wp.float64(0.0)
-    return k * e
+    return e
+
+
+@wp.func
+def _penalty_slope(c: wp.float64, c0: wp.float64, k: wp.float64, one_sided: int):
+    return k * _excess(c, c0, one_sided)
 
 
 @wp.func
@@ -49,9 +55,7 @@ def axis_energy(
 ):
     t = wp.tid()
     c = wp.dot(body_rot[body_a[t]] * axis_a[t], body_rot[body_b[t]] * axis_b[t])
-    e = c - target[t]
-    if one_sided[t] != 0 and e > wp.float64(0.0):
-        e = wp.float64(0.0)
+    e = _excess(c, target[t], one_sided[t])
     wp.atomic_add(energy_out, 0, wp.float64(0.5) * stiffness[t] * e * e)
 
 

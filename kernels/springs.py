@@ -45,6 +45,17 @@ def endpoint_position(kind: int, index: int, local: wp.vec3d, x: wp.array(dtype=
 
 
 @wp.func
+def spring_stretch(
+    kind_a: int, index_a: int, local_a: wp.vec3d, kind_b: int, index_b: int, local_b: wp.vec3d,
+    x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
+):  # fmt: skip
+    """p_A - p_B of one spring."""
+    return endpoint_position(kind_a, index_a, local_a, x, body_com, body_rot) - endpoint_position(
+        kind_b, index_b, local_b, x, body_com, body_rot
+    )
+
+
+@wp.func
 def endpoint_lever(kind: int, index: int, local: wp.vec3d, body_rot: wp.array(dtype=wp.mat33d)):
     if kind == BODY_POINT or kind == BODY_VECTOR:
         return body_rot[index] * local
@@ -147,9 +158,7 @@ def spring_energy(
     energy_out: wp.array(dtype=wp.float64),
 ):
     s = wp.tid()
-    d = endpoint_position(kind_a[s], index_a[s], local_a[s], x, body_com, body_rot) - endpoint_position(
-        kind_b[s], index_b[s], local_b[s], x, body_com, body_rot
-    )
+    d = spring_stretch(kind_a[s], index_a[s], local_a[s], kind_b[s], index_b[s], local_b[s], x, body_com, body_rot)
     wp.atomic_add(energy_out, 0, wp.float64(0.5) * stiffness[s] * wp.dot(d, d))
 
 
@@ -176,9 +185,7 @@ def spring_gradient_hessian(
     ka = kind_a[s]
     kb = kind_b[s]
     k = stiffness[s]
-    d = endpoint_position(ka, index_a[s], local_a[s], x, body_com, body_rot) - endpoint_position(
-        kb, index_b[s], local_b[s], x, body_com, body_rot
-    )
+    d = spring_stretch(ka, index_a[s], local_a[s], kb, index_b[s], local_b[s], x, body_com, body_rot)
     f = k * d  # gradient with respect to p_A (and -f with respect to p_B)
     lever_a = endpoint_lever(ka, index_a[s], local_a[s], body_rot)
     lever_b = endpoint_lever(kb, index_b[s], local_b[s], body_rot)
