@@ -12,7 +12,7 @@ The Hessian is built from its analytic eigensystem. With the rotation-variant SV
 rotations, the last singular value carrying det's sign) the nine eigenmatrices are three twists and three
 flips ``U (e_i e_j^T -+ e_j e_i^T) V^T / sqrt 2`` with eigenvalues ``mu +- c s_k`` (``c = lam (J-1) - mu``,
 k the third index), and three scalings ``U diag(v) V^T`` with ``v`` the eigenvectors of the 3x3 matrix
-``mu I + lam a a^T + c d2J/dS2``, ``a = dJ/dS``. Clamping negative eigenvalues to zero gives the nearest
+``mu I + lam a a^T + c d2J/dS2``, ``a = dJ/dS`` (closed form, kernels/eigen3.py). Clamping negative eigenvalues to zero gives the nearest
 SPD Hessian. Per element the Hessian block of nodes (a, b) is ``V sum_i l_i (Q_i b_a)(Q_i b_b)^T``, where
 ``b_a`` are the rows of ``Dm^-1`` (``b_0 = -(b_1 + b_2 + b_3)``) and ``V`` the rest volume.
 
@@ -20,6 +20,8 @@ All quantities float64, SI units (Pa, m, J).
 """
 
 import warp as wp
+
+from .eigen3 import symmetric_eigen3
 
 TET_HESSIAN_BLOCKS = 16
 """3x3 Hessian blocks written per tet, (a, b) at ``tet * 16 + 4 a + b``."""
@@ -121,8 +123,8 @@ def _add_mode(blocks: NodeBlocks, Q: wp.mat33d, B: wp.mat33d, weight: wp.float64
 def _rotation_variant_svd(F: wp.mat33d, single_precision: int):
     """F = U diag(S) V^T with U, V rotations (S[2] takes det F's sign); in float32 when asked.
 
-    The projected Hessian only steers Newton's step, so it may use float32 decompositions (Warp's
-    iterative svd3/eig3 cost twice as much in float64 on the CPU); the exact path stays float64.
+    The projected Hessian only steers Newton's step, so it may use a float32 SVD (Warp's iterative
+    svd3 costs twice as much in float64 on the CPU); the exact path stays float64.
     """
     U = wp.mat33d()
     S = wp.vec3d()
@@ -145,22 +147,6 @@ def _rotation_variant_svd(F: wp.mat33d, single_precision: int):
         V = V * flip
         S[2] = -S[2]
     return U, S, V
-
-
-@wp.func
-def _symmetric_eigen(A: wp.mat33d, single_precision: int):
-    """Eigenvectors (columns) and eigenvalues of the symmetric A, in float32 when asked."""
-    Q = wp.mat33d()
-    d = wp.vec3d()
-    if single_precision != 0:
-        Qf = wp.mat33()
-        df = wp.vec3()
-        wp.eig3(wp.mat33(A), Qf, df)
-        Q = wp.mat33d(Qf)
-        d = wp.vec3d(df)
-    else:
-        wp.eig3(A, Q, d)
-    return Q, d
 
 
 @wp.func
@@ -226,7 +212,7 @@ def tet_gradient_hessian(
     dJ = wp.vec3d(S[1] * S[2], S[0] * S[2], S[0] * S[1])
     A = mu * wp.identity(3, dtype=wp.float64) + lam * wp.outer(dJ, dJ)
     A = A + c * wp.mat33d(zero, S[2], S[1], S[2], zero, S[0], S[1], S[0], zero)
-    Qs, ls = _symmetric_eigen(A, project_spd)
+    Qs, ls = symmetric_eigen3(A)
     for m in range(3):
         l_scale = ls[m]
         if project_spd != 0:
