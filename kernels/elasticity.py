@@ -26,17 +26,6 @@ from .eigen3 import symmetric_eigen3
 TET_HESSIAN_BLOCKS = 16
 """3x3 Hessian blocks written per tet, (a, b) at ``tet * 16 + 4 a + b``."""
 
-@wp.struct
-class NodeBlocks:
-    """The six distinct 3x3 Hessian blocks among a tet's nodes 1..3 (the rest follow by symmetry)."""
-
-    h11: wp.mat33d
-    h12: wp.mat33d
-    h13: wp.mat33d
-    h22: wp.mat33d
-    h23: wp.mat33d
-    h33: wp.mat33d
-
 
 @wp.func
 def cofactor(F: wp.mat33d):
@@ -97,26 +86,6 @@ def count_inverted(
     x0 = x_in[idx[0]]
     if wp.determinant(wp.matrix_from_cols(x_in[idx[1]] - x0, x_in[idx[2]] - x0, x_in[idx[3]] - x0)) <= wp.float64(0.0):
         wp.atomic_add(count_out, 0, 1)
-
-
-@wp.func
-def _add_mode(blocks: NodeBlocks, Q: wp.mat33d, B: wp.mat33d, weight: wp.float64):
-    """Add ``weight (Q b_a)(Q b_b)^T`` to the blocks of nodes a, b = 1..3 (``b_a`` = row a-1 of B)."""
-    W = Q * wp.transpose(B)
-    w1 = wp.vec3d(W[0, 0], W[1, 0], W[2, 0])
-    w2 = wp.vec3d(W[0, 1], W[1, 1], W[2, 1])
-    w3 = wp.vec3d(W[0, 2], W[1, 2], W[2, 2])
-    v1 = weight * w1
-    v2 = weight * w2
-    v3 = weight * w3
-    out = blocks
-    out.h11 = blocks.h11 + wp.outer(v1, w1)
-    out.h12 = blocks.h12 + wp.outer(v1, w2)
-    out.h13 = blocks.h13 + wp.outer(v1, w3)
-    out.h22 = blocks.h22 + wp.outer(v2, w2)
-    out.h23 = blocks.h23 + wp.outer(v2, w3)
-    out.h33 = blocks.h33 + wp.outer(v3, w3)
-    return out
 
 
 @wp.func
@@ -195,55 +164,72 @@ def tet_gradient_hessian(
     c = lam * (J - wp.float64(1.0)) - mu
     zero = wp.float64(0.0)
 
-    out = NodeBlocks()
-    for k in range(3):
-        i = (k + 1) % 3
-        j = (k + 2) % 3
-        l_twist = mu + c * S[k]
-        l_flip = mu - c * S[k]
-        if project_spd != 0:
-            l_twist = wp.max(l_twist, zero)
-            l_flip = wp.max(l_flip, zero)
-        Qt = _pair_matrix(U, V, i, j, wp.float64(-1.0))
-        Qf = _pair_matrix(U, V, i, j, wp.float64(1.0))
-        out = _add_mode(out, Qt, B, vol * l_twist)
-        out = _add_mode(out, Qf, B, vol * l_flip)
-
     dJ = wp.vec3d(S[1] * S[2], S[0] * S[2], S[0] * S[1])
     A = mu * wp.identity(3, dtype=wp.float64) + lam * wp.outer(dJ, dJ)
     A = A + c * wp.mat33d(zero, S[2], S[1], S[2], zero, S[0], S[1], S[0], zero)
     Qs, ls = symmetric_eigen3(A)
-    for m in range(3):
-        l_scale = ls[m]
+
+    # Blocks of nodes 1..3 (six distinct), summed over the nine eigenmodes: vol l (Q b_a)(Q b_b)^T.
+    h11 = wp.mat33d()
+    h12 = wp.mat33d()
+    h13 = wp.mat33d()
+    h22 = wp.mat33d()
+    h23 = wp.mat33d()
+    h33 = wp.mat33d()
+    Bt = wp.transpose(B)
+    for mode in range(9):
+        Q = wp.mat33d()
+        l = wp.float64(0.0)
+        if mode < 6:
+            k = mode // 2
+            sign = wp.float64(1.0)
+            if mode % 2 == 0:
+                sign = wp.float64(-1.0)  # twist
+            Q = _pair_matrix(U, V, (k + 1) % 3, (k + 2) % 3, sign)
+            l = mu - sign * c * S[k]
+        else:
+            m = mode - 6
+            Q = U * wp.diag(wp.vec3d(Qs[0, m], Qs[1, m], Qs[2, m])) * wp.transpose(V)
+            l = ls[m]
         if project_spd != 0:
-            l_scale = wp.max(l_scale, zero)
-        Qm = U * wp.diag(wp.vec3d(Qs[0, m], Qs[1, m], Qs[2, m])) * wp.transpose(V)
-        out = _add_mode(out, Qm, B, vol * l_scale)
+            l = wp.max(l, zero)
+        W = Q * Bt  # column a-1 is Q b_a
+        w1 = wp.vec3d(W[0, 0], W[1, 0], W[2, 0])
+        w2 = wp.vec3d(W[0, 1], W[1, 1], W[2, 1])
+        w3 = wp.vec3d(W[0, 2], W[1, 2], W[2, 2])
+        v1 = (vol * l) * w1
+        v2 = (vol * l) * w2
+        h11 += wp.outer(v1, w1)
+        h12 += wp.outer(v1, w2)
+        h13 += wp.outer(v1, w3)
+        h22 += wp.outer(v2, w2)
+        h23 += wp.outer(v2, w3)
+        h33 += (vol * l) * wp.outer(w3, w3)
 
     # Node 0 moves F by -(b1 + b2 + b3): its blocks are minus the sums of the others'.
-    h21 = wp.transpose(out.h12)
-    h31 = wp.transpose(out.h13)
-    h32 = wp.transpose(out.h23)
-    h10 = -(out.h11 + out.h12 + out.h13)
-    h20 = -(h21 + out.h22 + out.h23)
-    h30 = -(h31 + h32 + out.h33)
+    h21 = wp.transpose(h12)
+    h31 = wp.transpose(h13)
+    h32 = wp.transpose(h23)
+    h10 = -(h11 + h12 + h13)
+    h20 = -(h21 + h22 + h23)
+    h30 = -(h31 + h32 + h33)
     base = t * 16
     hess_out[base + 0] = -(h10 + h20 + h30)
     hess_out[base + 1] = wp.transpose(h10)
     hess_out[base + 2] = wp.transpose(h20)
     hess_out[base + 3] = wp.transpose(h30)
     hess_out[base + 4] = h10
-    hess_out[base + 5] = out.h11
-    hess_out[base + 6] = out.h12
-    hess_out[base + 7] = out.h13
+    hess_out[base + 5] = h11
+    hess_out[base + 6] = h12
+    hess_out[base + 7] = h13
     hess_out[base + 8] = h20
     hess_out[base + 9] = h21
-    hess_out[base + 10] = out.h22
-    hess_out[base + 11] = out.h23
+    hess_out[base + 10] = h22
+    hess_out[base + 11] = h23
     hess_out[base + 12] = h30
     hess_out[base + 13] = h31
     hess_out[base + 14] = h32
-    hess_out[base + 15] = out.h33
+    hess_out[base + 15] = h33
 
 def snh_lame(youngs_modulus: float, poisson_ratio: float) -> tuple[float, float]:
     """``(mu, lam)`` of :func:`snh_energy_density` that match linear elasticity of (E Pa, nu) at rest."""
