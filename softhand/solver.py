@@ -33,8 +33,8 @@ class SolverSettings:
     """
 
     max_newton: int = 8
-    newton_tol: float = 5e-5
-    max_cg: int = 50
+    newton_tol: float = 1e-4
+    max_cg: int = 30
     cg_tol: float = 1e-2
     max_line_search: int = 10
 
