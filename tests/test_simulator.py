@@ -119,3 +119,16 @@ def test_bad_arguments_raise(hand):
         sim.set_target(np.zeros(3))
     sim.step()
     assert np.all(np.isfinite(sim.vertices())) and np.abs(sim.vertices() - before).max() < 1e-3
+
+
+def test_bad_settings_raise():
+    with pytest.raises(ValueError, match="poisson_ratio"):
+        sh.Material(poisson_ratio=0.5)
+    with pytest.raises(ValueError, match="youngs_modulus"):
+        sh.Material(youngs_modulus=-1.0)
+    with pytest.raises(ValueError, match="damping"):
+        sh.Material(damping=float("nan"))
+    with pytest.raises(ValueError, match="max_cg"):
+        sh.SolverSettings(max_cg=0)
+    with pytest.raises(ValueError, match="newton_tol"):
+        sh.SolverSettings(newton_tol=-1e-3)
