@@ -9,8 +9,9 @@ from .sim_model import Material
 from .simulator import Simulator
 from .solver import SolverSettings
 from .tracking import TrackedHand, read_tracking
+from .usd import UsdRecorder
 
 __all__ = ["FORMAT_VERSION", "RESOLUTIONS", "Hand", "build_hand", "load_hand", "mirror_hand"]
 __all__ += ["Retargeter", "TrackedHand", "read_tracking"]
-__all__ += ["Material", "Simulator", "SolverSettings"]
+__all__ += ["Material", "Simulator", "SolverSettings", "UsdRecorder"]
 __version__ = "0.1.0"

@@ -43,6 +43,57 @@ def _cmd_build_hand(args: argparse.Namespace) -> None:
     _print_summary(hand, str(out))
 
 
+def _cmd_replay(args: argparse.Namespace) -> None:
+    import time
+
+    import numpy as np
+
+    from .retarget import Retargeter
+    from .simulator import Simulator
+    from .tracking import read_tracking
+    from .usd import UsdRecorder
+
+    if args.frames is not None and args.frames < 1:
+        raise ValueError(f"--frames must be a positive number of frames, got {args.frames}")
+    frames = read_tracking(args.recording, format=args.format)
+    valid = [f for f in frames if f.valid]
+    if not valid:
+        raise ValueError(f"{args.recording}: the recording has no frame with a tracked hand")
+    frames = frames[: args.frames] if args.frames else frames
+    hand = load_hand(args.hand)
+    rt = Retargeter(hand, strategy=args.strategy)
+    rt.calibrate(valid[0])
+    sim = Simulator(hand, device=args.device)
+    sim.reset(rt.retarget(valid[0]))
+    rt.reset()
+    rt.calibrate(valid[0])
+    rec = UsdRecorder(args.out, sim, tetmesh=args.tetmesh)
+    sim_ms, rt_ms, record_ms, inverted, unconverged = [], [], [], 0, 0
+    for i, tracked in enumerate(frames):
+        start = time.perf_counter()
+        q = rt.retarget(tracked)
+        rt_ms.append((time.perf_counter() - start) * 1e3)
+        sim.set_target(q)
+        sim.step()
+        sim_ms.append(sim.stats["seconds"] * 1e3)
+        inverted = max(inverted, sim.stats["inverted_tets"])
+        unconverged += not sim.stats["converged"]
+        start = time.perf_counter()
+        rec.record(tracked=tracked, target=q)
+        record_ms.append((time.perf_counter() - start) * 1e3)
+        if (i + 1) % 50 == 0 or i + 1 == len(frames):
+            print(f"\r  frame {i + 1}/{len(frames)}", end="", flush=True, file=sys.stderr)
+    print(file=sys.stderr)
+    rec.close()
+    print(f"softhand replay: {args.recording} ({args.format}, strategy {args.strategy}, device {args.device})")
+    print(f"  frames          {len(frames)} ({len(frames) - sum(f.valid for f in frames)} without a tracked hand)")
+    print(f"  retarget        {np.median(rt_ms):.2f} ms per frame (median)")
+    print(f"  simulate        {np.median(sim_ms):.1f} ms per frame (median), {unconverged} frames at the iteration budget")
+    print(f"  record          {np.median(record_ms):.2f} ms per frame (median)")
+    print(f"  inverted tets   {inverted} (most in any frame)")
+    print(f"  output          {args.out}  (open with usdview, Omniverse or Blender)")
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="softhand", description="Soft-hand simulation on NVIDIA Warp.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -58,6 +109,17 @@ def make_parser() -> argparse.ArgumentParser:
     build.add_argument("--resolution", choices=tuple(RESOLUTIONS), default="default")
     build.add_argument("--out", required=True, metavar="PATH", help="output .npz")
     build.set_defaults(func=_cmd_build_hand)
+
+    replay = sub.add_parser("replay", help="a tracking recording -> retarget -> simulate -> USD")
+    replay.add_argument("recording", help="the recording file (e.g. ../shared/data/leap/pinch-57fps.json)")
+    replay.add_argument("--format", required=True, choices=("leap", "openxr", "mediapipe"))
+    replay.add_argument("--strategy", choices=("ours", "naive"), default="ours")
+    replay.add_argument("--hand", metavar="PATH", help="a hand .npz (default: the shipped one)")
+    replay.add_argument("--device", default="cpu", help="Warp device: cpu or cuda")
+    replay.add_argument("--frames", type=int, help="replay only the first N frames")
+    replay.add_argument("--out", default="softhand_replay.usda", help="output .usda or .usdc")
+    replay.add_argument("--tetmesh", action="store_true", help="also write the tetrahedral mesh")
+    replay.set_defaults(func=_cmd_replay)
     return parser
 
 

@@ -16,7 +16,7 @@ import warp as wp
 from kernels import linalg, newton
 
 from .hand import Hand
-from .kinematics import check_pose
+from .kinematics import check_pose, exp_so3
 from .sim_model import Material, build_hand_model
 from .solver import NewtonSolver, SolverSettings
 
@@ -108,6 +108,27 @@ class Simulator:
         for group, values in (("track", com), ("track_rot", axes)):
             rows = self.model.groups[group]
             wp.copy(local_b[rows.start : rows.stop], wp.array(values, dtype=wp.vec3d, device=self.device))
+
+    def reset(self, q: np.ndarray | None = None) -> None:
+        """Start over at frame 0 with the hand at rest, placed rigidly at the root pose of ``q`` (the
+        rest pose if None), everything at zero velocity. The target becomes ``q``."""
+        q = self.hand.zero_pose() if q is None else check_pose(self.hand.skeleton, q)
+        R = exp_so3(q[3:6])
+        t = q[0:3]
+        solver, d = self._solver, self.device
+        x = self.model.rest_positions @ R.T + t
+        com = self.model.bodies.rest_com @ R.T + t
+        rot = np.broadcast_to(R, (len(com), 3, 3))
+        for dest, values, dtype in (
+            (solver.x, x, wp.vec3d), (solver.x_prev, x, wp.vec3d), (solver.com, com, wp.vec3d),
+            (solver.com_prev, com, wp.vec3d), (solver.rot, rot, wp.mat33d), (solver.rot_prev, rot, wp.mat33d),
+        ):  # fmt: skip
+            wp.copy(dest, wp.array(values, dtype=dtype, device=d))
+        for v in (solver.v, solver.vel, solver.omega):
+            v.zero_()
+        self.frame = 0
+        self.stats = {}
+        self.set_target(q)
 
     def step(self) -> None:
         """Advance one frame of ``dt`` seconds."""

@@ -137,3 +137,31 @@ def test_shipped_resolutions(resolution):
         assert hand.n_tets >= 15000
     with pytest.raises(ValueError, match="resolution"):
         sh.load_hand(resolution="ultra")
+
+
+DATA = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+@pytest.mark.skipif(not (DATA / "leap" / "pinch-57fps.json").is_file(), reason="../shared/data (real Leap recordings) not beside the checkout")
+def test_cli_replay_writes_a_usd_that_follows_the_recording(tmp_path, capsys):
+    from pxr import Usd, UsdGeom
+
+    out = tmp_path / "replay.usda"
+    assert main(["replay", str(DATA / "leap" / "pinch-57fps.json"), "--format", "leap", "--frames", "12", "--out", str(out)]) == 0
+    assert "inverted tets   0" in capsys.readouterr().out
+    stage = Usd.Stage.Open(str(out))
+    assert stage.GetEndTimeCode() == 12.0
+    tracked = np.array(UsdGeom.Points(stage.GetPrimAtPath("/World/Tracked")).GetPointsAttr().Get(12))
+    wrist = UsdGeom.Xformable(stage.GetPrimAtPath("/World/Hand/Bones/wrist")).ComputeLocalToWorldTransform(12)
+    # The simulated wrist sits at the tracked hand (within the hand's size), not at the origin.
+    assert np.linalg.norm(np.array(wrist.ExtractTranslation()) - tracked[0]) < 0.05
+    assert np.linalg.norm(tracked[0]) > 0.1
+
+
+def test_cli_replay_bad_input(tmp_path, capsys):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    assert main(["replay", str(bad), "--format", "leap", "--out", str(tmp_path / "x.usda")]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert main(["replay", str(tmp_path / "none.json"), "--format", "leap"]) == 2
+    assert not (tmp_path / "x.usda").exists()

@@ -132,3 +132,16 @@ def test_bad_settings_raise():
         sh.SolverSettings(max_cg=0)
     with pytest.raises(ValueError, match="newton_tol"):
         sh.SolverSettings(newton_tol=-1e-3)
+
+
+def test_reset_places_the_hand_at_a_root_pose(hand):
+    sim = sh.Simulator(hand)
+    run(sim, 3, fist_pose(hand))
+    q = hand.zero_pose()
+    q[0:3] = [0.1, 0.25, -0.05]
+    q[3:6] = [0.0, 0.7, 0.3]
+    sim.reset(q)
+    assert sim.frame == 0
+    np.testing.assert_allclose(sim.bone_transforms(), hand.bone_transforms(q), atol=1e-12)
+    run(sim, 10)
+    assert bone_error(sim, q).max() < 2e-3
