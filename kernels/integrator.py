@@ -3,7 +3,8 @@
 Inertia, damping and gravity are one spring per unknown to a predicted target (kernels/springs.py):
 ``m (1+ch)/(2h^2) |x - t|^2`` with ``t = x_n + (h v_n + h^2 g) / (1 + c h)`` for a node or a body's
 centre of mass (h the step, c the damping rate, g gravity), and for each principal axis ``e`` of a body
-``t = (exp(h w_n) R_n e + c h R_n e) / (1 + c h)``. State arrays are float64, SI units.
+``t = (exp(h w_n) R_n e + c h R_n e) / (1 + c h)``; each body has its own damping rate (the hand's
+flesh and bones are damped, rigid objects are not). State arrays are float64, SI units.
 """
 
 import warp as wp
@@ -54,7 +55,7 @@ def body_inertia_targets(
     omega_prev: wp.array(dtype=wp.vec3d),
     principal_axes: wp.array(dtype=wp.vec3d),
     dt: wp.float64,
-    damping: wp.float64,
+    damping: wp.array(dtype=wp.float64),
     gravity: wp.vec3d,
     translation_offset: int,
     rotation_offset: int,
@@ -64,7 +65,7 @@ def body_inertia_targets(
 ):
     """Inertial targets of the bodies, and their Newton start (carried by their velocities)."""
     b = wp.tid()
-    ch = damping * dt
+    ch = damping[b] * dt
     s = wp.float64(1.0) / (wp.float64(1.0) + ch)
     target_out[translation_offset + b] = com_prev[b] + s * (dt * vel_prev[b] + dt * dt * gravity)
     R = rot_prev[b]

@@ -16,6 +16,11 @@ N_LS_SCALARS, N_NEWTON_INTS = 8, 8
 ARMIJO = 1e-4
 ROTATION_SCALE = 0.01
 """Metres per radian when a rotation increment is measured against the residual tolerance."""
+N_BONES = 16
+OBJECT_SCALE = 10.0
+"""Rigid objects' steps count ten times: their stiff contacts need them converged to a tenth of the
+tolerance (measured: at 0.1 mm a resting 5 g box kept 28 um of penetration error, enough to make the
+next frame's lagged friction force 30x its weight)."""
 
 
 @wp.kernel
@@ -64,6 +69,8 @@ def step_norm(step: wp.array(dtype=wp.vec3d), n_nodes: int, ls: wp.array(dtype=w
     scale = wp.float64(1.0)
     if i >= n_nodes and (i - n_nodes) % 2 == 1:
         scale = wp.float64(ROTATION_SCALE)
+    if i >= n_nodes + 2 * N_BONES:
+        scale = scale * wp.float64(OBJECT_SCALE)
     wp.atomic_max(ls, RESIDUAL, scale * ls[ALPHA] * wp.length(step[i]))
 
 

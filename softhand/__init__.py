@@ -4,6 +4,7 @@ SI units throughout (metres, kilograms, seconds, radians), +Y up. See DESIGN.md 
 """
 
 from .hand import FORMAT_VERSION, RESOLUTIONS, Hand, build_hand, load_hand, mirror_hand
+from .objects import Box, Capsule, MeshObject, Sphere
 from .retarget import Retargeter
 from .sim_model import Material
 from .simulator import Simulator
@@ -14,4 +15,5 @@ from .usd import UsdRecorder
 __all__ = ["FORMAT_VERSION", "RESOLUTIONS", "Hand", "build_hand", "load_hand", "mirror_hand"]
 __all__ += ["Retargeter", "TrackedHand", "read_tracking"]
 __all__ += ["Material", "Simulator", "SolverSettings", "UsdRecorder"]
+__all__ += ["Box", "Capsule", "MeshObject", "Sphere"]
 __version__ = "0.1.0"

@@ -16,7 +16,7 @@ from kernels.elasticity import snh_lame
 
 from .anthropometry import palm_metacarpals
 from .hand import Hand
-from .kinematics import axis_angle_matrix
+from .kinematics import axis_angle_matrix, exp_so3
 from .skeleton import N_ROOT_DOFS, PARENTS
 
 BONE_DENSITY = 1900.0
@@ -40,6 +40,9 @@ class Material:
         limit_stiffness: N m of each joint limit (penalty on sin of the excess angle).
         track_stiffness: N/m pulling each bone's centre of mass to the target pose.
         track_rotation_stiffness: N m/rad pulling each bone's orientation to the target pose.
+        contact_stiffness: N/m of the penalty at each contact sample.
+        friction_velocity: m/s, the slip speed below which friction acts as a spring (static friction
+            lets a contact creep at most this fast).
     """
 
     youngs_modulus: float = 50e3
@@ -52,6 +55,8 @@ class Material:
     limit_stiffness: float = 400.0
     track_stiffness: float = 2000.0
     track_rotation_stiffness: float = 4.0
+    contact_stiffness: float = 2000.0
+    friction_velocity: float = 1e-4
 
     def __post_init__(self) -> None:
         for name in self.__dataclass_fields__:
@@ -102,13 +107,22 @@ class SpringSet:
 
 
 @dataclass(frozen=True)
-class BoneBodies:
-    """Rigid bone bodies: mass (kg), rest centre of mass (m), principal second moments (kg m^2)."""
+class Bodies:
+    """Rigid bodies (bones first, then objects): mass (kg), initial centre of mass (m) and rotation,
+    principal axes (columns, body frame) and second moments ``int rho (r . e_k)^2 dV`` (kg m^2),
+    initial velocity (m/s) and angular velocity (rad/s)."""
 
     mass: np.ndarray
     rest_com: np.ndarray
-    moment_axes: np.ndarray  # (16, 3, 3): columns are the principal axes (body frame)
-    moments: np.ndarray  # (16, 3): second moments int rho (r . e_k)^2 dV about the centre of mass
+    rest_rot: np.ndarray
+    moment_axes: np.ndarray
+    moments: np.ndarray
+    velocity: np.ndarray
+    angular_velocity: np.ndarray
+
+    @staticmethod
+    def concatenate(a: "Bodies", b: "Bodies") -> "Bodies":
+        return Bodies(*(np.concatenate([getattr(a, f), getattr(b, f)]) for f in a.__dataclass_fields__))
 
 
 def _cylinder_parts(hand: Hand) -> list[list[tuple[np.ndarray, np.ndarray, float]]]:
@@ -123,7 +137,7 @@ def _cylinder_parts(hand: Hand) -> list[list[tuple[np.ndarray, np.ndarray, float
     return parts
 
 
-def bone_bodies(hand: Hand) -> BoneBodies:
+def bone_bodies(hand: Hand) -> Bodies:
     """Mass, centre of mass and principal second moments of each bone, from cylinders of bone."""
     mass = np.zeros(16)
     com = np.zeros((16, 3))
@@ -147,7 +161,24 @@ def bone_bodies(hand: Hand) -> BoneBodies:
         w, v = np.linalg.eigh(J)
         moments[b] = w
         axes[b] = v
-    return BoneBodies(mass, com, axes, moments)
+    zero = np.zeros((16, 3))
+    return Bodies(mass, com, np.broadcast_to(np.eye(3), (16, 3, 3)).copy(), axes, moments, zero, zero.copy())
+
+
+def object_bodies(objects) -> Bodies:
+    """The rigid objects as bodies: their centre of mass, rotation and velocities at the start."""
+    n = len(objects)
+    mass = np.array([o.total_mass() for o in objects])
+    rot = np.array([exp_so3(o.rotation) for o in objects]).reshape(n, 3, 3)
+    com = np.array([o.position + R @ o.com_local() for o, R in zip(objects, rot)]).reshape(n, 3)
+    moments, axes = [], []
+    for o, m in zip(objects, mass):
+        w, v = np.linalg.eigh(m * o.unit_second_moment())
+        moments.append(w)
+        axes.append(v)
+    vel = np.array([o.velocity + np.cross(o.angular_velocity, R @ o.com_local()) for o, R in zip(objects, rot)]).reshape(n, 3)
+    omega = np.array([o.angular_velocity for o in objects]).reshape(n, 3)
+    return Bodies(mass, com, rot, np.array(axes).reshape(n, 3, 3), np.array(moments).reshape(n, 3), vel, omega)
 
 
 def node_masses(hand: Hand, density: float) -> np.ndarray:
@@ -236,10 +267,11 @@ def joint_axis_terms(hand: Hand, material: Material) -> AxisTerms:
 class HandModel:
     """Everything static about a simulated hand (numpy arrays, SI units).
 
-    The springs come in named groups (``groups``): node inertia, bone translational inertia, bone
-    rotational inertia (3 per bone, along the principal axes), tracking position, tracking orientation
-    (3 per bone), whose fixed ends are rewritten every frame, then the static ties (coupling, joint
-    anchors).
+    Bodies are the 16 bones, then the objects. The springs come in named groups (``groups``): node
+    inertia, body translational inertia, body rotational inertia (3 per body, along the principal
+    axes), bone tracking position and orientation (3 per bone), whose fixed ends are rewritten every
+    frame, then the static ties (coupling, joint anchors). Floor contact samples (``floor_*``) are
+    points of the objects, from their centres of mass in their body frames.
     """
 
     n_nodes: int
@@ -250,18 +282,27 @@ class HandModel:
     mu: float
     lam: float
     node_mass: np.ndarray
-    bodies: BoneBodies
+    bodies: Bodies
     springs: dict[str, np.ndarray]
     groups: dict[str, slice]
     axes: AxisTerms
+    object_com_local: np.ndarray
+    floor_body: np.ndarray
+    floor_local: np.ndarray
+    floor_stiffness: np.ndarray
+    floor_friction: np.ndarray
+    body_damping: np.ndarray
 
     @property
     def n_blocks(self) -> int:
         return self.n_nodes + 2 * len(self.bodies.mass)
 
 
-def build_hand_model(hand: Hand, material: Material, dt: float) -> HandModel:
-    """The model of ``hand`` with ``material`` for time step ``dt`` (s); targets of springs start at rest.
+def build_hand_model(hand: Hand, material: Material, dt: float, objects=(), friction: float = 0.8) -> HandModel:
+    """The model of ``hand`` and rigid ``objects`` with ``material`` for time step ``dt`` (s).
+
+    Targets of the springs start at the initial state; ``friction`` is the Coulomb coefficient of
+    objects that do not set their own.
 
     Inertia with mass-proportional damping ``c`` is a spring to the predicted position: ``m/(2h^2)
     |x - x_pred|^2 + c m/(2h) |x - x_n|^2`` equals ``m (1 + c h)/(2h^2) |x - x_target|^2`` up to a constant,
@@ -274,27 +315,34 @@ def build_hand_model(hand: Hand, material: Material, dt: float) -> HandModel:
     d = x[tets[:, 1:]] - x[tets[:, :1]]
     dm = np.transpose(d, (0, 2, 1))
     bodies = bone_bodies(hand)
+    if objects:
+        bodies = Bodies.concatenate(bodies, object_bodies(objects))
+    n_bodies = len(bodies.mass)
     masses = node_masses(hand, material.density)
     mu, lam = snh_lame(material.youngs_modulus, material.poisson_ratio)
     n = hand.n_vertices
     bones = np.arange(16)
     zero = np.zeros(3)
+    body_damping = np.concatenate([np.full(16, material.damping), np.zeros(n_bodies - 16)])
     inertia = (1.0 + material.damping * dt) / dt**2
+    body_inertia = (1.0 + body_damping * dt) / dt**2
 
     s = SpringSet()
     groups = {
         "node_inertia": s.add(springs.NODE, np.arange(n), zero, springs.FIXED, 0, x, inertia * masses),
-        "bone_inertia": s.add(springs.BODY_POINT, bones, zero, springs.FIXED, 0, bodies.rest_com, inertia * bodies.mass),
-        "bone_rot_inertia": s.add(
+        "body_inertia": s.add(
+            springs.BODY_POINT, np.arange(n_bodies), zero, springs.FIXED, 0, bodies.rest_com, body_inertia * bodies.mass
+        ),
+        "body_rot_inertia": s.add(
             springs.BODY_VECTOR,
-            np.repeat(bones, 3),
+            np.repeat(np.arange(n_bodies), 3),
             bodies.moment_axes.transpose(0, 2, 1).reshape(-1, 3),
             springs.FIXED,
             0,
-            bodies.moment_axes.transpose(0, 2, 1).reshape(-1, 3),
-            inertia * bodies.moments.reshape(-1),
+            np.einsum("bij,bjk->bki", bodies.rest_rot, bodies.moment_axes).reshape(-1, 3),
+            (body_inertia[:, None] * bodies.moments).reshape(-1),
         ),
-        "track": s.add(springs.BODY_POINT, bones, zero, springs.FIXED, 0, bodies.rest_com, material.track_stiffness),
+        "track": s.add(springs.BODY_POINT, bones, zero, springs.FIXED, 0, bodies.rest_com[:16], material.track_stiffness),
         "track_rot": s.add(
             springs.BODY_VECTOR,
             np.repeat(bones, 3),
@@ -322,6 +370,9 @@ def build_hand_model(hand: Hand, material: Material, dt: float) -> HandModel:
         joints - bodies.rest_com[children],
         material.joint_stiffness,
     )
+    samples = [o.surface_samples() - o.com_local() for o in objects]
+    floor_body = np.concatenate([np.full(len(p), 16 + k) for k, p in enumerate(samples)]) if objects else np.zeros(0)
+    friction_of = [friction if o.friction is None else o.friction for o in objects]
     return HandModel(
         n_nodes=n,
         rest_positions=x.copy(),
@@ -335,4 +386,10 @@ def build_hand_model(hand: Hand, material: Material, dt: float) -> HandModel:
         springs=s.arrays(),
         groups=groups,
         axes=joint_axis_terms(hand, material),
+        object_com_local=np.array([o.com_local() for o in objects]).reshape(-1, 3),
+        floor_body=floor_body.astype(np.int32),
+        floor_local=np.concatenate(samples).reshape(-1, 3) if objects else np.zeros((0, 3)),
+        floor_stiffness=np.full(len(floor_body), material.contact_stiffness),
+        body_damping=body_damping,
+        floor_friction=np.concatenate([np.full(len(p), f) for p, f in zip(samples, friction_of)]) if objects else np.zeros(0),
     )

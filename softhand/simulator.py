@@ -17,6 +17,7 @@ from kernels import linalg, newton
 
 from .hand import Hand
 from .kinematics import check_pose, exp_so3
+from .objects import RIGID_OBJECT_TYPES
 from .sim_model import Material, build_hand_model
 from .solver import NewtonSolver, SolverSettings
 
@@ -45,7 +46,8 @@ class Simulator:
 
     Args:
         hand: the hand to simulate (:func:`softhand.load_hand`).
-        objects: rigid objects; contact with them is not implemented yet, so this must be empty.
+        objects: rigid objects (:class:`~softhand.objects.Box`, ``Sphere``, ``Capsule``, ``MeshObject``),
+            simulated in the same solve; they touch the floor (contact with the skin is not there yet).
         floor: height of the floor plane y = floor (m); the hand does not touch it (as in the paper).
         gravity: (3,) m/s^2.
         dt: time step (s), one frame per :meth:`step`.
@@ -69,10 +71,10 @@ class Simulator:
     ) -> None:
         if not isinstance(hand, Hand):
             raise ValueError(f"hand must be a softhand.Hand, got {type(hand).__name__}")
-        if objects is None:
-            objects = ()
-        if len(objects) > 0:
-            raise ValueError("objects: rigid objects and contact are not implemented yet (grasping issue)")
+        objects = tuple(objects or ())
+        for i, o in enumerate(objects):
+            if not isinstance(o, RIGID_OBJECT_TYPES):
+                raise ValueError(f"objects[{i}] must be a softhand Box, Sphere, Capsule or MeshObject, got {type(o).__name__}")
         if not np.isfinite(dt) or dt <= 0.0:
             raise ValueError(f"dt must be a positive time step in seconds, got {dt!r}")
         if not np.isfinite(friction) or friction < 0.0:
@@ -87,13 +89,16 @@ class Simulator:
         self.material = material or Material()
         self.settings = settings or SolverSettings()
         self.device = _device(device)
-        self.model = build_hand_model(hand, self.material, self.dt)
+        self.objects = objects
+        self.model = build_hand_model(hand, self.material, self.dt, objects, self.friction)
         self.frame = 0
         self.stats: dict = {}
         with wp.ScopedDevice(self.device):
-            self._solver = NewtonSolver(self.model, self.settings, self.device)
+            self._solver = NewtonSolver(
+                self.model, self.settings, self.device, self.floor, self.material.friction_velocity * self.dt
+            )
         self._graph = None
-        self._joint_minus_com = hand.joint_positions - self.model.bodies.rest_com
+        self._joint_minus_com = hand.joint_positions - self.model.bodies.rest_com[:16]
         self.set_target(hand.zero_pose())
 
     # --- driving --------------------------------------------------------------------------------
@@ -111,21 +116,21 @@ class Simulator:
 
     def reset(self, q: np.ndarray | None = None) -> None:
         """Start over at frame 0 with the hand at rest, placed rigidly at the root pose of ``q`` (the
-        rest pose if None), everything at zero velocity. The target becomes ``q``."""
+        rest pose if None), at zero velocity; objects stay as they are. The target becomes ``q``."""
         q = self.hand.zero_pose() if q is None else check_pose(self.hand.skeleton, q)
         R = exp_so3(q[3:6])
         t = q[0:3]
         solver, d = self._solver, self.device
         x = self.model.rest_positions @ R.T + t
-        com = self.model.bodies.rest_com @ R.T + t
-        rot = np.broadcast_to(R, (len(com), 3, 3))
+        com = self.model.bodies.rest_com[:16] @ R.T + t
+        rot = np.broadcast_to(R, (16, 3, 3))
         for dest, values, dtype in (
             (solver.x, x, wp.vec3d), (solver.x_prev, x, wp.vec3d), (solver.com, com, wp.vec3d),
             (solver.com_prev, com, wp.vec3d), (solver.rot, rot, wp.mat33d), (solver.rot_prev, rot, wp.mat33d),
+            (solver.vel, np.zeros((16, 3)), wp.vec3d), (solver.omega, np.zeros((16, 3)), wp.vec3d),
         ):  # fmt: skip
-            wp.copy(dest, wp.array(values, dtype=dtype, device=d))
-        for v in (solver.v, solver.vel, solver.omega):
-            v.zero_()
+            wp.copy(dest, wp.array(values, dtype=dtype, device=d), count=len(values))
+        solver.v.zero_()
         self.frame = 0
         self.stats = {}
         self.set_target(q)
@@ -147,6 +152,7 @@ class Simulator:
             ls = solver.ls.numpy()
             cg_int = solver.cg_int.numpy()
             inverted = int(solver.inverted.numpy()[0])
+            contact = solver.contact_stats.numpy()
             history = solver.energy_history.numpy()[: int(nt[newton.N_ITER]) + 1].copy()
         self.frame += 1
         self.stats = {
@@ -156,7 +162,8 @@ class Simulator:
             "converged": bool(nt[newton.CONVERGED]),
             "energy": float(ls[newton.E0]),
             "energy_history": history,
-            "max_penetration": 0.0,
+            "max_penetration": float(contact[0]),
+            "contacts": int(contact[1]),
             "inverted_tets": inverted,
             "seconds": time.perf_counter() - start,
         }
@@ -177,5 +184,12 @@ class Simulator:
         return T
 
     def object_transforms(self) -> np.ndarray:
-        """(n_objects, 4, 4) object transforms; empty until rigid objects are supported."""
-        return np.zeros((0, 4, 4))
+        """(n_objects, 4, 4) world transforms of the objects' frames."""
+        n = len(self.objects)
+        R = self._solver.rot.numpy()[16:].reshape(n, 3, 3)
+        com = self._solver.com.numpy()[16:].reshape(n, 3)
+        T = np.zeros((n, 4, 4))
+        T[:, :3, :3] = R
+        T[:, :3, 3] = com - np.einsum("bij,bj->bi", R, self.model.object_com_local)
+        T[:, 3, 3] = 1.0
+        return T

@@ -14,7 +14,7 @@ import numpy as np
 import warp as wp
 import warp.sparse as wsp
 
-from kernels import elasticity, integrator, joint_axes, linalg, newton, springs
+from kernels import elasticity, floor_contact, integrator, joint_axes, linalg, newton, springs
 
 from .sim_model import HandModel
 
@@ -69,17 +69,24 @@ def _hessian_pattern(model: HandModel, spring_arrays: dict, spring_blocks: int, 
     rb = model.n_nodes + 2 * model.axes.body_b + 1
     axis_rows = np.stack([ra, ra, rb, rb], axis=1).ravel()
     axis_cols = np.stack([ra, rb, ra, rb], axis=1).ravel()
+    ft = model.n_nodes + 2 * model.floor_body
+    floor_rows = np.stack([ft, ft, ft + 1, ft + 1], axis=1).ravel()
+    floor_cols = np.stack([ft, ft + 1, ft, ft + 1], axis=1).ravel()
     return (
-        np.concatenate([tet_rows, rows.numpy(), axis_rows]).astype(np.int32),
-        np.concatenate([tet_cols, cols.numpy(), axis_cols]).astype(np.int32),
+        np.concatenate([tet_rows, rows.numpy(), axis_rows, floor_rows]).astype(np.int32),
+        np.concatenate([tet_cols, cols.numpy(), axis_cols, floor_cols]).astype(np.int32),
     )
 
 
 class NewtonSolver:
     """Device arrays and the launch sequence of one implicit frame for a :class:`HandModel`."""
 
-    def __init__(self, model: HandModel, settings: SolverSettings, device: wp.context.Device) -> None:
+    def __init__(
+        self, model: HandModel, settings: SolverSettings, device: wp.context.Device, floor: float, friction_eps: float
+    ) -> None:
         self.model = model
+        self.floor_height = float(floor)
+        self.friction_eps = float(friction_eps)
         self.settings = settings
         self.device = device
         d = device
@@ -93,13 +100,13 @@ class NewtonSolver:
         self.x = vec(model.rest_positions)
         self.x_prev = vec(model.rest_positions)
         self.v = wp.zeros(n, dtype=wp.vec3d, device=d)
-        rest_rot = np.broadcast_to(np.eye(3), (nb, 3, 3))
-        self.com = vec(model.bodies.rest_com)
-        self.com_prev = vec(model.bodies.rest_com)
-        self.rot = wp.array(rest_rot, dtype=wp.mat33d, device=d)
-        self.rot_prev = wp.array(rest_rot, dtype=wp.mat33d, device=d)
-        self.vel = wp.zeros(nb, dtype=wp.vec3d, device=d)
-        self.omega = wp.zeros(nb, dtype=wp.vec3d, device=d)
+        bodies = model.bodies
+        self.com = vec(bodies.rest_com)
+        self.com_prev = vec(bodies.rest_com)
+        self.rot = wp.array(bodies.rest_rot, dtype=wp.mat33d, device=d)
+        self.rot_prev = wp.array(bodies.rest_rot, dtype=wp.mat33d, device=d)
+        self.vel = vec(bodies.velocity)
+        self.omega = vec(bodies.angular_velocity)
         self.x_trial = wp.zeros_like(self.x)
         self.com_trial = wp.zeros_like(self.com)
         self.rot_trial = wp.zeros_like(self.rot)
@@ -132,17 +139,30 @@ class NewtonSolver:
         ]
         axes_local = model.bodies.moment_axes.transpose(0, 2, 1).reshape(-1, 3)
         self.principal_axes = vec(axes_local)
+        self.n_floor = len(model.floor_body)
+        self.floor = [
+            wp.array(model.floor_body, dtype=int, device=d),
+            vec(model.floor_local),
+            wp.array(model.floor_stiffness, dtype=wp.float64, device=d),
+            wp.array(model.floor_friction, dtype=wp.float64, device=d),
+            wp.zeros(self.n_floor, dtype=wp.float64, device=d),  # normal force at the frame's start
+            wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),  # position at the frame's start
+        ]
+        self.contact_stats = wp.zeros(2, dtype=wp.float64, device=d)
+        self.body_damping = wp.array(model.body_damping, dtype=wp.float64, device=d)
 
         # Linear system with a fixed sparsity pattern.
         self.n_springs = len(s["stiffness"])
         self.n_axes = len(a.stiffness)
-        n_values = len(model.tets) * 16 + spring_blocks + self.n_axes * 4
+        n_values = len(model.tets) * 16 + spring_blocks + self.n_axes * 4 + self.n_floor * 4
         self.hess_values = wp.zeros(n_values, dtype=wp.mat33d, device=d)
         t_end = len(model.tets) * 16
         s_end = t_end + spring_blocks
+        a_end = s_end + self.n_axes * 4
         self.hess_tets = self.hess_values[0:t_end]
         self.hess_springs = self.hess_values[t_end:s_end]
-        self.hess_axes = self.hess_values[s_end:n_values]
+        self.hess_axes = self.hess_values[s_end:a_end]
+        self.hess_floor = self.hess_values[a_end:n_values] if self.n_floor else None
         rows, cols = _hessian_pattern(model, self.springs, spring_blocks, d)
         # warp.sparse builds the pattern once; every iteration refills its values by a gather.
         self.matrix = wsp.bsr_zeros(self.n_blocks, self.n_blocks, wp.mat33d, device=d)
@@ -201,6 +221,8 @@ class NewtonSolver:
             device=d,
         )
         wp.launch(joint_axes.axis_energy, self.n_axes, [*self.axes, rot, out], device=d)
+        if self.n_floor:
+            wp.launch(floor_contact.floor_energy, self.n_floor, [*self.floor, com, rot, self.floor_height, self.friction_eps, out], device=d)
 
     def _gradient_hessian(self) -> None:
         m, d = self.model, self.device
@@ -227,6 +249,13 @@ class NewtonSolver:
             [*self.axes, self.rot, self.n_nodes, 1, self.grad, self.hess_axes],
             device=d,
         )
+        if self.n_floor:
+            wp.launch(
+                floor_contact.floor_gradient_hessian,
+                self.n_floor,
+                [*self.floor, self.com, self.rot, self.floor_height, self.friction_eps, self.n_nodes, 1, self.grad, self.hess_floor],
+                device=d,
+            )
 
     # --- linear solve -------------------------------------------------------------------------
     def _cg_iteration(self) -> None:
@@ -284,9 +313,16 @@ class NewtonSolver:
         wp.launch(
             integrator.body_inertia_targets,
             self.n_bodies,
-            [self.com_prev, self.vel, self.rot_prev, self.omega, self.principal_axes, dt, damping, gvec, g["bone_inertia"].start, g["bone_rot_inertia"].start, sp_target, self.com, self.rot],
+            [self.com_prev, self.vel, self.rot_prev, self.omega, self.principal_axes, dt, self.body_damping, gvec, g["body_inertia"].start, g["body_rot_inertia"].start, sp_target, self.com, self.rot],
             device=d,
         )
+        if self.n_floor:
+            wp.launch(
+                floor_contact.floor_lag,
+                self.n_floor,
+                [self.floor[0], self.floor[1], self.floor[2], self.com_prev, self.rot_prev, self.floor_height, self.floor[4], self.floor[5]],
+                device=d,
+            )
         self.cg_int[linalg.CG_TOTAL : linalg.CG_TOTAL + 1].zero_()
         self.ls[newton.E0 : newton.E0 + 1].zero_()
         self._energy(self.x, self.com, self.rot, newton.E0)
@@ -296,3 +332,11 @@ class NewtonSolver:
         wp.launch(integrator.finish_bodies, self.n_bodies, [self.com, self.rot, self.com_prev, self.rot_prev, dt, self.vel, self.omega], device=d)
         self.inverted.zero_()
         wp.launch(elasticity.count_inverted, len(m.tets), [self.x, self.tets, self.inverted], device=d)
+        self.contact_stats.zero_()
+        if self.n_floor:
+            wp.launch(
+                floor_contact.floor_penetration,
+                self.n_floor,
+                [self.floor[0], self.floor[1], self.com, self.rot, self.floor_height, self.contact_stats],
+                device=d,
+            )

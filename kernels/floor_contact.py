@@ -1,0 +1,161 @@
+"""Contact of rigid-body surface samples with the floor plane y = floor: penalty and lagged friction.
+
+For a sample ``p = c_b + R_b r`` (r from the body's centre of mass, body frame):
+
+- normal: ``k/2 max(floor - p_y, 0)^2`` (penalty stiffness k, N/m per sample);
+- friction (IPC-style lagged Coulomb, Li et al. 2020): ``mu lam f0(|u|)`` with ``u`` the tangential
+  (x, z) displacement of the sample over the frame, ``lam`` the sample's normal force at the start of
+  the frame, and ``f0`` the C1 smoothing of ``|u|`` over ``eps = eps_v h`` (static friction becomes a
+  stiff spring that lets the sample creep at most ``eps_v``).
+
+Unknown layout and the body-point chain rule follow kernels/springs.py (translation block
+``n_nodes + 2b``, rotation block ``n_nodes + 2b + 1``; ``project_spd`` drops the lever's second-order term;
+the point-space Hessians here are already positive semi-definite).
+"""
+
+import warp as wp
+
+FLOOR_HESSIAN_BLOCKS = 4
+"""Blocks per sample: (translation, translation), (translation, rotation), (rotation, translation), (rotation, rotation)."""
+
+ZERO_Y = wp.constant(wp.vec3d(1.0, 0.0, 1.0))
+
+
+@wp.func
+def _f0(y: wp.float64, eps: wp.float64):
+    if y < eps:
+        return -y * y * y / (wp.float64(3.0) * eps * eps) + y * y / eps + eps / wp.float64(3.0)
+    return y
+
+
+@wp.func
+def _f1_over_y(y: wp.float64, eps: wp.float64):
+    if y < eps:
+        return -y / (eps * eps) + wp.float64(2.0) / eps
+    return wp.float64(1.0) / y
+
+
+@wp.func
+def _df1(y: wp.float64, eps: wp.float64):
+    if y < eps:
+        return -wp.float64(2.0) * y / (eps * eps) + wp.float64(2.0) / eps
+    return wp.float64(0.0)
+
+
+@wp.func
+def _tangential(v: wp.vec3d):
+    return wp.vec3d(v[0], wp.float64(0.0), v[2])
+
+
+@wp.kernel
+def floor_lag(
+    sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d),
+    stiffness: wp.array(dtype=wp.float64),
+    body_com: wp.array(dtype=wp.vec3d),
+    body_rot: wp.array(dtype=wp.mat33d),
+    floor: wp.float64,
+    normal_force_out: wp.array(dtype=wp.float64),
+    position_out: wp.array(dtype=wp.vec3d),
+):
+    """At the start of a frame: each sample's normal force and position, for the lagged friction."""
+    i = wp.tid()
+    b = sample_body[i]
+    p = body_com[b] + body_rot[b] * sample_local[i]
+    normal_force_out[i] = stiffness[i] * wp.max(floor - p[1], wp.float64(0.0))
+    position_out[i] = p
+
+
+@wp.kernel
+def floor_energy(
+    sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d),
+    stiffness: wp.array(dtype=wp.float64),
+    friction: wp.array(dtype=wp.float64),
+    normal_force: wp.array(dtype=wp.float64),
+    start_position: wp.array(dtype=wp.vec3d),
+    body_com: wp.array(dtype=wp.vec3d),
+    body_rot: wp.array(dtype=wp.mat33d),
+    floor: wp.float64,
+    eps: wp.float64,
+    energy_out: wp.array(dtype=wp.float64),
+):
+    i = wp.tid()
+    b = sample_body[i]
+    p = body_com[b] + body_rot[b] * sample_local[i]
+    depth = wp.max(floor - p[1], wp.float64(0.0))
+    e = wp.float64(0.5) * stiffness[i] * depth * depth
+    lam = normal_force[i]
+    if lam > wp.float64(0.0):
+        e += friction[i] * lam * _f0(wp.length(_tangential(p - start_position[i])), eps)
+    wp.atomic_add(energy_out, 0, e)
+
+
+@wp.kernel
+def floor_gradient_hessian(
+    sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d),
+    stiffness: wp.array(dtype=wp.float64),
+    friction: wp.array(dtype=wp.float64),
+    normal_force: wp.array(dtype=wp.float64),
+    start_position: wp.array(dtype=wp.vec3d),
+    body_com: wp.array(dtype=wp.vec3d),
+    body_rot: wp.array(dtype=wp.mat33d),
+    floor: wp.float64,
+    eps: wp.float64,
+    n_nodes: int,
+    project_spd: int,
+    grad_out: wp.array(dtype=wp.vec3d),
+    hess_out: wp.array(dtype=wp.mat33d),
+):
+    i = wp.tid()
+    b = sample_body[i]
+    a = body_rot[b] * sample_local[i]
+    p = body_com[b] + a
+    f = wp.vec3d()
+    K = wp.mat33d()
+    depth = floor - p[1]
+    if depth > wp.float64(0.0):
+        f[1] = -stiffness[i] * depth
+        K[1, 1] = stiffness[i]
+    lam = normal_force[i]
+    if lam > wp.float64(0.0):
+        u = _tangential(p - start_position[i])
+        y = wp.length(u)
+        w = friction[i] * lam
+        g_over_y = w * _f1_over_y(y, eps)
+        f = f + g_over_y * u
+        # mu lam [f1'(y) u u^T / y^2 + f1(y)/y (P - u u^T / y^2)], P the tangential projector.
+        K = K + g_over_y * wp.diag(ZERO_Y)
+        if y > wp.float64(0.0):
+            uu = wp.outer(u, u) / (y * y)
+            K = K + (w * _df1(y, eps) - g_over_y) * uu
+    t_dof = n_nodes + 2 * b
+    wp.atomic_add(grad_out, t_dof, f)
+    wp.atomic_add(grad_out, t_dof + 1, wp.cross(a, f))
+    Jr = -wp.skew(a)  # dp / d(rotation increment)
+    h_rr = wp.transpose(Jr) * K * Jr
+    if project_spd == 0:
+        h_rr = h_rr + wp.float64(0.5) * (wp.outer(f, a) + wp.outer(a, f)) - wp.dot(f, a) * wp.identity(3, dtype=wp.float64)
+    hess_out[4 * i + 0] = K
+    hess_out[4 * i + 1] = K * Jr
+    hess_out[4 * i + 2] = wp.transpose(Jr) * K
+    hess_out[4 * i + 3] = h_rr
+
+
+@wp.kernel
+def floor_penetration(
+    sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d),
+    body_com: wp.array(dtype=wp.vec3d),
+    body_rot: wp.array(dtype=wp.mat33d),
+    floor: wp.float64,
+    stats_out: wp.array(dtype=wp.float64),
+):
+    """stats_out[0] = deepest penetration (m), stats_out[1] += number of samples in contact."""
+    i = wp.tid()
+    b = sample_body[i]
+    depth = floor - (body_com[b] + body_rot[b] * sample_local[i])[1]
+    if depth > wp.float64(0.0):
+        wp.atomic_max(stats_out, 0, depth)
+        wp.atomic_add(stats_out, 1, wp.float64(1.0))

@@ -1,0 +1,217 @@
+"""Rigid objects for the hand to grasp: boxes, spheres, capsules and watertight meshes (SI units).
+
+Each object has a mass (or a density), an initial pose (position of its frame's origin, rotation vector)
+and velocity, a Coulomb friction coefficient, and gives the simulator its centre of mass, principal
+second moments ``int rho (r . e)^2 dV`` and surface sample points (body frame) for contact.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def _vec(name: str, value, positive: bool = False) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64).reshape(-1)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
+    if positive and np.any(arr <= 0.0):
+        raise ValueError(f"{name} must be positive, got {value!r}")
+    return arr
+
+
+def _positive(name: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not np.isfinite(v) or v <= 0.0:
+        raise ValueError(f"{name} must be a positive number, got {value!r}")
+    return v
+
+
+@dataclass(kw_only=True)
+class RigidObject:
+    """Common state of a rigid object; use :class:`Box`, :class:`Sphere`, :class:`Capsule` or
+    :class:`MeshObject`.
+
+    Attributes:
+        mass: kg (give mass or density).
+        density: kg/m^3, used when mass is None (default 500).
+        position: (3,) m, the object frame's origin.
+        rotation: (3,) rotation vector of the object frame, rad.
+        velocity: (3,) m/s; angular_velocity: (3,) rad/s (world frame).
+        friction: Coulomb coefficient with the hand and the floor; None takes the simulator's.
+    """
+
+    mass: float | None = None
+    density: float | None = None
+    position: tuple = (0.0, 0.0, 0.0)
+    rotation: tuple = (0.0, 0.0, 0.0)
+    velocity: tuple = (0.0, 0.0, 0.0)
+    angular_velocity: tuple = (0.0, 0.0, 0.0)
+    friction: float | None = None
+
+    def _validate_common(self) -> None:
+        self.position = _vec("position", self.position)
+        self.rotation = _vec("rotation", self.rotation)
+        self.velocity = _vec("velocity", self.velocity)
+        self.angular_velocity = _vec("angular_velocity", self.angular_velocity)
+        if self.mass is not None:
+            self.mass = _positive("mass", self.mass)
+        if self.density is not None:
+            self.density = _positive("density", self.density)
+        if self.friction is not None:
+            f = float(self.friction)
+            if not np.isfinite(f) or f < 0.0:
+                raise ValueError(f"friction must be a non-negative number, got {self.friction!r}")
+            self.friction = f
+
+    def _mass_from(self, volume: float) -> float:
+        if self.mass is not None:
+            return self.mass
+        return (self.density if self.density is not None else 500.0) * volume
+
+    # Interface used by the simulator ---------------------------------------------------------
+    def volume(self) -> float:
+        raise NotImplementedError
+
+    def com_local(self) -> np.ndarray:
+        """Centre of mass in the object frame, m."""
+        return np.zeros(3)
+
+    def unit_second_moment(self) -> np.ndarray:
+        """int (r r^T) dV / V about the centre of mass (m^2), body frame."""
+        raise NotImplementedError
+
+    def surface_samples(self) -> np.ndarray:
+        """(S, 3) points on the surface (object frame), for contact."""
+        raise NotImplementedError
+
+    def total_mass(self) -> float:
+        return self._mass_from(self.volume())
+
+
+@dataclass
+class Box(RigidObject):
+    """An axis-aligned (in its frame) box of ``half_extents`` (3,) m; its frame is at its centre."""
+
+    half_extents: tuple = (0.005, 0.005, 0.005)
+
+    def __post_init__(self) -> None:
+        self.half_extents = _vec("half_extents", self.half_extents, positive=True)
+        self._validate_common()
+
+    def volume(self) -> float:
+        return float(8.0 * np.prod(self.half_extents))
+
+    def unit_second_moment(self) -> np.ndarray:
+        return np.diag(self.half_extents**2 / 3.0)
+
+    def surface_samples(self) -> np.ndarray:
+        # Corners, points along every edge and a grid on every face, so that edges and faces touch too.
+        t = np.linspace(-1.0, 1.0, 5)
+        g = np.stack(np.meshgrid(t, t, t, indexing="ij"), axis=-1).reshape(-1, 3)
+        on_surface = np.any(np.abs(g) == 1.0, axis=1)
+        return g[on_surface] * self.half_extents
+
+
+@dataclass
+class Sphere(RigidObject):
+    """A sphere of ``radius`` m; its frame is at its centre."""
+
+    radius: float = 0.01
+
+    def __post_init__(self) -> None:
+        self.radius = _positive("radius", self.radius)
+        self._validate_common()
+
+    def volume(self) -> float:
+        return 4.0 / 3.0 * np.pi * self.radius**3
+
+    def unit_second_moment(self) -> np.ndarray:
+        return np.eye(3) * self.radius**2 / 5.0
+
+    def surface_samples(self) -> np.ndarray:
+        import trimesh
+
+        return trimesh.creation.icosphere(subdivisions=2, radius=self.radius).vertices.copy()
+
+
+@dataclass
+class Capsule(RigidObject):
+    """A capsule of ``radius`` m whose axis runs along its frame's y from -half_height to +half_height."""
+
+    radius: float = 0.01
+    half_height: float = 0.02
+
+    def __post_init__(self) -> None:
+        self.radius = _positive("radius", self.radius)
+        self.half_height = _positive("half_height", self.half_height)
+        self._validate_common()
+
+    def _mesh(self):
+        import trimesh
+
+        # trimesh's capsule runs along z from 0 to height: centre it and turn its axis to y.
+        m = trimesh.creation.capsule(height=2.0 * self.half_height, radius=self.radius, count=[16, 16])
+        m.apply_translation(-m.bounds.mean(axis=0))
+        m.apply_transform(trimesh.transformations.rotation_matrix(-np.pi / 2.0, [1.0, 0.0, 0.0]))
+        return m
+
+    def volume(self) -> float:
+        return np.pi * self.radius**2 * (2.0 * self.half_height + 4.0 / 3.0 * self.radius)
+
+    def unit_second_moment(self) -> np.ndarray:
+        return _unit_second_moment_of_mesh(self._mesh())
+
+    def surface_samples(self) -> np.ndarray:
+        return self._mesh().vertices.copy()
+
+
+@dataclass
+class MeshObject(RigidObject):
+    """A watertight triangle mesh (a file trimesh reads, or a ``trimesh.Trimesh``), in metres."""
+
+    mesh: object = None
+
+    def __post_init__(self) -> None:
+        import trimesh
+
+        source = self.mesh
+        if isinstance(source, (str, os.PathLike)):
+            if not os.path.isfile(source):
+                raise FileNotFoundError(f"mesh: no file at {str(source)!r}")
+            try:
+                source = trimesh.load(source, force="mesh")
+            except Exception as e:  # trimesh raises many kinds for unreadable files
+                raise ValueError(f"mesh: {str(self.mesh)!r} is not a mesh trimesh can read ({e})") from None
+        if not isinstance(source, trimesh.Trimesh):
+            raise ValueError(f"mesh must be a path or a trimesh.Trimesh, got {type(self.mesh).__name__}")
+        if not source.is_watertight or source.volume <= 0.0:
+            raise ValueError("mesh must be watertight with outward faces (positive volume)")
+        self.mesh = source
+        self._validate_common()
+
+    def volume(self) -> float:
+        return float(self.mesh.volume)
+
+    def com_local(self) -> np.ndarray:
+        return np.asarray(self.mesh.center_mass, dtype=np.float64)
+
+    def unit_second_moment(self) -> np.ndarray:
+        return _unit_second_moment_of_mesh(self.mesh)
+
+    def surface_samples(self) -> np.ndarray:
+        return np.asarray(self.mesh.vertices, dtype=np.float64).copy()
+
+
+def _unit_second_moment_of_mesh(mesh) -> np.ndarray:
+    """int r r^T dV / V about the centre of mass, from trimesh's inertia tensor at unit density."""
+    inertia = np.asarray(mesh.moment_inertia) / mesh.volume  # I = tr(J) 1 - J per unit mass
+    return 0.5 * np.trace(inertia) * np.eye(3) - inertia
+
+
+RIGID_OBJECT_TYPES = (Box, Sphere, Capsule, MeshObject)

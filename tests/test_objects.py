@@ -1,0 +1,159 @@
+"""Rigid objects in the solve and their floor contact: finite differences and analytic friction cases."""
+
+import numpy as np
+import pytest
+import warp as wp
+
+import softhand as sh
+from kernels import floor_contact
+from softhand.kinematics import exp_so3, left_jacobian_so3
+
+FLOOR = 0.0
+
+
+def floor_case(seed):
+    rng = np.random.default_rng(seed)
+    n_bodies, n = 2, 8
+    body = rng.integers(0, n_bodies, size=n).astype(np.int32)
+    local = rng.normal(scale=0.01, size=(n, 3))
+    com = np.array([[0.0, 0.004, 0.0], [0.02, 0.006, 0.01]])
+    rot = np.stack([exp_so3(rng.normal(scale=0.5, size=3)) for _ in range(n_bodies)])
+    p = com[body] + np.einsum("nij,nj->ni", rot[body], local)
+    start = p + rng.normal(scale=2e-4, size=(n, 3))  # some slips below eps, some beyond
+    return {
+        "body": body, "local": local, "k": rng.uniform(500, 2000, n), "mu": rng.uniform(0.2, 1.0, n),
+        "lam": np.where(rng.random(n) < 0.7, rng.uniform(0.01, 0.1, n), 0.0), "start": start,
+    }, com, rot  # fmt: skip
+
+
+def evaluate(case, com, rot, eps=1e-4, project=False):
+    dev = "cpu"
+    n, nb = len(case["body"]), len(com)
+    args = [
+        wp.array(case["body"], dtype=int, device=dev),
+        wp.array(case["local"], dtype=wp.vec3d, device=dev),
+        wp.array(case["k"], dtype=wp.float64, device=dev),
+        wp.array(case["mu"], dtype=wp.float64, device=dev),
+        wp.array(case["lam"], dtype=wp.float64, device=dev),
+        wp.array(case["start"], dtype=wp.vec3d, device=dev),
+        wp.array(com, dtype=wp.vec3d, device=dev),
+        wp.array(rot, dtype=wp.mat33d, device=dev),
+        FLOOR,
+        eps,
+    ]
+    energy = wp.zeros(1, dtype=wp.float64, device=dev)
+    wp.launch(floor_contact.floor_energy, n, [*args, energy], device=dev)
+    grad = wp.zeros(2 * nb, dtype=wp.vec3d, device=dev)
+    hess = wp.zeros(4 * n, dtype=wp.mat33d, device=dev)
+    wp.launch(floor_contact.floor_gradient_hessian, n, [*args, 0, int(project), grad, hess], device=dev)
+    H = np.zeros((6 * nb, 6 * nb))
+    blocks = hess.numpy().reshape(n, 2, 2, 3, 3)
+    for i, b in enumerate(case["body"]):
+        for r in range(2):
+            for c in range(2):
+                H[3 * (2 * b + r) : 3 * (2 * b + r) + 3, 3 * (2 * b + c) : 3 * (2 * b + c) + 3] += blocks[i, r, c]
+    return energy.numpy()[0], grad.numpy().ravel(), H
+
+
+def moved(com, rot, delta):
+    d = delta.reshape(-1, 2, 3)
+    return com + d[:, 0], np.stack([exp_so3(d[b, 1]) @ rot[b] for b in range(len(rot))])
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_floor_contact_matches_finite_differences(seed):
+    case, com, rot = floor_case(seed)
+    _, grad, H = evaluate(case, com, rot)
+    m, h = grad.size, 1e-7
+
+    def chart_gradient(delta):
+        g = evaluate(case, *moved(com, rot, delta))[1].reshape(-1, 2, 3)
+        d = delta.reshape(-1, 2, 3)
+        return np.concatenate([np.concatenate([g[b, 0], left_jacobian_so3(d[b, 1]).T @ g[b, 1]]) for b in range(len(com))])
+
+    g_fd = np.array([(evaluate(case, *moved(com, rot, h * e))[0] - evaluate(case, *moved(com, rot, -h * e))[0]) / (2 * h) for e in np.eye(m)])
+    np.testing.assert_allclose(grad, g_fd, atol=1e-6 * np.abs(g_fd).max())
+    H_fd = np.stack([(chart_gradient(h * e) - chart_gradient(-h * e)) / (2 * h) for e in np.eye(m)], axis=1)
+    np.testing.assert_allclose(H, H_fd, atol=1e-5 * np.abs(H).max())
+    _, _, Hp = evaluate(case, com, rot, project=True)
+    assert np.linalg.eigvalsh(Hp).min() > -1e-9 * np.abs(Hp).max()
+
+
+def away(hand):
+    q = hand.zero_pose()
+    q[0:3] = [0.0, 0.4, 0.3]
+    return q
+
+
+def run_box(hand, frames, gravity=(0.0, -9.81, 0.0), friction=0.5, y0=0.005):
+    box = sh.Box(half_extents=(0.005,) * 3, mass=0.005, position=(0.0, y0, 0.0), friction=friction)
+    sim = sh.Simulator(hand, objects=[box], gravity=gravity)
+    sim.reset(away(hand))
+    path = []
+    for _ in range(frames):
+        sim.step()
+        path.append((sim.object_transforms()[0, :3, 3].copy(), sim.stats["max_penetration"]))
+    return sim, path
+
+
+def test_box_on_the_floor_settles_and_stays(hand):
+    sim, path = run_box(hand, 180, y0=0.006)  # dropped from 1 mm
+    settled = np.array([p for p, _ in path[90:]])
+    drift = np.linalg.norm(settled - settled[0], axis=1).max()
+    assert drift < 1e-4, f"drift {drift * 1e3:.3f} mm"
+    assert max(pen for _, pen in path[90:]) <= 5e-4
+    assert sim.stats["contacts"] >= 4
+    R = sim.object_transforms()[0, :3, :3]
+    assert np.abs(R - np.eye(3)).max() < 1e-3, "it lands flat"
+
+
+@pytest.mark.parametrize("degrees, slides", [(20.0, False), (40.0, True)])
+def test_tilted_gravity_sticks_or_slides_as_coulomb_says(hand, degrees, slides):
+    mu, g, t = 0.5, 9.81, np.radians(degrees)
+    gravity = (g * np.sin(t), -g * np.cos(t), 0.0)
+    sim, path = run_box(hand, 90, gravity=gravity, friction=mu)
+    x = np.array([p[0] for p, _ in path])
+    dt = sim.dt
+    if not slides:
+        assert abs(x[-1] - x[10]) < 1e-3, f"crept {abs(x[-1] - x[10]) * 1e3:.2f} mm in 0.9 s"
+    else:
+        v = np.gradient(x, dt)
+        a = np.polyfit(np.arange(30, 90) * dt, v[30:90], 1)[0]
+        expected = g * (np.sin(t) - mu * np.cos(t))
+        assert a == pytest.approx(expected, rel=0.1)
+
+
+def test_objects_validate_their_arguments():
+    with pytest.raises(ValueError, match="half_extents"):
+        sh.Box(half_extents=(0.01, -0.01, 0.01))
+    with pytest.raises(ValueError, match="mass"):
+        sh.Sphere(0.01, mass=0.0)
+    with pytest.raises(ValueError, match="radius"):
+        sh.Capsule(float("nan"), 0.02)
+    with pytest.raises(ValueError, match="position"):
+        sh.Box(position=(0.0, 1.0))
+    with pytest.raises(FileNotFoundError, match="mesh"):
+        sh.MeshObject("/no/such/mesh.stl")
+    hand = sh.load_hand(resolution="coarse")
+    with pytest.raises(ValueError, match="objects"):
+        sh.Simulator(hand, objects=["cube"])
+
+
+def test_sphere_capsule_and_mesh_rest_on_the_floor():
+    import trimesh
+
+    hand = sh.load_hand(resolution="coarse")
+    objects = [
+        sh.Sphere(0.01, mass=0.004, position=(0.1, 0.012, 0.0)),
+        sh.Capsule(0.008, 0.02, mass=0.006, position=(-0.1, 0.009, 0.0), rotation=(0.0, 0.0, np.pi / 2)),
+        sh.MeshObject(trimesh.creation.icosphere(subdivisions=2, radius=0.01), mass=0.004, position=(0.0, 0.012, 0.1)),
+    ]
+    sim = sh.Simulator(hand, objects=objects)
+    sim.reset(away(hand))
+    for _ in range(120):
+        sim.step()
+    T = sim.object_transforms()
+    np.testing.assert_allclose(T[0, 1, 3], 0.01, atol=6e-4)
+    np.testing.assert_allclose(T[1, 1, 3], 0.008, atol=6e-4)
+    np.testing.assert_allclose(T[2, 1, 3], 0.01, atol=6e-4)
+    assert sim.stats["max_penetration"] <= 5e-4
