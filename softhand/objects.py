@@ -93,6 +93,11 @@ class RigidObject:
     def total_mass(self) -> float:
         return self._mass_from(self.volume())
 
+    def contact_shape(self) -> tuple[int, np.ndarray]:
+        """(kind, size) of the analytic shape the skin contacts (kernels/object_contact.py); kind -1:
+        the skin does not touch this object yet."""
+        return -1, np.zeros(3)
+
 
 @dataclass
 class Box(RigidObject):
@@ -109,6 +114,9 @@ class Box(RigidObject):
 
     def unit_second_moment(self) -> np.ndarray:
         return np.diag(self.half_extents**2 / 3.0)
+
+    def contact_shape(self) -> tuple[int, np.ndarray]:
+        return 0, self.half_extents.copy()
 
     def surface_samples(self) -> np.ndarray:
         # Corners, points along every edge and a grid on every face, so that edges and faces touch too.
@@ -133,6 +141,9 @@ class Sphere(RigidObject):
 
     def unit_second_moment(self) -> np.ndarray:
         return np.eye(3) * self.radius**2 / 5.0
+
+    def contact_shape(self) -> tuple[int, np.ndarray]:
+        return 1, np.array([self.radius, 0.0, 0.0])
 
     def surface_samples(self) -> np.ndarray:
         import trimesh
@@ -166,6 +177,9 @@ class Capsule(RigidObject):
 
     def unit_second_moment(self) -> np.ndarray:
         return _unit_second_moment_of_mesh(self._mesh())
+
+    def contact_shape(self) -> tuple[int, np.ndarray]:
+        return 2, np.array([self.radius, self.half_height, 0.0])
 
     def surface_samples(self) -> np.ndarray:
         return self._mesh().vertices.copy()

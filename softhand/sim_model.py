@@ -292,6 +292,10 @@ class HandModel:
     floor_stiffness: np.ndarray
     floor_friction: np.ndarray
     body_damping: np.ndarray
+    skin_nodes: np.ndarray
+    object_shape_kind: np.ndarray
+    object_shape_size: np.ndarray
+    object_friction: np.ndarray
 
     @property
     def n_blocks(self) -> int:
@@ -391,5 +395,9 @@ def build_hand_model(hand: Hand, material: Material, dt: float, objects=(), fric
         floor_local=np.concatenate(samples).reshape(-1, 3) if objects else np.zeros((0, 3)),
         floor_stiffness=np.full(len(floor_body), material.contact_stiffness),
         body_damping=body_damping,
+        skin_nodes=np.unique(hand.surface_faces).astype(np.int32),
+        object_shape_kind=np.array([o.contact_shape()[0] for o in objects], dtype=np.int32),
+        object_shape_size=np.array([o.contact_shape()[1] for o in objects]).reshape(-1, 3),
+        object_friction=np.array(friction_of, dtype=np.float64),
         floor_friction=np.concatenate([np.full(len(p), f) for p, f in zip(samples, friction_of)]) if objects else np.zeros(0),
     )

@@ -47,7 +47,8 @@ class Simulator:
     Args:
         hand: the hand to simulate (:func:`softhand.load_hand`).
         objects: rigid objects (:class:`~softhand.objects.Box`, ``Sphere``, ``Capsule``, ``MeshObject``),
-            simulated in the same solve; they touch the floor (contact with the skin is not there yet).
+            simulated in the same solve; they touch the floor and the skin (the skin's surface nodes
+            against boxes, spheres and capsules; mesh objects touch only the floor so far).
         floor: height of the floor plane y = floor (m); the hand does not touch it (as in the paper).
         gravity: (3,) m/s^2.
         dt: time step (s), one frame per :meth:`step`.
@@ -95,7 +96,12 @@ class Simulator:
         self.stats: dict = {}
         with wp.ScopedDevice(self.device):
             self._solver = NewtonSolver(
-                self.model, self.settings, self.device, self.floor, self.material.friction_velocity * self.dt
+                self.model,
+                self.settings,
+                self.device,
+                self.floor,
+                self.material.friction_velocity * self.dt,
+                self.material.contact_stiffness,
             )
         self._graph = None
         self._joint_minus_com = hand.joint_positions - self.model.bodies.rest_com[:16]

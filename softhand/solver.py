@@ -14,7 +14,7 @@ import numpy as np
 import warp as wp
 import warp.sparse as wsp
 
-from kernels import elasticity, floor_contact, integrator, joint_axes, linalg, newton, springs
+from kernels import elasticity, floor_contact, integrator, joint_axes, linalg, newton, object_contact, springs
 
 from .sim_model import HandModel
 
@@ -72,9 +72,15 @@ def _hessian_pattern(model: HandModel, spring_arrays: dict, spring_blocks: int, 
     ft = model.n_nodes + 2 * model.floor_body
     floor_rows = np.stack([ft, ft, ft + 1, ft + 1], axis=1).ravel()
     floor_cols = np.stack([ft, ft + 1, ft, ft + 1], axis=1).ravel()
+    # Skin node / object pairs: (node, object translation, object rotation) squared, row-major.
+    nodes = np.repeat(model.skin_nodes, len(model.object_shape_kind)) if len(model.object_shape_kind) else np.zeros(0, int)
+    bodies = np.tile(16 + np.arange(len(model.object_shape_kind)), len(model.skin_nodes))
+    slots = np.stack([nodes, model.n_nodes + 2 * bodies, model.n_nodes + 2 * bodies + 1], axis=1)
+    pair_rows = np.repeat(slots, 3, axis=1).ravel()
+    pair_cols = np.tile(slots, (1, 3)).ravel()
     return (
-        np.concatenate([tet_rows, rows.numpy(), axis_rows, floor_rows]).astype(np.int32),
-        np.concatenate([tet_cols, cols.numpy(), axis_cols, floor_cols]).astype(np.int32),
+        np.concatenate([tet_rows, rows.numpy(), axis_rows, floor_rows, pair_rows]).astype(np.int32),
+        np.concatenate([tet_cols, cols.numpy(), axis_cols, floor_cols, pair_cols]).astype(np.int32),
     )
 
 
@@ -82,7 +88,13 @@ class NewtonSolver:
     """Device arrays and the launch sequence of one implicit frame for a :class:`HandModel`."""
 
     def __init__(
-        self, model: HandModel, settings: SolverSettings, device: wp.context.Device, floor: float, friction_eps: float
+        self,
+        model: HandModel,
+        settings: SolverSettings,
+        device: wp.context.Device,
+        floor: float,
+        friction_eps: float,
+        contact_stiffness: float,
     ) -> None:
         self.model = model
         self.floor_height = float(floor)
@@ -149,12 +161,32 @@ class NewtonSolver:
             wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),  # position at the frame's start
         ]
         self.contact_stats = wp.zeros(2, dtype=wp.float64, device=d)
+        n_obj = len(model.object_shape_kind)
+        self.n_skin = len(model.skin_nodes) if n_obj else 0
+        self.n_objects = n_obj
+        self.contact_stiffness = float(contact_stiffness)
+        if n_obj:
+            shape = (self.n_skin, n_obj)
+            self.contact = [
+                wp.array(model.skin_nodes, dtype=int, device=d),
+                wp.array(16 + np.arange(n_obj), dtype=int, device=d),
+                wp.array(model.object_shape_kind, dtype=int, device=d),
+                vec(model.object_shape_size),
+                vec(-model.object_com_local),
+                wp.array(model.object_friction, dtype=wp.float64, device=d),
+            ]
+            self.contact_lag = [
+                wp.zeros(shape, dtype=wp.float64, device=d),
+                wp.zeros(shape, dtype=wp.vec3d, device=d),
+                wp.zeros(shape, dtype=wp.vec3d, device=d),
+            ]
         self.body_damping = wp.array(model.body_damping, dtype=wp.float64, device=d)
 
         # Linear system with a fixed sparsity pattern.
         self.n_springs = len(s["stiffness"])
         self.n_axes = len(a.stiffness)
-        n_values = len(model.tets) * 16 + spring_blocks + self.n_axes * 4 + self.n_floor * 4
+        n_pairs = len(model.skin_nodes) * len(model.object_shape_kind)
+        n_values = len(model.tets) * 16 + spring_blocks + self.n_axes * 4 + self.n_floor * 4 + n_pairs * 9
         self.hess_values = wp.zeros(n_values, dtype=wp.mat33d, device=d)
         t_end = len(model.tets) * 16
         s_end = t_end + spring_blocks
@@ -162,7 +194,9 @@ class NewtonSolver:
         self.hess_tets = self.hess_values[0:t_end]
         self.hess_springs = self.hess_values[t_end:s_end]
         self.hess_axes = self.hess_values[s_end:a_end]
-        self.hess_floor = self.hess_values[a_end:n_values] if self.n_floor else None
+        f_end = a_end + self.n_floor * 4
+        self.hess_floor = self.hess_values[a_end:f_end] if self.n_floor else None
+        self.hess_contact = self.hess_values[f_end:n_values] if n_pairs else None
         rows, cols = _hessian_pattern(model, self.springs, spring_blocks, d)
         # warp.sparse builds the pattern once; every iteration refills its values by a gather.
         self.matrix = wsp.bsr_zeros(self.n_blocks, self.n_blocks, wp.mat33d, device=d)
@@ -223,6 +257,13 @@ class NewtonSolver:
         wp.launch(joint_axes.axis_energy, self.n_axes, [*self.axes, rot, out], device=d)
         if self.n_floor:
             wp.launch(floor_contact.floor_energy, self.n_floor, [*self.floor, com, rot, self.floor_height, self.friction_eps, out], device=d)
+        if self.n_skin:
+            wp.launch(
+                object_contact.contact_energy,
+                (self.n_skin, self.n_objects),
+                [*self.contact, self.contact_stiffness, self.friction_eps, *self.contact_lag, x, com, rot, out],
+                device=d,
+            )
 
     def _gradient_hessian(self) -> None:
         m, d = self.model, self.device
@@ -256,6 +297,16 @@ class NewtonSolver:
                 [*self.floor, self.com, self.rot, self.floor_height, self.friction_eps, self.n_nodes, 1, self.grad, self.hess_floor],
                 device=d,
             )
+        if self.n_skin:
+            wp.launch(
+                object_contact.contact_gradient_hessian,
+                (self.n_skin, self.n_objects),
+                [
+                    *self.contact, self.contact_stiffness, self.friction_eps, *self.contact_lag,
+                    self.x, self.com, self.rot, self.n_nodes, self.grad, self.hess_contact,
+                ],
+                device=d,
+            )  # fmt: skip
 
     # --- linear solve -------------------------------------------------------------------------
     def _cg_iteration(self) -> None:
@@ -323,6 +374,13 @@ class NewtonSolver:
                 [self.floor[0], self.floor[1], self.floor[2], self.com_prev, self.rot_prev, self.floor_height, self.floor[4], self.floor[5]],
                 device=d,
             )
+        if self.n_skin:
+            wp.launch(
+                object_contact.contact_lag,
+                (self.n_skin, self.n_objects),
+                [*self.contact[:5], self.contact_stiffness, self.x_prev, self.com_prev, self.rot_prev, *self.contact_lag],
+                device=d,
+            )
         self.cg_int[linalg.CG_TOTAL : linalg.CG_TOTAL + 1].zero_()
         self.ls[newton.E0 : newton.E0 + 1].zero_()
         self._energy(self.x, self.com, self.rot, newton.E0)
@@ -338,5 +396,12 @@ class NewtonSolver:
                 floor_contact.floor_penetration,
                 self.n_floor,
                 [self.floor[0], self.floor[1], self.com, self.rot, self.floor_height, self.contact_stats],
+                device=d,
+            )
+        if self.n_skin:
+            wp.launch(
+                object_contact.contact_penetration,
+                (self.n_skin, self.n_objects),
+                [*self.contact[:5], self.x, self.com, self.rot, self.contact_stats],
                 device=d,
             )

@@ -157,3 +157,70 @@ def test_sphere_capsule_and_mesh_rest_on_the_floor():
     np.testing.assert_allclose(T[1, 1, 3], 0.008, atol=6e-4)
     np.testing.assert_allclose(T[2, 1, 3], 0.01, atol=6e-4)
     assert sim.stats["max_penetration"] <= 5e-4
+
+
+def contact_case(seed):
+    """Three skin nodes near a box and a sphere: some inside (normal force), some with lagged friction."""
+    from kernels import object_contact
+
+    rng = np.random.default_rng(seed)
+    com = np.array([[0.0, 0.0, 0.0], [0.03, 0.0, 0.0]])
+    rot = np.stack([exp_so3(rng.normal(scale=0.4, size=3)) for _ in range(2)])
+    x = np.concatenate([com[0] + rng.uniform(-0.006, 0.006, (3, 3)), com[1] + rng.normal(scale=0.006, size=(3, 3))])
+    n_skin, n_obj = len(x), 2
+    lam = np.where(rng.random((n_skin, n_obj)) < 0.7, rng.uniform(0.01, 0.1, (n_skin, n_obj)), 0.0)
+    normal = rng.normal(size=(n_skin, n_obj, 3))
+    normal /= np.linalg.norm(normal, axis=2, keepdims=True)
+    material = np.einsum("oji,soj->soi", rot, x[:, None, :] - com[None]) + rng.normal(scale=3e-6, size=(n_skin, n_obj, 3))
+    arrays = dict(
+        skin=np.arange(n_skin, dtype=np.int32), body=np.array([0, 1], dtype=np.int32),
+        kind=np.array([object_contact.BOX, object_contact.SPHERE], dtype=np.int32),
+        size=np.array([[0.005, 0.004, 0.006], [0.008, 0.0, 0.0]]), offset=np.zeros((2, 3)),
+        friction=np.array([0.5, 0.9]), lam=lam, normal=normal, material=material,
+    )  # fmt: skip
+    return arrays, x, com, rot
+
+
+def contact_terms(c, x, com, rot, eps=1e-5, k=2000.0):
+    from kernels import object_contact
+
+    dev = "cpu"
+    args = [
+        wp.array(c["skin"], dtype=int, device=dev), wp.array(c["body"], dtype=int, device=dev),
+        wp.array(c["kind"], dtype=int, device=dev), wp.array(c["size"], dtype=wp.vec3d, device=dev),
+        wp.array(c["offset"], dtype=wp.vec3d, device=dev), wp.array(c["friction"], dtype=wp.float64, device=dev),
+        k, eps, wp.array(c["lam"], dtype=wp.float64, device=dev), wp.array(c["normal"], dtype=wp.vec3d, device=dev),
+        wp.array(c["material"], dtype=wp.vec3d, device=dev), wp.array(x, dtype=wp.vec3d, device=dev),
+        wp.array(com, dtype=wp.vec3d, device=dev), wp.array(rot, dtype=wp.mat33d, device=dev),
+    ]  # fmt: skip
+    energy = wp.zeros(1, dtype=wp.float64, device=dev)
+    shape = (len(x), len(com))
+    wp.launch(object_contact.contact_energy, shape, [*args, energy], device=dev)
+    n_nodes = len(x)
+    grad = wp.zeros(n_nodes + 2 * len(com), dtype=wp.vec3d, device=dev)
+    hess = wp.zeros(len(x) * len(com) * 9, dtype=wp.mat33d, device=dev)
+    wp.launch(object_contact.contact_gradient_hessian, shape, [*args, n_nodes, grad, hess], device=dev)
+    return energy.numpy()[0], grad.numpy().ravel(), hess.numpy()
+
+
+def test_skin_object_contact_gradient_matches_finite_differences():
+    for seed in range(3):
+        c, x, com, rot = contact_case(seed)
+        energy, grad, hess = contact_terms(c, x, com, rot)
+        assert energy > 0.0
+        n = len(x)
+
+        def energy_at(delta):
+            d = delta.reshape(-1, 3)
+            xs = x + d[:n]
+            coms = com + d[n::2]
+            rots = np.stack([exp_so3(d[n + 2 * b + 1]) @ rot[b] for b in range(len(com))])
+            return contact_terms(c, xs, coms, rots)[0]
+
+        h = 1e-8
+        g_fd = np.array([(energy_at(h * e) - energy_at(-h * e)) / (2 * h) for e in np.eye(grad.size)])
+        np.testing.assert_allclose(grad, g_fd, atol=2e-6 * np.abs(g_fd).max())
+        # Each pair's Gauss-Newton Hessian (9 blocks over node, translation, rotation) is PSD.
+        for b in hess.reshape(-1, 3, 3, 3, 3):
+            H = b.transpose(0, 2, 1, 3).reshape(9, 9)
+            assert np.linalg.eigvalsh(0.5 * (H + H.T)).min() > -1e-9 * max(1.0, np.abs(H).max())

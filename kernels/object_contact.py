@@ -1,0 +1,220 @@
+"""Contact of skin surface nodes with rigid objects: penalty on the object's signed distance, lagged
+Coulomb friction.
+
+For node ``x`` and object (centre of mass ``c``, rotation ``R``, shape ``s``) the node's position in
+the object's centre-of-mass frame is ``p = R^T (x - c)`` and its signed distance ``sdf_s(p)`` (negative
+inside). The penalty is ``k/2 max(-sdf, 0)^2``. Friction (IPC-style, as in kernels/floor_contact.py) is
+``mu lam f0(|u|)`` with ``u = T (x - c - R r)``: ``r`` the object's material point under the node at the
+start of the frame, ``lam`` the normal force there and ``T`` the projector onto that contact's tangent
+plane. With ``w = dx - dc + d x dtheta`` (``d = x - c``) the variation of the node relative to the
+object, the gradient is exact and the Hessian is the Gauss–Newton ``J^T K J`` (positive semi-definite).
+
+Shapes (``shape_kind``, ``shape_size``, ``shape_offset`` = the shape frame's origin in the centre-of-mass
+frame): BOX (half extents), SPHERE (radius in x), CAPSULE (radius in x, half height in y, axis along y).
+Unknown blocks follow kernels/springs.py. Each (node, object) pair writes 9 Hessian blocks over (node,
+object translation, object rotation).
+"""
+
+import warp as wp
+
+BOX = wp.constant(0)
+SPHERE = wp.constant(1)
+CAPSULE = wp.constant(2)
+
+PAIR_HESSIAN_BLOCKS = 9
+
+
+@wp.func
+def shape_sdf(kind: int, size: wp.vec3d, p: wp.vec3d):
+    """Signed distance (m) of p (shape frame) to the shape's surface; negative inside (kind -1: none)."""
+    if kind < 0:
+        return wp.float64(1.0)
+    if kind == SPHERE:
+        return wp.length(p) - size[0]
+    if kind == CAPSULE:
+        y = wp.clamp(p[1], -size[1], size[1])
+        return wp.length(p - wp.vec3d(wp.float64(0.0), y, wp.float64(0.0))) - size[0]
+    q = wp.vec3d(wp.abs(p[0]) - size[0], wp.abs(p[1]) - size[1], wp.abs(p[2]) - size[2])
+    outside = wp.vec3d(wp.max(q[0], wp.float64(0.0)), wp.max(q[1], wp.float64(0.0)), wp.max(q[2], wp.float64(0.0)))
+    return wp.length(outside) + wp.min(wp.max(q[0], wp.max(q[1], q[2])), wp.float64(0.0))
+
+
+@wp.func
+def shape_normal(kind: int, size: wp.vec3d, p: wp.vec3d):
+    """Outward unit gradient of :func:`shape_sdf` at p (central differences of the exact distance)."""
+    h = wp.float64(1e-7)
+    n = wp.vec3d(
+        shape_sdf(kind, size, p + wp.vec3d(h, wp.float64(0.0), wp.float64(0.0))) - shape_sdf(kind, size, p - wp.vec3d(h, wp.float64(0.0), wp.float64(0.0))),
+        shape_sdf(kind, size, p + wp.vec3d(wp.float64(0.0), h, wp.float64(0.0))) - shape_sdf(kind, size, p - wp.vec3d(wp.float64(0.0), h, wp.float64(0.0))),
+        shape_sdf(kind, size, p + wp.vec3d(wp.float64(0.0), wp.float64(0.0), h)) - shape_sdf(kind, size, p - wp.vec3d(wp.float64(0.0), wp.float64(0.0), h)),
+    )
+    length = wp.length(n)
+    if length > wp.float64(0.0):
+        return n / length
+    return wp.vec3d(wp.float64(0.0), wp.float64(1.0), wp.float64(0.0))
+
+
+@wp.func
+def _f0(y: wp.float64, eps: wp.float64):
+    if y < eps:
+        return -y * y * y / (wp.float64(3.0) * eps * eps) + y * y / eps + eps / wp.float64(3.0)
+    return y
+
+
+@wp.func
+def _f1_over_y(y: wp.float64, eps: wp.float64):
+    if y < eps:
+        return -y / (eps * eps) + wp.float64(2.0) / eps
+    return wp.float64(1.0) / y
+
+
+@wp.func
+def _df1(y: wp.float64, eps: wp.float64):
+    if y < eps:
+        return -wp.float64(2.0) * y / (eps * eps) + wp.float64(2.0) / eps
+    return wp.float64(0.0)
+
+
+@wp.kernel
+def contact_lag(
+    skin_nodes: wp.array(dtype=int),
+    object_body: wp.array(dtype=int),
+    shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d),
+    shape_offset: wp.array(dtype=wp.vec3d),
+    stiffness: wp.float64,
+    x: wp.array(dtype=wp.vec3d),
+    body_com: wp.array(dtype=wp.vec3d),
+    body_rot: wp.array(dtype=wp.mat33d),
+    normal_force_out: wp.array2d(dtype=wp.float64),
+    normal_out: wp.array2d(dtype=wp.vec3d),
+    material_point_out: wp.array2d(dtype=wp.vec3d),
+):
+    """At the start of a frame, per (node, object): normal force, world normal, object material point."""
+    i, o = wp.tid()
+    b = object_body[o]
+    R = body_rot[b]
+    xi = x[skin_nodes[i]]
+    p = wp.transpose(R) * (xi - body_com[b])
+    depth = -shape_sdf(shape_kind[o], shape_size[o], p - shape_offset[o])
+    normal_force_out[i, o] = stiffness * wp.max(depth, wp.float64(0.0))
+    normal_out[i, o] = R * shape_normal(shape_kind[o], shape_size[o], p - shape_offset[o])
+    material_point_out[i, o] = p
+
+
+@wp.func
+def _pair_terms(
+    i: int, o: int, skin_nodes: wp.array(dtype=int), object_body: wp.array(dtype=int),
+    shape_kind: wp.array(dtype=int), shape_size: wp.array(dtype=wp.vec3d), shape_offset: wp.array(dtype=wp.vec3d),
+    friction: wp.array(dtype=wp.float64), stiffness: wp.float64, eps: wp.float64,
+    normal_force: wp.array2d(dtype=wp.float64), lag_normal: wp.array2d(dtype=wp.vec3d),
+    material_point: wp.array2d(dtype=wp.vec3d),
+    x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
+):  # fmt: skip
+    """Energy of a pair, and the world-space gradient and Gauss–Newton Hessian of its normal part
+    (``fn``, ``Kn``; lever ``d = x - c``) and of its friction part (``ff``, ``Kf``; lever ``a = R r``)."""
+    b = object_body[o]
+    R = body_rot[b]
+    d = x[skin_nodes[i]] - body_com[b]
+    p = wp.transpose(R) * d
+    depth = -shape_sdf(shape_kind[o], shape_size[o], p - shape_offset[o])
+    e = wp.float64(0.0)
+    fn = wp.vec3d()
+    Kn = wp.mat33d()
+    if depth > wp.float64(0.0):
+        n = R * shape_normal(shape_kind[o], shape_size[o], p - shape_offset[o])
+        e = wp.float64(0.5) * stiffness * depth * depth
+        fn = -stiffness * depth * n
+        Kn = stiffness * wp.outer(n, n)
+    a = R * material_point[i, o]
+    ff = wp.vec3d()
+    Kf = wp.mat33d()
+    lam = normal_force[i, o]
+    if lam > wp.float64(0.0):
+        nl = lag_normal[i, o]
+        T = wp.identity(3, dtype=wp.float64) - wp.outer(nl, nl)
+        u = T * (d - a)
+        y = wp.length(u)
+        w = friction[o] * lam
+        e += w * _f0(y, eps)
+        g_over_y = w * _f1_over_y(y, eps)
+        # d|u| chain: u = T (d - a), so the gradient w.r.t. the relative motion is T^T (f1/y) u.
+        ff = g_over_y * (T * u)
+        Kf = g_over_y * T
+        if y > wp.float64(0.0):
+            tu = T * u
+            Kf = Kf + (w * _df1(y, eps) - g_over_y) * wp.outer(tu, tu) / (y * y)
+    return e, fn, Kn, ff, Kf, d, a
+
+
+@wp.kernel
+def contact_energy(
+    skin_nodes: wp.array(dtype=int), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d), shape_offset: wp.array(dtype=wp.vec3d), friction: wp.array(dtype=wp.float64),
+    stiffness: wp.float64, eps: wp.float64, normal_force: wp.array2d(dtype=wp.float64),
+    lag_normal: wp.array2d(dtype=wp.vec3d), material_point: wp.array2d(dtype=wp.vec3d),
+    x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
+    energy_out: wp.array(dtype=wp.float64),
+):  # fmt: skip
+    i, o = wp.tid()
+    e, fn, Kn, ff, Kf, d, a = _pair_terms(
+        i, o, skin_nodes, object_body, shape_kind, shape_size, shape_offset, friction, stiffness, eps,
+        normal_force, lag_normal, material_point, x, body_com, body_rot,
+    )  # fmt: skip
+    wp.atomic_add(energy_out, 0, e)
+
+
+@wp.kernel
+def contact_gradient_hessian(
+    skin_nodes: wp.array(dtype=int), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d), shape_offset: wp.array(dtype=wp.vec3d), friction: wp.array(dtype=wp.float64),
+    stiffness: wp.float64, eps: wp.float64, normal_force: wp.array2d(dtype=wp.float64),
+    lag_normal: wp.array2d(dtype=wp.vec3d), material_point: wp.array2d(dtype=wp.vec3d),
+    x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
+    n_nodes: int, grad_out: wp.array(dtype=wp.vec3d), hess_out: wp.array(dtype=wp.mat33d),
+):  # fmt: skip
+    """Gradient into the node and the object's blocks; 9 Gauss–Newton Hessian blocks per pair."""
+    i, o = wp.tid()
+    e, fn, Kn, ff, Kf, d, a = _pair_terms(
+        i, o, skin_nodes, object_body, shape_kind, shape_size, shape_offset, friction, stiffness, eps,
+        normal_force, lag_normal, material_point, x, body_com, body_rot,
+    )  # fmt: skip
+    b = object_body[o]
+    node = skin_nodes[i]
+    t_dof = n_nodes + 2 * b
+    f = fn + ff
+    K = Kn + Kf
+    wp.atomic_add(grad_out, node, f)
+    wp.atomic_add(grad_out, t_dof, -f)
+    wp.atomic_add(grad_out, t_dof + 1, wp.cross(fn, d) + wp.cross(ff, a))
+    # J = [I, -I, [lever]x] over (node, object translation, object rotation), per part.
+    Jn = wp.skew(d)
+    Jf = wp.skew(a)
+    KJ = Kn * Jn + Kf * Jf
+    base = (i * object_body.shape[0] + o) * 9
+    hess_out[base + 0] = K
+    hess_out[base + 1] = -K
+    hess_out[base + 2] = KJ
+    hess_out[base + 3] = -K
+    hess_out[base + 4] = K
+    hess_out[base + 5] = -KJ
+    hess_out[base + 6] = wp.transpose(KJ)
+    hess_out[base + 7] = -wp.transpose(KJ)
+    hess_out[base + 8] = wp.transpose(Jn) * Kn * Jn + wp.transpose(Jf) * Kf * Jf
+
+
+@wp.kernel
+def contact_penetration(
+    skin_nodes: wp.array(dtype=int), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d), shape_offset: wp.array(dtype=wp.vec3d),
+    x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
+    stats_out: wp.array(dtype=wp.float64),
+):  # fmt: skip
+    """stats_out[0] = deepest penetration (m), stats_out[1] += pairs in contact."""
+    i, o = wp.tid()
+    b = object_body[o]
+    p = wp.transpose(body_rot[b]) * (x[skin_nodes[i]] - body_com[b])
+    depth = -shape_sdf(shape_kind[o], shape_size[o], p - shape_offset[o])
+    if depth > wp.float64(0.0):
+        wp.atomic_max(stats_out, 0, depth)
+        wp.atomic_add(stats_out, 1, wp.float64(1.0))
