@@ -293,6 +293,7 @@ class HandModel:
     floor_friction: np.ndarray
     body_damping: np.ndarray
     skin_nodes: np.ndarray
+    surface_faces: np.ndarray
     object_shape_kind: np.ndarray
     object_shape_size: np.ndarray
     object_friction: np.ndarray
@@ -396,6 +397,7 @@ def build_hand_model(hand: Hand, material: Material, dt: float, objects=(), fric
         floor_stiffness=np.full(len(floor_body), material.contact_stiffness),
         body_damping=body_damping,
         skin_nodes=np.unique(hand.surface_faces).astype(np.int32),
+        surface_faces=hand.surface_faces.astype(np.int32),
         object_shape_kind=np.array([o.contact_shape()[0] for o in objects], dtype=np.int32),
         object_shape_size=np.array([o.contact_shape()[1] for o in objects]).reshape(-1, 3),
         object_friction=np.array(friction_of, dtype=np.float64),

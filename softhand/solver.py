@@ -14,9 +14,13 @@ import numpy as np
 import warp as wp
 import warp.sparse as wsp
 
-from kernels import elasticity, floor_contact, integrator, joint_axes, linalg, newton, object_contact, springs
+from kernels import elasticity, floor_contact, integrator, joint_axes, linalg, newton, object_contact, sample_contact, springs
 
 from .sim_model import HandModel
+
+
+SAMPLE_MARGIN = 0.005
+"""m: an object sample looks for a skin triangle this close at the start of a frame."""
 
 
 @dataclass(frozen=True)
@@ -180,6 +184,20 @@ class NewtonSolver:
                 wp.zeros(shape, dtype=wp.vec3d, device=d),
                 wp.zeros(shape, dtype=wp.vec3d, device=d),
             ]
+            # Object samples against skin triangles (kernels/sample_contact.py): faces around each skin node.
+            faces = model.surface_faces
+            local = np.searchsorted(model.skin_nodes, faces)
+            owner = local.ravel()
+            order = np.argsort(owner, kind="stable")
+            counts = np.bincount(owner, minlength=self.n_skin)
+            self.node_face_offsets = wp.array(np.concatenate([[0], np.cumsum(counts)]), dtype=int, device=d)
+            self.node_faces = wp.array((order // 3).astype(np.int32), dtype=int, device=d)
+            self.faces = wp.array(faces, dtype=wp.vec3i, device=d)
+            self.sample_lag = [
+                wp.zeros(self.n_floor, dtype=int, device=d),
+                wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),
+                wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),
+            ]
         self.body_damping = wp.array(model.body_damping, dtype=wp.float64, device=d)
 
         # Linear system with a fixed sparsity pattern.
@@ -259,6 +277,12 @@ class NewtonSolver:
             wp.launch(floor_contact.floor_energy, self.n_floor, [*self.floor, com, rot, self.floor_height, self.friction_eps, out], device=d)
         if self.n_skin:
             wp.launch(
+                sample_contact.sample_energy,
+                self.n_floor,
+                [self.floor[0], self.floor[1], self.faces, *self.sample_lag, self.contact_stiffness, x, com, rot, out],
+                device=d,
+            )
+            wp.launch(
                 object_contact.contact_energy,
                 (self.n_skin, self.n_objects),
                 [*self.contact, self.contact_stiffness, self.friction_eps, *self.contact_lag, x, com, rot, out],
@@ -318,7 +342,19 @@ class NewtonSolver:
 
     def _linear_solve(self) -> None:
         d, nb = self.device, self.n_blocks
-        wp.launch(linalg.gather_blocks, self.nnz, [self.dest_offsets, self.source_order, self.hess_values, self.matrix.values], device=d)
+        A = self.matrix
+        wp.launch(linalg.gather_blocks, self.nnz, [self.dest_offsets, self.source_order, self.hess_values, A.values], device=d)
+        if self.n_skin:
+            # Its triangles change from frame to frame: gradient and blocks go straight into the matrix.
+            wp.launch(
+                sample_contact.sample_gradient_hessian,
+                self.n_floor,
+                [
+                    self.floor[0], self.floor[1], self.faces, *self.sample_lag, self.contact_stiffness,
+                    self.x, self.com, self.rot, self.n_nodes, self.grad, A.offsets, A.columns, A.values,
+                ],
+                device=d,
+            )  # fmt: skip
         wp.launch(linalg.invert_blocks, nb, [self.matrix.values, self.diag_index, self.precond], device=d)
         self.cg[0 : linalg.TOL2].zero_()
         wp.launch(linalg.cg_begin, nb, [self.grad, self.precond, self.cg, self.step, self.r, self.z, self.p], device=d)
@@ -376,6 +412,15 @@ class NewtonSolver:
             )
         if self.n_skin:
             wp.launch(
+                sample_contact.sample_lag,
+                self.n_floor,
+                [
+                    self.floor[0], self.floor[1], self.contact[0], self.node_face_offsets, self.node_faces, self.faces,
+                    SAMPLE_MARGIN, self.x_prev, self.com_prev, self.rot_prev, *self.sample_lag,
+                ],
+                device=d,
+            )  # fmt: skip
+            wp.launch(
                 object_contact.contact_lag,
                 (self.n_skin, self.n_objects),
                 [*self.contact[:5], self.contact_stiffness, self.x_prev, self.com_prev, self.rot_prev, *self.contact_lag],
@@ -399,6 +444,12 @@ class NewtonSolver:
                 device=d,
             )
         if self.n_skin:
+            wp.launch(
+                sample_contact.sample_penetration,
+                self.n_floor,
+                [self.floor[0], self.floor[1], self.faces, *self.sample_lag, self.x, self.com, self.rot, self.contact_stats],
+                device=d,
+            )
             wp.launch(
                 object_contact.contact_penetration,
                 (self.n_skin, self.n_objects),

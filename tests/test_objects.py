@@ -224,3 +224,24 @@ def test_skin_object_contact_gradient_matches_finite_differences():
         for b in hess.reshape(-1, 3, 3, 3, 3):
             H = b.transpose(0, 2, 1, 3).reshape(9, 9)
             assert np.linalg.eigvalsh(0.5 * (H + H.T)).min() > -1e-9 * max(1.0, np.abs(H).max())
+
+
+def test_a_ball_dropped_on_the_upturned_palm_stays_on_it(hand):
+    q = hand.zero_pose()
+    q[0:3] = [0.0, 0.1, 0.0]
+    q[3:6] = [0.0, 0.0, np.pi]  # palm up
+    x = hand.rest_vertices @ exp_so3(q[3:6]).T + q[:3]
+    rest = hand.rest_vertices
+    palm = (rest[:, 0] > -0.01) & (rest[:, 0] < 0.03) & (rest[:, 2] > -0.08) & (rest[:, 2] < -0.04)
+    top = x[palm, 1].max()
+    ball = sh.Sphere(0.012, mass=0.01, position=(x[palm, 0].mean(), top + 0.015, x[palm, 2].mean()), friction=0.8)
+    sim = sh.Simulator(hand, objects=[ball])
+    sim.reset(q)
+    heights, penetration = [], []
+    for _ in range(90):
+        sim.step()
+        heights.append(sim.object_transforms()[0, 1, 3])
+        penetration.append(sim.stats["max_penetration"])
+    assert min(heights) > top, "the ball never passes through the hand"
+    assert abs(heights[-1] - (top + 0.012)) < 4e-3, "it rests on the palm"
+    assert max(penetration[30:]) < 5e-4
