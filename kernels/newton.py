@@ -108,3 +108,33 @@ def copy_if_accepted(
         b = i - n_nodes
         com[b] = com_trial[b]
         rot[b] = rot_trial[b]
+
+
+@wp.kernel
+def keep_better_start(
+    ls: wp.array(dtype=wp.float64),
+    n_nodes: int,
+    x_prev: wp.array(dtype=wp.vec3d),
+    com_prev: wp.array(dtype=wp.vec3d),
+    rot_prev: wp.array(dtype=wp.mat33d),
+    x: wp.array(dtype=wp.vec3d),
+    com: wp.array(dtype=wp.vec3d),
+    rot: wp.array(dtype=wp.mat33d),
+):
+    """Start Newton at the last frame's state instead of the velocity-carried one when its energy
+    (in E_TRIAL) is lower than the carried one's (in E0): after a violent frame the carried state can
+    overshoot far."""
+    i = wp.tid()
+    if ls[E_TRIAL] >= ls[E0]:
+        return
+    if i < n_nodes:
+        x[i] = x_prev[i]
+    else:
+        b = i - n_nodes
+        com[b] = com_prev[b]
+        rot[b] = rot_prev[b]
+
+
+@wp.kernel
+def take_lower_energy(ls: wp.array(dtype=wp.float64)):
+    ls[E0] = wp.min(ls[E0], ls[E_TRIAL])

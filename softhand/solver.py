@@ -427,8 +427,16 @@ class NewtonSolver:
                 device=d,
             )
         self.cg_int[linalg.CG_TOTAL : linalg.CG_TOTAL + 1].zero_()
-        self.ls[newton.E0 : newton.E0 + 1].zero_()
+        self.ls[newton.E0 : newton.E_TRIAL + 1].zero_()
         self._energy(self.x, self.com, self.rot, newton.E0)
+        self._energy(self.x_prev, self.com_prev, self.rot_prev, newton.E_TRIAL)
+        wp.launch(
+            newton.keep_better_start,
+            self.n_nodes + self.n_bodies,
+            [self.ls, self.n_nodes, self.x_prev, self.com_prev, self.rot_prev, self.x, self.com, self.rot],
+            device=d,
+        )
+        wp.launch(newton.take_lower_energy, 1, [self.ls], device=d)
         wp.launch(newton.newton_begin, 1, [self.ls, self.nt, self.energy_history], device=d)
         wp.capture_while(self.nt[newton.N_CONTINUE : newton.N_CONTINUE + 1], self._newton_iteration)
         wp.launch(integrator.finish_nodes, self.n_nodes, [self.x, self.x_prev, dt, self.v], device=d)
