@@ -218,7 +218,8 @@ def test_stats(hand):
     q = rt.retarget(sh.TrackedHand.from_pose(hand, q_true))
     st = rt.last_stats
     assert set(st) >= {"iterations", "seconds", "fingertip_error", "active_limits"}
-    assert 1 <= st["iterations"] <= 30 and 0 < st["seconds"] < 1
+    # Wall time is reported, not bounded here: a first call may include compiling the kernel.
+    assert 1 <= st["iterations"] <= 30 and st["seconds"] > 0.0
     assert st["fingertip_error"].shape == (5,) and not st["held"]
     lo, hi = hand.dof_limits.T
     at_limit = {hand.dof_names[j] for j in np.flatnonzero((q == lo) | (q == hi))}
