@@ -15,31 +15,14 @@ the point-space Hessians here are already positive semi-definite).
 
 import warp as wp
 
+from .friction import df1 as friction_df1
+from .friction import f0 as friction_f0
+from .friction import f1_over_y as friction_f1_over_y
+
 FLOOR_HESSIAN_BLOCKS = 4
 """Blocks per sample: (translation, translation), (translation, rotation), (rotation, translation), (rotation, rotation)."""
 
 ZERO_Y = wp.constant(wp.vec3d(1.0, 0.0, 1.0))
-
-
-@wp.func
-def _f0(y: wp.float64, eps: wp.float64):
-    if y < eps:
-        return -y * y * y / (wp.float64(3.0) * eps * eps) + y * y / eps + eps / wp.float64(3.0)
-    return y
-
-
-@wp.func
-def _f1_over_y(y: wp.float64, eps: wp.float64):
-    if y < eps:
-        return -y / (eps * eps) + wp.float64(2.0) / eps
-    return wp.float64(1.0) / y
-
-
-@wp.func
-def _df1(y: wp.float64, eps: wp.float64):
-    if y < eps:
-        return -wp.float64(2.0) * y / (eps * eps) + wp.float64(2.0) / eps
-    return wp.float64(0.0)
 
 
 @wp.func
@@ -87,7 +70,7 @@ def floor_energy(
     e = wp.float64(0.5) * stiffness[i] * depth * depth
     lam = normal_force[i]
     if lam > wp.float64(0.0):
-        e += friction[i] * lam * _f0(wp.length(_tangential(p - start_position[i])), eps)
+        e += friction[i] * lam * friction_f0(wp.length(_tangential(p - start_position[i])), eps)
     wp.atomic_add(energy_out, 0, e)
 
 
@@ -123,13 +106,13 @@ def floor_gradient_hessian(
         u = _tangential(p - start_position[i])
         y = wp.length(u)
         w = friction[i] * lam
-        g_over_y = w * _f1_over_y(y, eps)
+        g_over_y = w * friction_f1_over_y(y, eps)
         f = f + g_over_y * u
         # mu lam [f1'(y) u u^T / y^2 + f1(y)/y (P - u u^T / y^2)], P the tangential projector.
         K = K + g_over_y * wp.diag(ZERO_Y)
         if y > wp.float64(0.0):
             uu = wp.outer(u, u) / (y * y)
-            K = K + (w * _df1(y, eps) - g_over_y) * uu
+            K = K + (w * friction_df1(y, eps) - g_over_y) * uu
     t_dof = n_nodes + 2 * b
     wp.atomic_add(grad_out, t_dof, f)
     wp.atomic_add(grad_out, t_dof + 1, wp.cross(a, f))

@@ -17,6 +17,10 @@ object translation, object rotation).
 
 import warp as wp
 
+from .friction import df1 as friction_df1
+from .friction import f0 as friction_f0
+from .friction import f1_over_y as friction_f1_over_y
+
 BOX = wp.constant(0)
 SPHERE = wp.constant(1)
 CAPSULE = wp.constant(2)
@@ -52,27 +56,6 @@ def shape_normal(kind: int, size: wp.vec3d, p: wp.vec3d):
     if length > wp.float64(0.0):
         return n / length
     return wp.vec3d(wp.float64(0.0), wp.float64(1.0), wp.float64(0.0))
-
-
-@wp.func
-def _f0(y: wp.float64, eps: wp.float64):
-    if y < eps:
-        return -y * y * y / (wp.float64(3.0) * eps * eps) + y * y / eps + eps / wp.float64(3.0)
-    return y
-
-
-@wp.func
-def _f1_over_y(y: wp.float64, eps: wp.float64):
-    if y < eps:
-        return -y / (eps * eps) + wp.float64(2.0) / eps
-    return wp.float64(1.0) / y
-
-
-@wp.func
-def _df1(y: wp.float64, eps: wp.float64):
-    if y < eps:
-        return -wp.float64(2.0) * y / (eps * eps) + wp.float64(2.0) / eps
-    return wp.float64(0.0)
 
 
 @wp.kernel
@@ -136,14 +119,14 @@ def _pair_terms(
         u = T * (d - a)
         y = wp.length(u)
         w = friction[o] * lam
-        e += w * _f0(y, eps)
-        g_over_y = w * _f1_over_y(y, eps)
+        e += w * friction_f0(y, eps)
+        g_over_y = w * friction_f1_over_y(y, eps)
         # d|u| chain: u = T (d - a), so the gradient w.r.t. the relative motion is T^T (f1/y) u.
         ff = g_over_y * (T * u)
         Kf = g_over_y * T
         if y > wp.float64(0.0):
             tu = T * u
-            Kf = Kf + (w * _df1(y, eps) - g_over_y) * wp.outer(tu, tu) / (y * y)
+            Kf = Kf + (w * friction_df1(y, eps) - g_over_y) * wp.outer(tu, tu) / (y * y)
     return e, fn, Kn, ff, Kf, d, a
 
 
