@@ -4,9 +4,11 @@ between skin nodes.
 At the start of a frame each sample picks the skin triangle nearest to it (among the faces around its
 nearest skin node) if it lies within ``margin``, and keeps that triangle's outward normal ``n`` and the
 barycentric weights ``b`` of its closest point (lagged, like the friction basis). The energy is then
-``k/2 min(g, 0)^2`` with ``g = n . (p - sum_m b_m x_m)``, ``p = c + R r`` the sample: linear in the
-unknowns apart from the rotation's lever, so its gradient is exact and its Gauss–Newton Hessian
-(``k n n^T`` over the sample's body and the triangle's three nodes) is positive semi-definite.
+``k/2 min(g, 0)^2`` with ``g = n . (p - sum_m b_m x_m)``, ``p = c + R r`` the sample, plus lagged
+smoothed Coulomb friction ``mu lam f0(|u|)`` on the sample's tangential slip ``u`` over its triangle
+since the frame's start (kernels/friction.py). Both are functions of the offset ``p - sum_m b_m x_m``,
+linear in the unknowns apart from the rotation's lever, so the gradient is exact and the Gauss–Newton
+Hessian over the sample's body and the triangle's three nodes is positive semi-definite.
 
 The triangle changes from frame to frame, so the Hessian blocks are added into the BSR matrix by
 looking each (row, column) block up in the fixed pattern, which holds every (skin node, object) and
@@ -14,6 +16,10 @@ looking each (row, column) block up in the fixed pattern, which holds every (ski
 """
 
 import warp as wp
+
+from .friction import df1 as friction_df1
+from .friction import f0 as friction_f0
+from .friction import f1_over_y as friction_f1_over_y
 
 vec5i = wp.types.vector(length=5, dtype=int)
 
@@ -71,11 +77,15 @@ def sample_lag(
     x: wp.array(dtype=wp.vec3d),
     body_com: wp.array(dtype=wp.vec3d),
     body_rot: wp.array(dtype=wp.mat33d),
+    stiffness: wp.float64,
     face_out: wp.array(dtype=int),
     normal_out: wp.array(dtype=wp.vec3d),
     weights_out: wp.array(dtype=wp.vec3d),
+    normal_force_out: wp.array(dtype=wp.float64),
+    start_offset_out: wp.array(dtype=wp.vec3d),
 ):
-    """Per sample: the nearest skin triangle within ``margin`` (or -1), its normal, the weights."""
+    """Per sample: the nearest skin triangle within ``margin`` (or -1), its normal, the weights, and
+    for friction the normal force and the sample's offset from its triangle point at the frame's start."""
     s = wp.tid()
     b = sample_body[s]
     p = body_com[b] + body_rot[b] * sample_local[s]
@@ -88,6 +98,7 @@ def sample_lag(
             best_d2 = d2
             best = k
     face_out[s] = -1
+    normal_force_out[s] = wp.float64(0.0)
     if best < 0:
         return
     best_face = int(-1)
@@ -105,7 +116,11 @@ def sample_lag(
             best_face = node_faces[j]
             weights_out[s] = w
             normal_out[s] = wp.normalize(wp.cross(xb - xa, xc - xa))
+            start_offset_out[s] = p - q
     face_out[s] = best_face
+    if best_face >= 0:
+        g = wp.dot(normal_out[s], start_offset_out[s])
+        normal_force_out[s] = stiffness * wp.max(-g, wp.float64(0.0))
 
 
 @wp.func
@@ -117,22 +132,46 @@ def _gap(s: int, sample_body: wp.array(dtype=int), sample_local: wp.array(dtype=
     w = weights[s]
     q = w[0] * x[f[0]] + w[1] * x[f[1]] + w[2] * x[f[2]]
     a = body_rot[b] * sample_local[s]
-    return wp.dot(normal[s], body_com[b] + a - q), a
+    offset = body_com[b] + a - q
+    return wp.dot(normal[s], offset), a, offset
 
 
 @wp.kernel
 def sample_energy(
     sample_body: wp.array(dtype=int), sample_local: wp.array(dtype=wp.vec3d), faces: wp.array(dtype=wp.vec3i),
     face: wp.array(dtype=int), normal: wp.array(dtype=wp.vec3d), weights: wp.array(dtype=wp.vec3d),
-    stiffness: wp.float64, x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d),
-    body_rot: wp.array(dtype=wp.mat33d), energy_out: wp.array(dtype=wp.float64),
+    normal_force: wp.array(dtype=wp.float64), start_offset: wp.array(dtype=wp.vec3d),
+    friction: wp.array(dtype=wp.float64), stiffness: wp.float64, eps: wp.float64, x: wp.array(dtype=wp.vec3d),
+    body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d), energy_out: wp.array(dtype=wp.float64),
 ):  # fmt: skip
     s = wp.tid()
     if face[s] < 0:
         return
-    g, a = _gap(s, sample_body, sample_local, faces, face, normal, weights, x, body_com, body_rot)
+    g, a, offset = _gap(s, sample_body, sample_local, faces, face, normal, weights, x, body_com, body_rot)
+    e = wp.float64(0.0)
     if g < wp.float64(0.0):
-        wp.atomic_add(energy_out, 0, wp.float64(0.5) * stiffness * g * g)
+        e = wp.float64(0.5) * stiffness * g * g
+    lam = normal_force[s]
+    if lam > wp.float64(0.0):
+        u = _slip(normal[s], offset, start_offset[s])
+        e += friction[s] * lam * friction_f0(wp.length(u), eps)
+    wp.atomic_add(energy_out, 0, e)
+
+
+@wp.func
+def _slip(n: wp.vec3d, offset: wp.vec3d, start_offset: wp.vec3d):
+    """Tangential slip of the sample over its triangle since the frame's start."""
+    return (wp.identity(3, dtype=wp.float64) - wp.outer(n, n)) * (offset - start_offset)
+
+
+@wp.func
+def _offset_jacobian(slot: int, a: wp.vec3d, w: wp.vec3d):
+    """d(offset)/d(unknown block): body translation, body rotation, then the triangle's three nodes."""
+    if slot == 0:
+        return wp.identity(3, dtype=wp.float64)
+    if slot == 1:
+        return -wp.skew(a)
+    return -w[slot - 2] * wp.identity(3, dtype=wp.float64)
 
 
 @wp.func
@@ -156,39 +195,48 @@ def _add_block(values: wp.array(dtype=wp.mat33d), offsets: wp.array(dtype=int), 
 def sample_gradient_hessian(
     sample_body: wp.array(dtype=int), sample_local: wp.array(dtype=wp.vec3d), faces: wp.array(dtype=wp.vec3i),
     face: wp.array(dtype=int), normal: wp.array(dtype=wp.vec3d), weights: wp.array(dtype=wp.vec3d),
-    stiffness: wp.float64, x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d),
-    body_rot: wp.array(dtype=wp.mat33d), n_nodes: int, grad_out: wp.array(dtype=wp.vec3d),
-    bsr_offsets: wp.array(dtype=int), bsr_columns: wp.array(dtype=int), bsr_values: wp.array(dtype=wp.mat33d),
+    normal_force: wp.array(dtype=wp.float64), start_offset: wp.array(dtype=wp.vec3d),
+    friction: wp.array(dtype=wp.float64), stiffness: wp.float64, eps: wp.float64, x: wp.array(dtype=wp.vec3d),
+    body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d), n_nodes: int,
+    grad_out: wp.array(dtype=wp.vec3d), bsr_offsets: wp.array(dtype=int), bsr_columns: wp.array(dtype=int),
+    bsr_values: wp.array(dtype=wp.mat33d),
 ):  # fmt: skip
-    """Gradient into the body's and the triangle's blocks; Gauss–Newton blocks added into the matrix."""
+    """Gradient into the body's and the triangle's blocks; Gauss–Newton blocks added into the matrix.
+
+    Both parts act on the sample's offset from its triangle point ``o = p - sum b_m x_m``, whose
+    Jacobian per unknown block is ``I`` (body translation), ``-[a]x`` (rotation), ``-b_m I`` (node m)."""
     s = wp.tid()
     if face[s] < 0:
         return
-    g, a = _gap(s, sample_body, sample_local, faces, face, normal, weights, x, body_com, body_rot)
-    if g >= wp.float64(0.0):
-        return
-    k = stiffness
+    g, a, offset = _gap(s, sample_body, sample_local, faces, face, normal, weights, x, body_com, body_rot)
     n = normal[s]
-    f = faces[face[s]]
-    w = weights[s]
+    f = wp.vec3d()  # gradient w.r.t. the offset
+    K = wp.mat33d()
+    if g < wp.float64(0.0):
+        f = stiffness * g * n
+        K = stiffness * wp.outer(n, n)
+    lam = normal_force[s]
+    if lam > wp.float64(0.0):
+        u = _slip(n, offset, start_offset[s])
+        y = wp.length(u)
+        w = friction[s] * lam
+        g_over_y = w * friction_f1_over_y(y, eps)
+        T = wp.identity(3, dtype=wp.float64) - wp.outer(n, n)
+        f = f + g_over_y * u
+        K = K + g_over_y * T
+        if y > wp.float64(0.0):
+            K = K + (w * friction_df1(y, eps) - g_over_y) * wp.outer(u, u) / (y * y)
+    if wp.length(f) == wp.float64(0.0) and K[0, 0] == wp.float64(0.0) and K[1, 1] == wp.float64(0.0) and K[2, 2] == wp.float64(0.0):
+        return
+    tri = faces[face[s]]
+    w3 = weights[s]
     t_dof = n_nodes + 2 * sample_body[s]
-    # dg = n . (dc + d x a - sum b_m dx_m): coefficient vectors per unknown block.
-    dofs = vec5i(t_dof, t_dof + 1, f[0], f[1], f[2])
-    vr = wp.cross(a, n)
+    dofs = vec5i(t_dof, t_dof + 1, tri[0], tri[1], tri[2])
     for i in range(5):
-        vi = n
-        if i == 1:
-            vi = vr
-        if i >= 2:
-            vi = -w[i - 2] * n
-        wp.atomic_add(grad_out, dofs[i], k * g * vi)
+        Ji = _offset_jacobian(i, a, w3)
+        wp.atomic_add(grad_out, dofs[i], wp.transpose(Ji) * f)
         for j in range(5):
-            vj = n
-            if j == 1:
-                vj = vr
-            if j >= 2:
-                vj = -w[j - 2] * n
-            _add_block(bsr_values, bsr_offsets, bsr_columns, dofs[i], dofs[j], k * wp.outer(vi, vj))
+            _add_block(bsr_values, bsr_offsets, bsr_columns, dofs[i], dofs[j], wp.transpose(Ji) * K * _offset_jacobian(j, a, w3))
 
 
 @wp.kernel
@@ -202,7 +250,7 @@ def sample_penetration(
     s = wp.tid()
     if face[s] < 0:
         return
-    g, a = _gap(s, sample_body, sample_local, faces, face, normal, weights, x, body_com, body_rot)
+    g, a, offset = _gap(s, sample_body, sample_local, faces, face, normal, weights, x, body_com, body_rot)
     if g < wp.float64(0.0):
         wp.atomic_max(stats_out, 0, -g)
         wp.atomic_add(stats_out, 1, wp.float64(1.0))

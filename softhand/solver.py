@@ -194,9 +194,11 @@ class NewtonSolver:
             self.node_faces = wp.array((order // 3).astype(np.int32), dtype=int, device=d)
             self.faces = wp.array(faces, dtype=wp.vec3i, device=d)
             self.sample_lag = [
-                wp.zeros(self.n_floor, dtype=int, device=d),
-                wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),
-                wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),
+                wp.zeros(self.n_floor, dtype=int, device=d),  # face
+                wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),  # normal
+                wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),  # barycentric weights
+                wp.zeros(self.n_floor, dtype=wp.float64, device=d),  # normal force
+                wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),  # offset at the frame's start
             ]
         self.body_damping = wp.array(model.body_damping, dtype=wp.float64, device=d)
 
@@ -279,7 +281,10 @@ class NewtonSolver:
             wp.launch(
                 sample_contact.sample_energy,
                 self.n_floor,
-                [self.floor[0], self.floor[1], self.faces, *self.sample_lag, self.contact_stiffness, x, com, rot, out],
+                [
+                    self.floor[0], self.floor[1], self.faces, *self.sample_lag, self.floor[3],
+                    self.contact_stiffness, self.friction_eps, x, com, rot, out,
+                ],  # fmt: skip
                 device=d,
             )
             wp.launch(
@@ -350,8 +355,8 @@ class NewtonSolver:
                 sample_contact.sample_gradient_hessian,
                 self.n_floor,
                 [
-                    self.floor[0], self.floor[1], self.faces, *self.sample_lag, self.contact_stiffness,
-                    self.x, self.com, self.rot, self.n_nodes, self.grad, A.offsets, A.columns, A.values,
+                    self.floor[0], self.floor[1], self.faces, *self.sample_lag, self.floor[3], self.contact_stiffness,
+                    self.friction_eps, self.x, self.com, self.rot, self.n_nodes, self.grad, A.offsets, A.columns, A.values,
                 ],
                 device=d,
             )  # fmt: skip
@@ -416,7 +421,7 @@ class NewtonSolver:
                 self.n_floor,
                 [
                     self.floor[0], self.floor[1], self.contact[0], self.node_face_offsets, self.node_faces, self.faces,
-                    SAMPLE_MARGIN, self.x_prev, self.com_prev, self.rot_prev, *self.sample_lag,
+                    SAMPLE_MARGIN, self.x_prev, self.com_prev, self.rot_prev, self.contact_stiffness, *self.sample_lag,
                 ],
                 device=d,
             )  # fmt: skip
@@ -455,7 +460,7 @@ class NewtonSolver:
             wp.launch(
                 sample_contact.sample_penetration,
                 self.n_floor,
-                [self.floor[0], self.floor[1], self.faces, *self.sample_lag, self.x, self.com, self.rot, self.contact_stats],
+                [self.floor[0], self.floor[1], self.faces, *self.sample_lag[:3], self.x, self.com, self.rot, self.contact_stats],
                 device=d,
             )
             wp.launch(

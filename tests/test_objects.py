@@ -243,5 +243,7 @@ def test_a_ball_dropped_on_the_upturned_palm_stays_on_it(hand):
         heights.append(sim.object_transforms()[0, 1, 3])
         penetration.append(sim.stats["max_penetration"])
     assert min(heights) > top, "the ball never passes through the hand"
-    assert abs(heights[-1] - (top + 0.012)) < 4e-3, "it rests on the palm"
+    # It comes to rest on the palm: settled, and no higher than resting on the palm's highest point.
+    assert np.ptp(heights[-30:]) < 1e-3
+    assert top < heights[-1] < top + 0.012 + 1e-3
     assert max(penetration[30:]) < 5e-4
