@@ -181,8 +181,8 @@ class Simulator:
 
     def bone_transforms(self) -> np.ndarray:
         """(16, 4, 4) world transforms of the bone frames (origin at each bone's proximal joint)."""
-        R = self._solver.rot.numpy()
-        com = self._solver.com.numpy()
+        R = self._solver.rot.numpy()[:16]
+        com = self._solver.com.numpy()[:16]
         T = np.zeros((16, 4, 4))
         T[:, :3, :3] = R
         T[:, :3, 3] = com + np.einsum("bij,bj->bi", R, self._joint_minus_com)

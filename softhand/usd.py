@@ -5,6 +5,8 @@ Layout of the stage (Y up, metres, ``timeCodesPerSecond = 1/dt``, time code = si
 - ``/World/Hand/Skin``: the skin surface, a ``UsdGeom.Mesh`` with time-sampled points (topology once);
 - ``/World/Hand/Tets``: optionally the tetrahedral mesh, a ``UsdGeom.TetMesh``;
 - ``/World/Hand/Bones/<bone>``: one Xform per bone, its frame at the bone's proximal joint;
+- ``/World/Objects/object<k>``: one Xform per rigid object, with its shape (Cube, Sphere, Capsule or
+  Mesh) as the child ``Shape``;
 - ``/World/Tracked``, ``/World/Target``: the tracked joints and the target (intermediate) hand's joints
   and fingertips as points, when given to :meth:`UsdRecorder.record`;
 - ``/World/Floor``: a 1 m square at the floor height.
@@ -44,6 +46,38 @@ def _usd_matrix(T: np.ndarray):
     from pxr import Gf
 
     return Gf.Matrix4d(*np.asarray(T, dtype=np.float64).T.ravel().tolist())
+
+
+def _define_shape(stage, path: str, obj) -> None:
+    """The USD prim of a rigid object's shape in its frame."""
+    from pxr import Gf, UsdGeom, Vt
+
+    from .objects import Box, Capsule, MeshObject, Sphere
+
+    if isinstance(obj, Box):
+        cube = UsdGeom.Cube.Define(stage, path)
+        cube.CreateSizeAttr(2.0)
+        cube.AddScaleOp().Set(Gf.Vec3f(*obj.half_extents.tolist()))
+        cube.CreateExtentAttr(Vt.Vec3fArray([(-1.0, -1.0, -1.0), (1.0, 1.0, 1.0)]))
+    elif isinstance(obj, Sphere):
+        sphere = UsdGeom.Sphere.Define(stage, path)
+        sphere.CreateRadiusAttr(obj.radius)
+        sphere.CreateExtentAttr(Vt.Vec3fArray([(-obj.radius,) * 3, (obj.radius,) * 3]))
+    elif isinstance(obj, Capsule):
+        capsule = UsdGeom.Capsule.Define(stage, path)
+        capsule.CreateRadiusAttr(obj.radius)
+        capsule.CreateHeightAttr(2.0 * obj.half_height)
+        capsule.CreateAxisAttr(UsdGeom.Tokens.y)
+        r, h = obj.radius, obj.half_height + obj.radius
+        capsule.CreateExtentAttr(Vt.Vec3fArray([(-r, -h, -r), (r, h, r)]))
+    elif isinstance(obj, MeshObject):
+        mesh = UsdGeom.Mesh.Define(stage, path)
+        mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(obj.mesh.vertices, dtype=np.float32)))
+        mesh.CreateFaceVertexCountsAttr(Vt.IntArray([3] * len(obj.mesh.faces)))
+        mesh.CreateFaceVertexIndicesAttr(Vt.IntArray(np.asarray(obj.mesh.faces).reshape(-1).astype(int).tolist()))
+        lo, hi = obj.mesh.bounds
+        mesh.CreateExtentAttr(Vt.Vec3fArray([tuple(lo), tuple(hi)]))
+    UsdGeom.Gprim(stage.GetPrimAtPath(path)).CreateDisplayColorAttr(Vt.Vec3fArray([(0.3, 0.5, 0.9)]))
 
 
 class UsdRecorder:
@@ -102,6 +136,14 @@ class UsdRecorder:
             xf = UsdGeom.Xform.Define(stage, f"/World/Hand/Bones/{name}")
             self._bone_ops.append(xf.AddTransformOp())
 
+        self._object_ops = []
+        if sim.objects:
+            UsdGeom.Scope.Define(stage, "/World/Objects")
+        for k, obj in enumerate(sim.objects):
+            xf = UsdGeom.Xform.Define(stage, f"/World/Objects/object{k}")
+            self._object_ops.append(xf.AddTransformOp())
+            _define_shape(stage, f"/World/Objects/object{k}/Shape", obj)
+
         self._tracked = UsdGeom.Points.Define(stage, "/World/Tracked")
         self._tracked.CreateDisplayColorAttr(Vt.Vec3fArray([(0.1, 0.4, 0.9)]))
         self._tracked.CreateWidthsAttr(Vt.FloatArray([0.006]))
@@ -140,6 +182,8 @@ class UsdRecorder:
             self._tet_points.Set(Vt.Vec3fArray.FromNumpy(x.astype(np.float32)), t)
             self._tet_extent.Set(Vt.Vec3fArray([tuple(x.min(axis=0)), tuple(x.max(axis=0))]), t)
         for op, T in zip(self._bone_ops, self.sim.bone_transforms()):
+            op.Set(_usd_matrix(T), t)
+        for op, T in zip(self._object_ops, self.sim.object_transforms()):
             op.Set(_usd_matrix(T), t)
         if tracked is not None and tracked.valid:
             self._tracked.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(np.asarray(tracked.joints, dtype=np.float32)), t)

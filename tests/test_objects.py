@@ -247,3 +247,34 @@ def test_a_ball_dropped_on_the_upturned_palm_stays_on_it(hand):
     assert np.ptp(heights[-30:]) < 1e-3
     assert top < heights[-1] < top + 0.012 + 1e-3
     assert max(penetration[30:]) < 5e-4
+
+
+def test_bones_objects_and_recording_with_objects(hand, tmp_path):
+    from pxr import Usd, UsdGeom
+
+    objects = [sh.Box(half_extents=(0.01, 0.005, 0.02), mass=0.01, position=(0.0, 0.005, 0.0), rotation=(0.0, 0.4, 0.0)),
+               sh.Sphere(0.01, mass=0.004, position=(0.1, 0.01, 0.0)), sh.Capsule(0.008, 0.02, position=(-0.1, 0.008, 0.0), rotation=(0.0, 0.0, np.pi / 2))]  # fmt: skip
+    sim = sh.Simulator(hand, objects=objects)
+    sim.reset(away(hand))
+    np.testing.assert_allclose(sim.bone_transforms(), hand.bone_transforms(away(hand)), atol=1e-12)
+    T0 = sim.object_transforms()
+    assert T0.shape == (3, 4, 4)
+    np.testing.assert_allclose(T0[0, :3, :3], exp_so3(np.array([0.0, 0.4, 0.0])), atol=1e-12)
+    np.testing.assert_allclose(T0[:, :3, 3], [o.position for o in objects], atol=1e-12)
+    path = tmp_path / "objects.usda"
+    with sh.UsdRecorder(path, sim) as rec:
+        for _ in range(3):
+            sim.step()
+            rec.record()
+    stage = Usd.Stage.Open(str(path))
+    for k, T in enumerate(sim.object_transforms()):
+        xf = UsdGeom.Xformable(stage.GetPrimAtPath(f"/World/Objects/object{k}"))
+        np.testing.assert_allclose(np.array(xf.ComputeLocalToWorldTransform(3.0)).T, T, atol=1e-9)
+    assert stage.GetPrimAtPath("/World/Objects/object0/Shape").IsA(UsdGeom.Cube)
+    assert stage.GetPrimAtPath("/World/Objects/object1/Shape").IsA(UsdGeom.Sphere)
+    assert stage.GetPrimAtPath("/World/Objects/object2/Shape").IsA(UsdGeom.Capsule)
+    from pxr import UsdValidation
+
+    context = UsdValidation.ValidationContext(UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
+    errors = [e for e in context.Validate(stage) if e.GetType() == UsdValidation.ValidationErrorType.Error]
+    assert not errors, [e.GetMessage() for e in errors]
