@@ -52,6 +52,25 @@ inflated by 0.22 envelopes it overshot by 1.3% (5e-3) and 2.1% (7e-3), so the ze
 The skin handed to fTetWild is inflated by that much so that the tets keep the designed volume."""
 
 
+TETWILD_ATTEMPTS = 4
+
+
+def _usable_tet_mesh(vertices: np.ndarray, tets: np.ndarray, faces: np.ndarray, design_volume: float) -> bool:
+    """A closed, consistently wound boundary, positive tets and the designed volume within 2%."""
+    import trimesh
+
+    from .tetmesh import signed_volumes
+
+    boundary = trimesh.Trimesh(vertices, faces, process=False)
+    volumes = signed_volumes(vertices, tets)
+    return bool(
+        boundary.is_watertight
+        and boundary.is_winding_consistent
+        and np.all(volumes > 0.0)
+        and abs(volumes.sum() / design_volume - 1.0) < 0.02
+    )
+
+
 class Hand:
     """A soft hand: 16 bones in MANO order over a tetrahedral skin (SI units, rest pose at the origin).
 
@@ -273,8 +292,15 @@ def build_hand(
     design = field.surface()
     envelope = settings.epsilon * float(np.linalg.norm(np.ptp(design.vertices, axis=0)))
     surface = field.surface(offset=ENVELOPE_SHRINK * envelope)
-    vertices, tets = tetrahedralize(surface.vertices, surface.faces, settings.edge_length_fac, settings.epsilon)
-    faces = boundary_faces(tets)
+    # fTetWild's output varies from run to run and now and then is unusable (seen: a coarse hand with
+    # 3x the usual tets and a non-manifold boundary); check each result and run it again if need be.
+    for _ in range(TETWILD_ATTEMPTS):
+        vertices, tets = tetrahedralize(surface.vertices, surface.faces, settings.edge_length_fac, settings.epsilon)
+        faces = boundary_faces(tets)
+        if _usable_tet_mesh(vertices, tets, faces, design.volume):
+            break
+    else:
+        raise RuntimeError(f"fTetWild gave no usable tet mesh in {TETWILD_ATTEMPTS} attempts")
     tips = _skin_tips(vertices, faces, geometry)
     skeleton = build_skeleton(geometry, tips)
     attachment = attach_skin(vertices, np.unique(faces), geometry, length)

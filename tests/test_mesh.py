@@ -87,3 +87,15 @@ def test_built_hands_are_valid_and_volume_scales_with_length_cubed(built_pair, h
     assert large.side == "left" and small.side == "right"
     # The left hand's thumb is on +x, the right's on -x.
     assert large.fingertips(large.zero_pose())[0, 0] > 0 > small.fingertips(small.zero_pose())[0, 0]
+
+
+def test_unusable_tet_meshes_are_recognised(hand):
+    from softhand.hand import _usable_tet_mesh
+
+    v, t, f = hand.rest_vertices, hand.tets, hand.surface_faces
+    assert _usable_tet_mesh(v, t, f, hand.design_volume)
+    assert not _usable_tet_mesh(v, t, f[1:], hand.design_volume), "a hole in the boundary"
+    flipped = t.copy()
+    flipped[0] = flipped[0][[0, 2, 1, 3]]
+    assert not _usable_tet_mesh(v, flipped, f, hand.design_volume), "an inverted tet"
+    assert not _usable_tet_mesh(v, t, f, 1.05 * hand.design_volume), "5% of the volume missing"
