@@ -18,6 +18,7 @@ import warp as wp
 from .friction import df1 as friction_df1
 from .friction import f0 as friction_f0
 from .friction import f1_over_y as friction_f1_over_y
+from .springs import lever_curvature
 
 FLOOR_HESSIAN_BLOCKS = 4
 """Blocks per sample: (translation, translation), (translation, rotation), (rotation, translation), (rotation, rotation)."""
@@ -119,7 +120,7 @@ def floor_gradient_hessian(
     Jr = -wp.skew(a)  # dp / d(rotation increment)
     h_rr = wp.transpose(Jr) * K * Jr
     if project_spd == 0:
-        h_rr = h_rr + wp.float64(0.5) * (wp.outer(f, a) + wp.outer(a, f)) - wp.dot(f, a) * wp.identity(3, dtype=wp.float64)
+        h_rr = h_rr + lever_curvature(f, a)
     hess_out[4 * i + 0] = K
     hess_out[4 * i + 1] = K * Jr
     hess_out[4 * i + 2] = wp.transpose(Jr) * K

@@ -56,6 +56,13 @@ def spring_stretch(
 
 
 @wp.func
+def lever_curvature(f: wp.vec3d, a: wp.vec3d):
+    """Hessian term of a body point's second-order motion ``1/2 d x (d x a)`` under a force f:
+    ``sym(f a^T) - (f . a) I`` on the body's rotation block."""
+    return wp.float64(0.5) * (wp.outer(f, a) + wp.outer(a, f)) - wp.dot(f, a) * wp.identity(3, dtype=wp.float64)
+
+
+@wp.func
 def endpoint_lever(kind: int, index: int, local: wp.vec3d, body_rot: wp.array(dtype=wp.mat33d)):
     if kind == BODY_POINT or kind == BODY_VECTOR:
         return body_rot[index] * local
@@ -205,13 +212,13 @@ def spring_gradient_hessian(
                 continue
             H = k * wp.transpose(Ji) * slot_jacobian(j, lever_a, lever_b)
             if project_spd == 0 and i == j and (i == 1 or i == 3):
-                # Second-order motion of the lever: sym(f_E a^T) - (f_E . a) I, f_E the endpoint's force.
+                # Second-order motion of the lever, under the endpoint's force f_E.
                 a = lever_a
                 fe = f
                 if i == 3:
                     a = lever_b
                     fe = -f
-                H = H + wp.float64(0.5) * (wp.outer(fe, a) + wp.outer(a, fe)) - wp.dot(fe, a) * wp.identity(3, dtype=wp.float64)
+                H = H + lever_curvature(fe, a)
             hess_out[hess_offset[s] + ri * n + rj] = H
             rj += 1
         ri += 1
