@@ -5,6 +5,7 @@ SI units throughout (metres, kilograms, seconds, radians), +Y up. See DESIGN.md 
 
 from .hand import FORMAT_VERSION, RESOLUTIONS, Hand, build_hand, load_hand, mirror_hand
 from .objects import Box, Capsule, MeshObject, Sphere
+from .render import render_stage, render_to_png
 from .retarget import Retargeter
 from .sim_model import Material
 from .simulator import Simulator
@@ -16,4 +17,5 @@ __all__ = ["FORMAT_VERSION", "RESOLUTIONS", "Hand", "build_hand", "load_hand", "
 __all__ += ["Retargeter", "TrackedHand", "read_tracking"]
 __all__ += ["Material", "Simulator", "SolverSettings", "UsdRecorder"]
 __all__ += ["Box", "Capsule", "MeshObject", "Sphere"]
+__all__ += ["render_stage", "render_to_png"]
 __version__ = "0.1.0"

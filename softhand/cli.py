@@ -94,6 +94,17 @@ def _cmd_replay(args: argparse.Namespace) -> None:
     print(f"  output          {args.out}  (open with usdview, Omniverse or Blender)")
 
 
+def _cmd_render(args: argparse.Namespace) -> None:
+    import time
+
+    from .render import render_to_png
+
+    start = time.perf_counter()
+    frame = render_to_png(args.file, args.out, frame=args.frame, width=args.width, height=args.height, device=args.device)
+    seconds = time.perf_counter() - start
+    print(f"softhand render: {args.file} frame {frame:g} -> {args.out} ({args.width}x{args.height}, {seconds:.2f} s)")
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="softhand", description="Soft-hand simulation on NVIDIA Warp.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -120,6 +131,20 @@ def make_parser() -> argparse.ArgumentParser:
     replay.add_argument("--out", default="softhand_replay.usda", help="output .usda or .usdc")
     replay.add_argument("--tetmesh", action="store_true", help="also write the tetrahedral mesh")
     replay.set_defaults(func=_cmd_replay)
+
+    render = sub.add_parser(
+        "render",
+        help="a shaded PNG of one frame of a USD recording (no display needed)",
+        description="Ray cast one frame of a USD recording written by softhand (replay or UsdRecorder): "
+        "the skin, the objects and the floor, seen from the front and above.",
+    )
+    render.add_argument("file", help="a .usda or .usdc recording")
+    render.add_argument("--frame", type=float, help="the frame (time code) to render (default: the last one)")
+    render.add_argument("--out", required=True, metavar="PNG", help="output .png")
+    render.add_argument("--width", type=int, default=640, help="image width in pixels (default 640)")
+    render.add_argument("--height", type=int, default=480, help="image height in pixels (default 480)")
+    render.add_argument("--device", default="cpu", help="Warp device: cpu or cuda")
+    render.set_defaults(func=_cmd_render)
     return parser
 
 
