@@ -1,0 +1,227 @@
+"""softhand render: a shaded picture of a USD recording, checked where the hand and objects project."""
+
+import os
+
+import numpy as np
+import pytest
+import trimesh
+from PIL import Image
+from pxr import Usd, UsdGeom
+
+import softhand as sh
+from softhand import render
+from softhand.cli import main
+
+WIDTH, HEIGHT = 200, 150
+FRAME = 2
+
+
+@pytest.fixture(scope="module")
+def recording(hand, tmp_path_factory):
+    """Three frames of the hand held above the floor beside a box, a sphere, a capsule and a mesh."""
+    objects = [
+        sh.Box(half_extents=(0.012,) * 3, mass=0.01, position=(0.13, 0.012, -0.05)),
+        sh.Sphere(0.015, mass=0.01, position=(-0.17, 0.015, -0.05)),
+        sh.Capsule(0.008, 0.02, mass=0.01, position=(0.0, 0.008, 0.07), rotation=(0.0, 0.0, np.pi / 2)),
+        sh.MeshObject(trimesh.creation.icosphere(subdivisions=2, radius=0.012), mass=0.01, position=(0.09, 0.012, -0.28)),
+    ]
+    sim = sh.Simulator(hand, objects=objects)
+    q = hand.zero_pose()
+    q[1] = 0.06
+    sim.reset(q)
+    path = tmp_path_factory.mktemp("render") / "scene.usda"
+    with sh.UsdRecorder(path, sim) as rec:
+        rec.record()
+        for _ in range(FRAME):
+            q[hand.dof_names.index("index_pip_flexion")] += 0.3
+            sim.set_target(q)
+            sim.step()
+            rec.record()
+    return path
+
+
+def labels(image: np.ndarray, n_objects: int) -> np.ndarray:
+    """Per pixel: -2 background, -1 floor (grey), 0 skin, k + 1 object k: the albedo nearest in chromaticity.
+
+    Lambert shading under a white light scales an albedo, so a pixel's chromaticity is its material's."""
+    albedos = np.array([render.SKIN_COLOR] + list(render.OBJECT_COLORS[:n_objects]) + [(1.0, 1.0, 1.0)])
+    chroma = albedos / albedos.sum(axis=1, keepdims=True)
+    rgb = image.astype(np.float64)
+    pixel = rgb / np.maximum(rgb.sum(axis=2, keepdims=True), 1.0)
+    nearest = np.argmin(np.linalg.norm(pixel[:, :, None, :] - chroma, axis=3), axis=2)
+    out = np.where(nearest == len(albedos) - 1, -1, nearest)
+    background = np.all(image == np.round(np.array(render.BACKGROUND_COLOR) * 255).astype(np.uint8), axis=2)
+    return np.where(background, -2, out)
+
+
+def skin_points(path, frame):
+    stage = Usd.Stage.Open(str(path))
+    return np.array(UsdGeom.Mesh(stage.GetPrimAtPath("/World/Hand/Skin")).GetPointsAttr().Get(frame))
+
+
+def test_hand_objects_and_floor_are_where_they_project(recording):
+    image = render.render_stage(recording, frame=FRAME, width=WIDTH, height=HEIGHT)
+    assert image.shape == (HEIGHT, WIDTH, 3) and image.dtype == np.uint8
+    scene = render.load_scene(recording, FRAME)
+    assert scene.n_objects == 4
+    camera = render.scene_camera(scene, WIDTH, HEIGHT)
+    lab = labels(image, scene.n_objects)
+
+    # Every skin vertex lands on a skin pixel, or (on the silhouette) next to one.
+    col, row = np.floor(camera.project(skin_points(recording, FRAME))).astype(int).T
+    assert np.all((col >= 0) & (col < WIDTH) & (row >= 0) & (row < HEIGHT)), "the hand is in the picture"
+    assert np.mean(lab[row, col] == 0) > 0.85  # the rest are on the silhouette of the flat hand
+    skin = np.pad(lab == 0, 1)
+    near_skin = np.zeros_like(lab, dtype=bool)
+    for dr in (0, 1, 2):
+        for dc in (0, 1, 2):
+            near_skin |= skin[dr : dr + HEIGHT, dc : dc + WIDTH]
+    assert np.all(near_skin[row, col])
+
+    # Each object's centre shows that object's colour.
+    stage = Usd.Stage.Open(str(recording))
+    for k in range(scene.n_objects):
+        xf = UsdGeom.Xformable(stage.GetPrimAtPath(f"/World/Objects/object{k}"))
+        centre = np.array(xf.ComputeLocalToWorldTransform(FRAME)).T[:3, 3]
+        c, r = np.floor(camera.project(centre)[0]).astype(int)
+        assert lab[r, c] == k + 1, f"object{k}"
+        assert np.sum(lab == k + 1) > 10
+
+    # Away from everything's projection there is only floor and background, and both are seen.
+    lo = np.floor(camera.project(scene.vertices).min(axis=0)).astype(int) - 2
+    hi = np.ceil(camera.project(scene.vertices).max(axis=0)).astype(int) + 2
+    outside = np.ones_like(lab, dtype=bool)
+    outside[max(lo[1], 0) : hi[1], max(lo[0], 0) : hi[0]] = False
+    assert outside.sum() > 0.2 * WIDTH * HEIGHT
+    assert set(np.unique(lab[outside])) == {-2, -1}
+
+
+def test_a_stage_without_floor_and_objects_shows_the_hand_on_the_background(recording, tmp_path):
+    stage = Usd.Stage.Open(str(recording))
+    stage.RemovePrim("/World/Floor")
+    stage.RemovePrim("/World/Objects")
+    bare = tmp_path / "bare.usda"
+    stage.Export(str(bare))
+    scene = render.load_scene(bare, FRAME)
+    assert scene.floor is None and scene.n_objects == 0
+    lab = labels(render.render_stage(bare, FRAME, WIDTH, HEIGHT), 0)
+    col, row = np.floor(render.scene_camera(scene, WIDTH, HEIGHT).project(skin_points(bare, FRAME))).astype(int).T
+    assert np.mean(lab[row, col] == 0) > 0.85
+    assert set(np.unique(lab)) == {-2, 0}
+
+
+def test_lambert_shading_and_shadow_of_a_square_over_the_floor():
+    # A horizontal 2 cm square 5 cm above a floor, seen from straight above.
+    s = 0.01
+    square = np.array([[-s, 0.05, -s], [s, 0.05, -s], [s, 0.05, s], [-s, 0.05, s]])
+    floor = render.Floor(0.0, np.array([-1.0, -1.0]), np.array([1.0, 1.0]))
+    scene = render.Scene(square, np.array([[0, 2, 1], [0, 3, 2]], dtype=np.int32), np.zeros(2, dtype=np.int32), 0, floor, 0.0)
+    camera = render.Camera.look_at((0.0, 0.5, 0.0), (0.0, 0.0, 0.0), np.radians(60.0), 101, 101, up=(0.0, 0.0, -1.0))
+    image = render.render_scene(scene, camera).astype(np.float64) / 255.0
+    # Image right is +X and image up is -Z here; the square's centre is the middle pixel's centre.
+    offset = 50.5 * s / (0.45 * np.tan(np.radians(30.0)))  # pixels from the centre at 0.45 m depth
+    np.testing.assert_allclose(camera.project([[0.0, 0.05, 0.0], [s, 0.05, -s]]), [[50.5, 50.5], [50.5 + offset, 50.5 - offset]])
+    light = np.array(render.LIGHT_DIRECTION) / np.linalg.norm(render.LIGHT_DIRECTION)
+    lit = render.AMBIENT + (1.0 - render.AMBIENT) * light[1]  # both surfaces face +Y
+    np.testing.assert_allclose(image[50, 50], np.array(render.SKIN_COLOR) * lit, atol=1 / 255)
+    # The floor under the square's centre along the light is in its shadow, and so only ambient-lit.
+    shadow = np.array([0.0, 0.05, 0.0]) - 0.05 / light[1] * light
+    c, r = np.floor(camera.project(shadow)[0]).astype(int)
+    grey = image[r, c, 0]
+    assert any(abs(grey - g[0] * render.AMBIENT) <= 1 / 255 for g in render.FLOOR_COLORS)
+    # Far from the square the floor is fully lit.
+    grey = image[5, 5, 0]
+    assert any(abs(grey - g[0] * lit) <= 1 / 255 for g in render.FLOOR_COLORS)
+
+
+def test_cli_writes_the_png(recording, tmp_path, capsys):
+    out = tmp_path / "frame.png"
+    assert main(["render", str(recording), "--frame", "1", "--out", str(out), "--width", "80", "--height", "60"]) == 0
+    assert f"frame 1 -> {out}" in capsys.readouterr().out
+    with Image.open(out) as png:
+        assert png.format == "PNG" and png.size == (80, 60) and png.mode == "RGB"
+        written = np.asarray(png)
+    np.testing.assert_array_equal(written, render.render_stage(recording, frame=1, width=80, height=60))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["frame.png"]
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--frame", "99"], "frame must be a number in \\[0, 2\\]"),
+        (["--width", "0"], "width"),
+        (["--height", "-5"], "height"),
+        (["--device", "tpu"], "device"),
+    ],
+)
+def test_cli_user_errors_print_one_line(recording, tmp_path, capsys, args, message):
+    out = tmp_path / "frame.png"
+    assert main(["render", str(recording), "--out", str(out), *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("softhand render: error: ") and err.count("\n") == 1
+    assert __import__("re").search(message, err)
+    assert not any(tmp_path.iterdir())
+
+
+def test_bad_recordings_raise(recording, tmp_path):
+    with pytest.raises(FileNotFoundError, match="path.*missing.usda"):
+        render.render_stage(tmp_path / "missing.usda")
+    junk = tmp_path / "junk.usda"
+    junk.write_text("not a USD layer\n")
+    with pytest.raises(ValueError, match="path.*junk.usda"):
+        render.render_stage(junk)
+    other = tmp_path / "other.usda"
+    stage = Usd.Stage.CreateNew(str(other))
+    UsdGeom.Sphere.Define(stage, "/World/Ball")
+    stage.Save()
+    with pytest.raises(ValueError, match="not a softhand recording"):
+        render.render_stage(other)
+    for frame in (-1, 2.5, float("nan"), "1", True):
+        with pytest.raises(ValueError, match="frame"):
+            render.render_stage(recording, frame=frame)
+    for size in ({"width": 0}, {"height": -1}, {"width": 2.5}, {"height": 10**6}):
+        with pytest.raises(ValueError, match=next(iter(size))):
+            render.render_stage(recording, **size)
+
+
+def test_bad_outputs_raise_and_leave_nothing(recording, tmp_path, monkeypatch):
+    with pytest.raises(FileNotFoundError, match="out"):
+        render.render_to_png(recording, tmp_path / "missing" / "frame.png")
+    with pytest.raises(ValueError, match="out"):
+        render.render_to_png(recording, tmp_path / "frame.jpg")
+    (tmp_path / "taken.png").mkdir()
+    with pytest.raises(ValueError, match="directory"):
+        render.render_to_png(recording, tmp_path / "taken.png")
+    with pytest.raises(ValueError, match="image"):
+        render.save_png(np.zeros((4, 4), dtype=np.uint8), tmp_path / "flat.png")
+
+    # A write that fails halfway leaves neither the PNG nor its temporary file.
+    def fail_halfway(self, fp, *args, **kwargs):
+        with open(fp, "wb") as f:
+            f.write(b"\x89PNG half")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(Image.Image, "save", fail_halfway)
+    with pytest.raises(OSError, match="disk full"):
+        render.render_to_png(recording, tmp_path / "frame.png", width=40, height=30)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["taken.png"]
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only directories")
+def test_read_only_directory_raises_permission_error(recording, tmp_path):
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        with pytest.raises(PermissionError, match="out.*not writable"):
+            render.render_to_png(recording, locked / "frame.png")
+        assert not any(locked.iterdir())
+    finally:
+        locked.chmod(0o700)
+
+
+def test_frame_defaults_to_the_last(recording):
+    np.testing.assert_array_equal(
+        render.render_stage(recording, width=60, height=40), render.render_stage(recording, frame=FRAME, width=60, height=40)
+    )
+    assert render.load_scene(recording).frame == FRAME
