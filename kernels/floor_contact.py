@@ -133,13 +133,16 @@ def floor_penetration(
     sample_local: wp.array(dtype=wp.vec3d),
     body_com: wp.array(dtype=wp.vec3d),
     body_rot: wp.array(dtype=wp.mat33d),
+    stiffness: wp.array(dtype=wp.float64),
     floor: wp.float64,
     stats_out: wp.array(dtype=wp.float64),
 ):
-    """stats_out[0] = deepest penetration (m), stats_out[1] += number of samples in contact."""
+    """stats_out[0] = deepest penetration (m), stats_out[1] += samples in contact, stats_out[2] +=
+    their normal force (N)."""
     i = wp.tid()
     b = sample_body[i]
     depth = floor - (body_com[b] + body_rot[b] * sample_local[i])[1]
     if depth > wp.float64(0.0):
         wp.atomic_max(stats_out, 0, depth)
         wp.atomic_add(stats_out, 1, wp.float64(1.0))
+        wp.atomic_add(stats_out, 2, stiffness[i] * depth)

@@ -190,10 +190,11 @@ def contact_gradient_hessian(
 def contact_penetration(
     skin_nodes: wp.array(dtype=int), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
     shape_size: wp.array(dtype=wp.vec3d), shape_offset: wp.array(dtype=wp.vec3d),
-    x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
-    stats_out: wp.array(dtype=wp.float64),
+    stiffness: wp.float64, x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d),
+    body_rot: wp.array(dtype=wp.mat33d), stats_out: wp.array(dtype=wp.float64),
 ):  # fmt: skip
-    """stats_out[0] = deepest penetration (m), stats_out[1] += pairs in contact."""
+    """stats_out[0] = deepest penetration (m), stats_out[1] += pairs in contact, stats_out[2] += their
+    normal force (N)."""
     i, o = wp.tid()
     b = object_body[o]
     p = wp.transpose(body_rot[b]) * (x[skin_nodes[i]] - body_com[b])
@@ -201,3 +202,4 @@ def contact_penetration(
     if depth > wp.float64(0.0):
         wp.atomic_max(stats_out, 0, depth)
         wp.atomic_add(stats_out, 1, wp.float64(1.0))
+        wp.atomic_add(stats_out, 2, stiffness * depth)

@@ -243,10 +243,11 @@ def sample_gradient_hessian(
 def sample_penetration(
     sample_body: wp.array(dtype=int), sample_local: wp.array(dtype=wp.vec3d), faces: wp.array(dtype=wp.vec3i),
     face: wp.array(dtype=int), normal: wp.array(dtype=wp.vec3d), weights: wp.array(dtype=wp.vec3d),
-    x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
-    stats_out: wp.array(dtype=wp.float64),
+    stiffness: wp.float64, x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d),
+    body_rot: wp.array(dtype=wp.mat33d), stats_out: wp.array(dtype=wp.float64),
 ):  # fmt: skip
-    """stats_out[0] = deepest sample below its skin triangle (m), stats_out[1] += samples in contact."""
+    """stats_out[0] = deepest sample below its skin triangle (m), stats_out[1] += samples in contact,
+    stats_out[2] += their normal force (N)."""
     s = wp.tid()
     if face[s] < 0:
         return
@@ -254,3 +255,4 @@ def sample_penetration(
     if g < wp.float64(0.0):
         wp.atomic_max(stats_out, 0, -g)
         wp.atomic_add(stats_out, 1, wp.float64(1.0))
+        wp.atomic_add(stats_out, 2, -stiffness * g)

@@ -55,7 +55,7 @@ class Material:
     limit_stiffness: float = 400.0
     track_stiffness: float = 2000.0
     track_rotation_stiffness: float = 4.0
-    contact_stiffness: float = 2000.0
+    contact_stiffness: float = 4000.0
     friction_velocity: float = 1e-4
 
     def __post_init__(self) -> None:

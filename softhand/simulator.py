@@ -42,7 +42,8 @@ class Simulator:
     After each :meth:`step`, ``stats`` holds ``newton_iterations``, ``linear_iterations`` (CG, summed),
     ``residual`` (infinity norm of the last accepted Newton step, m), ``converged``, ``energy`` (the
     frame's incremental potential up to a constant, J) and ``energy_history`` (after each Newton
-    iteration), ``max_penetration`` (m), ``inverted_tets`` and ``seconds`` (wall time of the step).
+    iteration), ``max_penetration`` (m), ``contacts`` (samples and skin nodes in contact),
+    ``normal_force`` (N, summed over those contacts), ``inverted_tets`` and ``seconds`` (wall time).
 
     Args:
         hand: the hand to simulate (:func:`softhand.load_hand`).
@@ -170,6 +171,7 @@ class Simulator:
             "energy_history": history,
             "max_penetration": float(contact[0]),
             "contacts": int(contact[1]),
+            "normal_force": float(contact[2]),
             "inverted_tets": inverted,
             "seconds": time.perf_counter() - start,
         }

@@ -164,7 +164,7 @@ class NewtonSolver:
             wp.zeros(self.n_floor, dtype=wp.float64, device=d),  # normal force at the frame's start
             wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),  # position at the frame's start
         ]
-        self.contact_stats = wp.zeros(2, dtype=wp.float64, device=d)
+        self.contact_stats = wp.zeros(3, dtype=wp.float64, device=d)
         n_obj = len(model.object_shape_kind)
         self.n_skin = len(model.skin_nodes) if n_obj else 0
         self.n_objects = n_obj
@@ -453,19 +453,22 @@ class NewtonSolver:
             wp.launch(
                 floor_contact.floor_penetration,
                 self.n_floor,
-                [self.floor[0], self.floor[1], self.com, self.rot, self.floor_height, self.contact_stats],
+                [self.floor[0], self.floor[1], self.com, self.rot, self.floor[2], self.floor_height, self.contact_stats],
                 device=d,
             )
         if self.n_skin:
             wp.launch(
                 sample_contact.sample_penetration,
                 self.n_floor,
-                [self.floor[0], self.floor[1], self.faces, *self.sample_lag[:3], self.x, self.com, self.rot, self.contact_stats],
+                [
+                    self.floor[0], self.floor[1], self.faces, *self.sample_lag[:3], self.contact_stiffness,
+                    self.x, self.com, self.rot, self.contact_stats,
+                ],  # fmt: skip
                 device=d,
             )
             wp.launch(
                 object_contact.contact_penetration,
                 (self.n_skin, self.n_objects),
-                [*self.contact[:5], self.x, self.com, self.rot, self.contact_stats],
+                [*self.contact[:5], self.contact_stiffness, self.x, self.com, self.rot, self.contact_stats],
                 device=d,
             )

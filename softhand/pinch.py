@@ -1,0 +1,264 @@
+"""Pad-to-pad pinch poses of the simulated hand: the thumb's and index finger's pads facing each other
+across an object (for tests, benchmarks and scripted grasps).
+
+A pinch held on the pads is stable: the pads are nearly flat and soft, so an object between them
+touches over an area. Pressing the rounded finger *ends* together instead (tips on the target points)
+wedges a small cube out sideways, which the simulation reproduces faithfully.
+
+A pad is the palmar skin point over the end of the distal phalanx's bone (the bone's axis end offset by
+the tip radius toward the palm); its normal is that bone's palmar direction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .hand import Hand
+from .kinematics import axis_angle_matrix, exp_so3, log_so3
+
+PINCH_DIGITS = ("thumb", "index")
+NORMAL_WEIGHT = 0.001
+"""m per unit of pad-normal misalignment in the fit: turning the pads to face each other matters less
+than placing them (the thumb cannot fully oppose the index within its limits)."""
+REGULARISATION = 1e-3
+"""m per rad of pull toward the starting pose, which keeps the other DOFs where they were."""
+FD_STEP = 1e-7
+"""rad (or m) of the finite differences."""
+
+
+def _distal_bone(hand: Hand, digit: str) -> int:
+    return int(hand.skeleton.tip_bones[hand.tip_names.index(digit)])
+
+
+def pad_frames(hand: Hand) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(bones (2,), pad points (2, 3), pad normals (2, 3)) of thumb and index in their bone frames (m)."""
+    q0 = hand.zero_pose()
+    tips = hand.fingertips(q0)
+    jac = hand.fingertip_jacobian(q0)
+    bones, points, normals = [], [], []
+    for digit in PINCH_DIGITS:
+        b = _distal_bone(hand, digit)
+        k = hand.tip_names.index(digit)
+        distal_dof = hand.dof_names.index(f"{digit}_{'ip' if digit == 'thumb' else 'dip'}_flexion")
+        palmar = jac[3 * k : 3 * k + 3, distal_dof]  # flexing moves the tip toward the palm
+        palmar /= np.linalg.norm(palmar)
+        end = hand.bone_ends[b]
+        radius = np.linalg.norm(tips[k] - end)
+        bones.append(b)
+        points.append(end + radius * palmar - hand.joint_positions[b])  # rest frames are world-aligned
+        normals.append(palmar)
+    return np.array(bones), np.array(points), np.array(normals)
+
+
+def pads(hand: Hand, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World positions (2, 3) and outward normals (2, 3) of the thumb and index pads at pose ``q``."""
+    bones, points, normals = pad_frames(hand)
+    T = hand.bone_transforms(q)[bones]
+    R = T[:, :3, :3]
+    return T[:, :3, 3] + np.einsum("kij,kj->ki", R, points), np.einsum("kij,kj->ki", R, normals)
+
+
+def _smallest_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The rotation by the smallest angle that takes unit vector a to unit vector b."""
+    cross = np.cross(a, b)
+    sine = np.linalg.norm(cross)
+    if sine < 1e-12:
+        return np.eye(3)
+    return axis_angle_matrix(cross / sine, np.arctan2(sine, float(a @ b)))
+
+
+def pinch_pose(hand: Hand, start: np.ndarray, centre: np.ndarray, gap: float, iterations: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    """A pose whose thumb and index pads face each other ``gap`` metres apart across ``centre``, and
+    the pinch axis (unit, horizontal, from the thumb pad toward the index pad).
+
+    The thumb and index angles nearest to ``start``'s are fitted with the root held (damped
+    Gauss–Newton on finite-difference Jacobians, joint limits by clipping); the other fingers keep
+    ``start``'s angles. The hand is then turned rigidly, by the smallest rotation, until the pinch axis
+    is horizontal (so that a box standing on the floor can be gripped by two faces), and moved until the
+    pads' midpoint is at ``centre``.
+    """
+    start = np.asarray(start, dtype=np.float64)
+    centre = np.asarray(centre, dtype=np.float64).reshape(3)
+    if not np.isfinite(gap) or gap < 0.0:
+        raise ValueError(f"gap must be a non-negative distance in metres, got {gap!r}")
+    free = np.array([n.startswith(("thumb", "index")) for n in hand.dof_names])
+    lo, hi = hand.dof_limits.T
+
+    def residual(q: np.ndarray) -> np.ndarray:
+        p, n = pads(hand, q)
+        axis = n[0] - n[1]
+        facing = p[1] - p[0] - gap * axis / np.linalg.norm(axis)
+        return np.concatenate([facing, NORMAL_WEIGHT * (n[0] + n[1]), REGULARISATION * (q - start)[free]])
+
+    def cost(q: np.ndarray) -> float:
+        return float(np.sum(residual(q) ** 2))
+
+    q = start.copy()
+    damping = 1e-6
+    for _ in range(iterations):
+        r = residual(q)
+        J = np.empty((len(r), free.sum()))
+        for col, dof in enumerate(np.flatnonzero(free)):
+            dq = q.copy()
+            dq[dof] += FD_STEP
+            J[:, col] = (residual(dq) - r) / FD_STEP
+        JTJ, JTr = J.T @ J, J.T @ r
+        while damping < 1.0:  # Levenberg–Marquardt: raise the damping until the cost falls
+            trial = q.copy()
+            trial[free] = np.clip(q[free] - np.linalg.solve(JTJ + damping * np.eye(len(JTr)), JTr), lo[free], hi[free])
+            if cost(trial) < r @ r:
+                break
+            damping *= 10.0
+        else:
+            break
+        converged = np.abs(trial - q).max() < 1e-9
+        q, damping = trial, max(damping / 10.0, 1e-9)
+        if converged:
+            break
+    p, n = pads(hand, q)
+    axis = n[0] - n[1]
+    axis /= np.linalg.norm(axis)
+    level = np.array([axis[0], 0.0, axis[2]])
+    level /= np.linalg.norm(level)
+    turn = _smallest_rotation(axis, level)
+    q[3:6] = log_so3(turn @ exp_so3(q[3:6]))
+    q[0:3] = turn @ (q[0:3] - p.mean(axis=0)) + centre
+    return q, level
+
+
+CURLED_DEG = (
+    ("index_mcp_flexion", 40.0), ("index_pip_flexion", 45.0), ("index_dip_flexion", 20.0), ("thumb_cmc_flexion", 20.0),
+    *((f"{finger}_{joint}_flexion", deg) for finger in ("middle", "ring", "pinky") for joint, deg in (("mcp", 60.0), ("pip", 80.0), ("dip", 50.0))),
+)  # fmt: skip
+"""Joint angles (degrees) of the pinch's starting guess: index half curled, the others out of the way."""
+
+
+def curled_start(hand: Hand) -> np.ndarray:
+    """A pose with the index half curled toward the thumb and the other fingers curled into the palm."""
+    q = hand.zero_pose()
+    for name, deg in CURLED_DEG:
+        q[hand.dof_names.index(name)] = np.radians(deg)
+    return q
+
+
+@dataclass(frozen=True)
+class PinchLift:
+    """A scripted pad pinch of a box standing on the floor: curl the fingers from flat high above it,
+    come down with them open, close, lift, hold, open (times in seconds, distances in metres).
+
+    Build it with :func:`plan_pinch_lift`; ``target(t)`` is the pose to hand to
+    :meth:`softhand.Simulator.set_target` at time t, and ``box_yaw`` the box's rotation about +Y that
+    turns two of its faces toward the pads.
+    """
+
+    opened: np.ndarray
+    pinched: np.ndarray
+    axis: np.ndarray
+    box_yaw: float
+    approach: float = 0.08
+    lift: float = 0.05
+    descend_at: float = 0.4
+    close_at: float = 0.8
+    lift_at: float = 1.1
+    hold_at: float = 1.6
+    open_at: float = 2.6
+    open_time: float = 0.2
+
+    def target(self, t: float) -> np.ndarray:
+        """The target pose at time t (s)."""
+
+        def raised(q: np.ndarray, dy: float) -> np.ndarray:
+            q = q.copy()
+            q[1] += dy
+            return q
+
+        def ramp(t0: float, t1: float) -> float:
+            return float(np.clip((t - t0) / (t1 - t0), 0.0, 1.0))
+
+        if t < self.descend_at:  # the fingers curl from flat (the pose :func:`run_pinch_lift` resets to)
+            q = raised(self.opened, self.approach)
+            q[6:] *= ramp(0.0, 0.75 * self.descend_at)
+            return q
+        if t < self.close_at:
+            return raised(self.opened, self.approach * (1.0 - ramp(self.descend_at, self.close_at)))
+        if t < self.lift_at:
+            return self.opened + (self.pinched - self.opened) * ramp(self.close_at, self.lift_at)
+        if t < self.open_at:
+            return raised(self.pinched, self.lift * ramp(self.lift_at, self.hold_at))
+        s = ramp(self.open_at, self.open_at + self.open_time)
+        return raised(self.pinched + (self.opened - self.pinched) * s, self.lift)
+
+
+def plan_pinch_lift(hand: Hand, centre: np.ndarray, half_width: float, squeeze: float = 0.0035, open_gap: float = 0.026) -> PinchLift:
+    """Plan a :class:`PinchLift` of a box ``2 half_width`` wide whose centre is at ``centre`` (m).
+
+    The pads close to ``2 (half_width - squeeze)`` apart: ``squeeze`` is how far each pad's target lies
+    inside the box, which sets the grip force through the tracking springs (3.5 mm: about 1 N).
+    """
+    if not np.isfinite(half_width) or half_width <= 0.0:
+        raise ValueError(f"half_width must be a positive distance in metres, got {half_width!r}")
+    if not np.isfinite(squeeze) or not 0.0 <= squeeze < half_width:
+        raise ValueError(f"squeeze must be in [0, half_width), got {squeeze!r}")
+    opened, _ = pinch_pose(hand, curled_start(hand), centre, open_gap)
+    pinched, axis = pinch_pose(hand, opened, centre, 2.0 * (half_width - squeeze))
+    return PinchLift(opened=opened, pinched=pinched, axis=axis, box_yaw=float(np.arctan2(-axis[2], axis[0])))
+
+
+@dataclass(frozen=True)
+class PinchLiftResult:
+    """What happened in :func:`run_pinch_lift` (metres, seconds; per-frame arrays over the run).
+
+    Attributes:
+        times: (F,) time at the end of each frame.
+        box_positions: (F, 3) the box's centre.
+        lift: highest rise of the box above its start.
+        hold_slip: largest displacement of the box in the index fingertip's bone frame during the hold,
+            from 0.1 s after the lift stops until the fingers open.
+        final_height: the box centre's height at the end.
+        frame_stats: each frame's ``sim.stats`` (without the energy history).
+    """
+
+    times: np.ndarray
+    box_positions: np.ndarray
+    lift: float
+    hold_slip: float
+    final_height: float
+    frame_stats: list
+
+
+def run_pinch_lift(sim, plan: PinchLift, duration: float = 3.3, box: int = 0, on_frame=None) -> PinchLiftResult:
+    """Drive ``sim`` (a :class:`softhand.Simulator` holding the box as object ``box``, the box turned
+    by ``plan.box_yaw``) through ``plan`` for ``duration`` seconds from the open pose above the box.
+
+    ``on_frame()``, if given, is called after every step (e.g. a recorder's ``record``).
+    """
+    index_bone = _distal_bone(sim.hand, "index")
+    start = plan.target(0.0)
+    sim.reset(start)
+    start_height = sim.object_transforms()[box, 1, 3]
+    times, positions, local, stats = [], [], [], []
+    for frame in range(int(round(duration / sim.dt))):
+        t = frame * sim.dt
+        sim.set_target(plan.target(t))
+        sim.step()
+        if on_frame is not None:
+            on_frame()
+        p = sim.object_transforms()[box, :3, 3]
+        T = sim.bone_transforms()[index_bone]
+        times.append(t + sim.dt)
+        positions.append(p)
+        local.append(T[:3, :3].T @ (p - T[:3, 3]))
+        stats.append({k: v for k, v in sim.stats.items() if k != "energy_history"})
+    times, positions, local = np.array(times), np.array(positions), np.array(local)
+    hold = (times >= plan.hold_at + 0.1) & (times <= plan.open_at)
+    slip = float(np.linalg.norm(local[hold] - local[hold][0], axis=1).max()) if hold.any() else float("nan")
+    return PinchLiftResult(
+        times=times,
+        box_positions=positions,
+        lift=float(positions[:, 1].max() - start_height),
+        hold_slip=slip,
+        final_height=float(positions[-1, 1]),
+        frame_stats=stats,
+    )
