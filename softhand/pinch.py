@@ -17,13 +17,16 @@ import numpy as np
 
 from .hand import Hand
 from .kinematics import axis_angle_matrix, exp_so3, log_so3
+from .skin import round_box_sdf
 
 PINCH_DIGITS = ("thumb", "index")
-NORMAL_WEIGHT = 0.001
-"""m per unit of pad-normal misalignment in the fit: turning the pads to face each other matters less
-than placing them (the thumb cannot fully oppose the index within its limits)."""
+NORMAL_WEIGHT = 0.01
+"""m per unit of pad-normal misalignment in the fit: a 0.1 rad tilt of a pad weighs like 1 mm (the
+thumb cannot fully oppose the index within its limits, so the pads stay ~25 degrees off facing)."""
 REGULARISATION = 1e-3
 """m per rad of pull toward the starting pose, which keeps the other DOFs where they were."""
+BONE_SAMPLES = 6
+"""Points per bone axis kept out of the box by :func:`pinch_pose`."""
 FD_STEP = 1e-7
 """rad (or m) of the finite differences."""
 
@@ -32,13 +35,13 @@ def _distal_bone(hand: Hand, digit: str) -> int:
     return int(hand.skeleton.tip_bones[hand.tip_names.index(digit)])
 
 
-def pad_frames(hand: Hand) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(bones (2,), pad points (2, 3), pad normals (2, 3)) of thumb and index in their bone frames (m)."""
+def pad_frames(hand: Hand, digits: tuple[str, ...] = PINCH_DIGITS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(bones (D,), pad points (D, 3), pad normals (D, 3)) of ``digits`` in their bone frames (m)."""
     q0 = hand.zero_pose()
     tips = hand.fingertips(q0)
     jac = hand.fingertip_jacobian(q0)
     bones, points, normals = [], [], []
-    for digit in PINCH_DIGITS:
+    for digit in digits:
         b = _distal_bone(hand, digit)
         k = hand.tip_names.index(digit)
         distal_dof = hand.dof_names.index(f"{digit}_{'ip' if digit == 'thumb' else 'dip'}_flexion")
@@ -52,9 +55,9 @@ def pad_frames(hand: Hand) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array(bones), np.array(points), np.array(normals)
 
 
-def pads(hand: Hand, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """World positions (2, 3) and outward normals (2, 3) of the thumb and index pads at pose ``q``."""
-    bones, points, normals = pad_frames(hand)
+def pads(hand: Hand, q: np.ndarray, digits: tuple[str, ...] = PINCH_DIGITS) -> tuple[np.ndarray, np.ndarray]:
+    """World positions (D, 3) and outward normals (D, 3) of the pads of ``digits`` at pose ``q``."""
+    bones, points, normals = pad_frames(hand, digits)
     T = hand.bone_transforms(q)[bones]
     R = T[:, :3, :3]
     return T[:, :3, 3] + np.einsum("kij,kj->ki", R, points), np.einsum("kij,kj->ki", R, normals)
@@ -69,28 +72,89 @@ def _smallest_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return axis_angle_matrix(cross / sine, np.arctan2(sine, float(a @ b)))
 
 
-def pinch_pose(hand: Hand, start: np.ndarray, centre: np.ndarray, gap: float, iterations: int = 60) -> tuple[np.ndarray, np.ndarray]:
-    """A pose whose thumb and index pads face each other ``gap`` metres apart across ``centre``, and
-    the pinch axis (unit, horizontal, from the thumb pad toward the index pad).
+def _levelling(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(horizontal unit vector nearest ``axis``, the smallest rotation taking ``axis`` onto it)."""
+    level = np.array([axis[0], 0.0, axis[2]])
+    level /= np.linalg.norm(level)
+    return level, _smallest_rotation(axis, level)
 
-    The thumb and index angles nearest to ``start``'s are fitted with the root held (damped
+
+def _bone_samples(hand: Hand, skip: set[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(bones, bone-frame points, radii) along the axis of every bone not in ``skip``."""
+    bones, points, radii = [], [], []
+    for b in range(16):
+        if b in skip:
+            continue
+        for t in np.linspace(0.0, 1.0, BONE_SAMPLES):
+            bones.append(b)
+            points.append(t * (hand.bone_ends[b] - hand.joint_positions[b]))
+            radii.append(hand.bone_radii[b])
+    return np.array(bones), np.array(points), np.array(radii)
+
+
+def pinch_pose(
+    hand: Hand,
+    start: np.ndarray,
+    centre: np.ndarray,
+    gap: float,
+    fingers: tuple[str, ...] = ("index",),
+    box_half_extents: np.ndarray | None = None,
+    iterations: int = 60,
+) -> tuple[np.ndarray, np.ndarray]:
+    """A pose whose thumb pad faces the pads of ``fingers`` ``gap`` metres away across ``centre``, and
+    the grip axis (unit, horizontal, from the thumb pad toward the fingers' pads).
+
+    With one finger (the default, the index) this is a pinch; with several, the fingers' pads lie on
+    the plane ``gap`` from the thumb's, as on the far face of a box held in the whole hand. The angles
+    of the thumb and ``fingers`` nearest to ``start``'s are fitted with the root held (damped
     Gauss–Newton on finite-difference Jacobians, joint limits by clipping); the other fingers keep
-    ``start``'s angles. The hand is then turned rigidly, by the smallest rotation, until the pinch axis
-    is horizontal (so that a box standing on the floor can be gripped by two faces), and moved until the
-    pads' midpoint is at ``centre``.
+    ``start``'s angles. The hand is then turned rigidly, by the smallest rotation, until the grip axis
+    is horizontal (so that a box standing on the floor can be gripped by two faces), and moved until
+    the midpoint between the thumb's pad and the fingers' mean pad is at ``centre``.
+
+    With ``box_half_extents`` (3,) (m; x along the grip axis, y up), the bones other than the gripping
+    distal phalanges are also kept out of that box centred between the pads (a big box must be reached
+    around, not through).
     """
     start = np.asarray(start, dtype=np.float64)
     centre = np.asarray(centre, dtype=np.float64).reshape(3)
     if not np.isfinite(gap) or gap < 0.0:
         raise ValueError(f"gap must be a non-negative distance in metres, got {gap!r}")
-    free = np.array([n.startswith(("thumb", "index")) for n in hand.dof_names])
+    fingers = tuple(fingers)
+    if not fingers or any(f not in hand.tip_names[1:] for f in fingers):
+        raise ValueError(f"fingers must name some of {hand.tip_names[1:]}, got {fingers!r}")
+    digits = ("thumb", *fingers)
+    free = np.array([n.startswith(digits) for n in hand.dof_names])
     lo, hi = hand.dof_limits.T
 
+    def grip_axis(n: np.ndarray) -> np.ndarray:
+        axis = n[0] - n[1:].mean(axis=0)
+        return axis / np.linalg.norm(axis)
+
+    if box_half_extents is not None:
+        box_half_extents = np.asarray(box_half_extents, dtype=np.float64).reshape(3)
+        sample_bones, sample_points, sample_radii = _bone_samples(hand, set(pad_frames(hand, digits)[0]))
+
+    def clearance(q: np.ndarray, p: np.ndarray, axis: np.ndarray) -> np.ndarray:
+        if box_half_extents is None:
+            return np.zeros(0)
+        level, turn = _levelling(axis)
+        up = np.array([0.0, 1.0, 0.0])
+        box_axes = turn.T @ np.stack([level, up, np.cross(level, up)], axis=1)  # columns, pose frame
+        T = hand.bone_transforms(q)[sample_bones]
+        points = T[:, :3, 3] + np.einsum("kij,kj->ki", T[:, :3, :3], sample_points)
+        local = (points - 0.5 * (p[0] + p[1:].mean(axis=0))) @ box_axes
+        depth = round_box_sdf(local, np.zeros(3), box_half_extents, 0.0) - sample_radii
+        return np.minimum(depth, 0.0)
+
     def residual(q: np.ndarray) -> np.ndarray:
-        p, n = pads(hand, q)
-        axis = n[0] - n[1]
-        facing = p[1] - p[0] - gap * axis / np.linalg.norm(axis)
-        return np.concatenate([facing, NORMAL_WEIGHT * (n[0] + n[1]), REGULARISATION * (q - start)[free]])
+        p, n = pads(hand, q, digits)
+        axis = grip_axis(n)
+        across = (p[1:] - p[0]) @ axis - gap
+        offset = p[1:].mean(axis=0) - p[0]
+        sideways = offset - (offset @ axis) * axis  # the thumb sits opposite the fingers' middle
+        facing = NORMAL_WEIGHT * (n[1:] + n[0]).ravel()
+        return np.concatenate([across, sideways, facing, clearance(q, p, axis), REGULARISATION * (q - start)[free]])
 
     def cost(q: np.ndarray) -> float:
         return float(np.sum(residual(q) ** 2))
@@ -117,14 +181,10 @@ def pinch_pose(hand: Hand, start: np.ndarray, centre: np.ndarray, gap: float, it
         q, damping = trial, max(damping / 10.0, 1e-9)
         if converged:
             break
-    p, n = pads(hand, q)
-    axis = n[0] - n[1]
-    axis /= np.linalg.norm(axis)
-    level = np.array([axis[0], 0.0, axis[2]])
-    level /= np.linalg.norm(level)
-    turn = _smallest_rotation(axis, level)
+    p, n = pads(hand, q, digits)
+    level, turn = _levelling(grip_axis(n))
     q[3:6] = log_so3(turn @ exp_so3(q[3:6]))
-    q[0:3] = turn @ (q[0:3] - p.mean(axis=0)) + centre
+    q[0:3] = turn @ (q[0:3] - 0.5 * (p[0] + p[1:].mean(axis=0))) + centre
     return q, level
 
 
@@ -191,19 +251,37 @@ class PinchLift:
         return raised(self.pinched + (self.opened - self.pinched) * s, self.lift)
 
 
-def plan_pinch_lift(hand: Hand, centre: np.ndarray, half_width: float, squeeze: float = 0.0035, open_gap: float = 0.026) -> PinchLift:
-    """Plan a :class:`PinchLift` of a box ``2 half_width`` wide whose centre is at ``centre`` (m).
+def plan_pinch_lift(
+    hand: Hand,
+    centre: np.ndarray,
+    half_width: float,
+    squeeze: float = 0.0035,
+    fingers: tuple[str, ...] = ("index",),
+    clearance: float = 0.008,
+) -> PinchLift:
+    """Plan a :class:`PinchLift` of a box ``2 half_width`` wide whose centre is at ``centre`` (m), held
+    between the thumb and ``fingers`` (the index: a pinch; more fingers: a grasp).
 
     The pads close to ``2 (half_width - squeeze)`` apart: ``squeeze`` is how far each pad's target lies
-    inside the box, which sets the grip force through the tracking springs (3.5 mm: about 1 N).
+    inside the box, which sets the grip force through the tracking springs. They open to
+    ``clearance`` outside the box on either side.
     """
     if not np.isfinite(half_width) or half_width <= 0.0:
         raise ValueError(f"half_width must be a positive distance in metres, got {half_width!r}")
     if not np.isfinite(squeeze) or not 0.0 <= squeeze < half_width:
         raise ValueError(f"squeeze must be in [0, half_width), got {squeeze!r}")
-    opened, _ = pinch_pose(hand, curled_start(hand), centre, open_gap)
-    pinched, axis = pinch_pose(hand, opened, centre, 2.0 * (half_width - squeeze))
-    return PinchLift(opened=opened, pinched=pinched, axis=axis, box_yaw=float(np.arctan2(-axis[2], axis[0])))
+    if not np.isfinite(clearance) or clearance <= 0.0:
+        raise ValueError(f"clearance must be a positive distance in metres, got {clearance!r}")
+    box = np.full(3, half_width)
+    opened, _ = pinch_pose(hand, curled_start(hand), centre, 2.0 * (half_width + clearance), fingers, box)
+    pinched, axis = pinch_pose(hand, opened, centre, 2.0 * (half_width - squeeze), fingers, box)
+    return PinchLift(
+        opened=opened,
+        pinched=pinched,
+        axis=axis,
+        box_yaw=float(np.arctan2(-axis[2], axis[0])),
+        approach=max(0.08, 2.0 * half_width + 0.05),  # the curling fingers stay clear of the box
+    )
 
 
 @dataclass(frozen=True)

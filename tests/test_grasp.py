@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import softhand as sh
-from softhand.pinch import pads, pinch_pose, plan_pinch_lift, run_pinch_lift, curled_start
+from softhand.pinch import curled_start, pads, pinch_pose, plan_pinch_lift, run_pinch_lift
 
 CUBE_HALF = 0.005
 CUBE_CENTRE = np.array([0.0, CUBE_HALF, -0.12])
@@ -42,3 +42,16 @@ def test_a_pinched_1cm_cube_is_lifted_held_without_slip_and_dropped(hand):
     assert min(s["normal_force"] for s in held) > 2.0 * 0.005 * 9.81 / sim.friction  # a real grip, not luck
     assert abs(result.final_height - CUBE_HALF) < 5e-4  # back on the floor once the fingers open
     assert all(s["inverted_tets"] == 0 for s in result.frame_stats)
+
+
+def test_a_6cm_cube_is_grasped_by_the_whole_hand_and_lifted(hand):
+    """Thumb against index, middle and ring on the far face; the fingers reach around the box, not
+    through it (the pose fit keeps the other bones out)."""
+    half = 0.03
+    centre = np.array([0.0, half, -0.12])
+    plan = plan_pinch_lift(hand, centre, half, squeeze=0.004, fingers=("index", "middle", "ring"))
+    cube = sh.Box(half_extents=(half,) * 3, mass=0.05, position=centre, rotation=(0.0, plan.box_yaw, 0.0))
+    result = run_pinch_lift(sh.Simulator(hand, objects=[cube]), plan)
+    assert result.lift > 0.045
+    assert result.hold_slip < 1e-3
+    assert abs(result.final_height - half) < 5e-4
