@@ -38,13 +38,11 @@ def node_inertia_targets(
     gravity: wp.vec3d,
     offset: int,
     target_out: wp.array(dtype=wp.vec3d),
-    x_out: wp.array(dtype=wp.vec3d),
 ):
-    """Inertial targets of the nodes, and the Newton start: the positions the velocities carry to."""
+    """Inertial targets of the nodes."""
     i = wp.tid()
     s = wp.float64(1.0) / (wp.float64(1.0) + damping * dt)
     target_out[offset + i] = x_prev[i] + s * (dt * v_prev[i] + dt * dt * gravity)
-    x_out[i] = x_prev[i] + dt * v_prev[i]
 
 
 @wp.kernel
@@ -60,10 +58,8 @@ def body_inertia_targets(
     translation_offset: int,
     rotation_offset: int,
     target_out: wp.array(dtype=wp.vec3d),
-    com_out: wp.array(dtype=wp.vec3d),
-    rot_out: wp.array(dtype=wp.mat33d),
 ):
-    """Inertial targets of the bodies, and their Newton start (carried by their velocities)."""
+    """Inertial targets of the bodies."""
     b = wp.tid()
     ch = damping[b] * dt
     s = wp.float64(1.0) / (wp.float64(1.0) + ch)
@@ -73,8 +69,26 @@ def body_inertia_targets(
     for k in range(3):
         e = principal_axes[3 * b + k]
         target_out[rotation_offset + 3 * b + k] = s * (R_pred * e + ch * (R * e))
-    com_out[b] = com_prev[b] + dt * vel_prev[b]
-    rot_out[b] = R_pred
+
+
+@wp.kernel
+def carried_step(
+    v: wp.array(dtype=wp.vec3d),
+    vel: wp.array(dtype=wp.vec3d),
+    omega: wp.array(dtype=wp.vec3d),
+    dt: wp.float64,
+    n_nodes: int,
+    step_out: wp.array(dtype=wp.vec3d),
+):
+    """The step from the last state to where the velocities carry it in ``dt`` (the Newton start, once
+    :func:`apply_step` applies it): ``h v`` per node, ``h v`` and ``h w`` per body."""
+    i = wp.tid()
+    if i < n_nodes:
+        step_out[i] = dt * v[i]
+    else:
+        b = i - n_nodes
+        step_out[n_nodes + 2 * b] = dt * vel[b]
+        step_out[n_nodes + 2 * b + 1] = dt * omega[b]
 
 
 @wp.kernel

@@ -187,6 +187,37 @@ def contact_gradient_hessian(
 
 
 @wp.kernel
+def contact_step_bound(
+    skin_nodes: wp.array(dtype=int), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d), shape_offset: wp.array(dtype=wp.vec3d), allowance: wp.array(dtype=wp.float64),
+    x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
+    step: wp.array(dtype=wp.vec3d), n_nodes: int, alpha_out: wp.array(dtype=wp.float64),
+):  # fmt: skip
+    """Lower ``alpha_out[0]`` so that no skin node goes deeper than ``allowance`` into an object along
+    ``alpha step`` (continuous collision: a fast hand cannot pass through a small object in one step).
+
+    The shapes are convex, so their signed distance lies above its tangent plane:
+    ``sdf(p + w) >= sdf(p) + n . w``, with ``w = dx - dc - dtheta x (x - c)`` the node's motion
+    relative to the object (first order in the rotation). Nodes already deeper than the allowance
+    are left to the penalty."""
+    i, o = wp.tid()
+    b = object_body[o]
+    R = body_rot[b]
+    node = skin_nodes[i]
+    d = x[node] - body_com[b]
+    p = wp.transpose(R) * d - shape_offset[o]
+    phi = shape_sdf(shape_kind[o], shape_size[o], p)
+    room = phi + allowance[o]
+    if room <= wp.float64(0.0):
+        return
+    t_dof = n_nodes + 2 * b
+    w = step[node] - step[t_dof] - wp.cross(step[t_dof + 1], d)
+    approach = -wp.dot(R * shape_normal(shape_kind[o], shape_size[o], p), w)
+    if approach > room:
+        wp.atomic_min(alpha_out, 0, room / approach)
+
+
+@wp.kernel
 def contact_penetration(
     skin_nodes: wp.array(dtype=int), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
     shape_size: wp.array(dtype=wp.vec3d), shape_offset: wp.array(dtype=wp.vec3d),

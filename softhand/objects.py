@@ -90,6 +90,11 @@ class RigidObject:
         """(S, 3) points on the surface (object frame), for contact."""
         raise NotImplementedError
 
+    def half_thickness(self) -> float:
+        """Half the object's thinnest dimension (m): how deep a point can go before it is nearer to
+        the far side."""
+        raise NotImplementedError
+
     def total_mass(self) -> float:
         return self._mass_from(self.volume())
 
@@ -118,6 +123,9 @@ class Box(RigidObject):
     def contact_shape(self) -> tuple[int, np.ndarray]:
         return 0, self.half_extents.copy()
 
+    def half_thickness(self) -> float:
+        return float(self.half_extents.min())
+
     def surface_samples(self) -> np.ndarray:
         # Corners, points along every edge and a grid on every face, so that edges and faces touch too.
         t = np.linspace(-1.0, 1.0, 5)
@@ -144,6 +152,9 @@ class Sphere(RigidObject):
 
     def contact_shape(self) -> tuple[int, np.ndarray]:
         return 1, np.array([self.radius, 0.0, 0.0])
+
+    def half_thickness(self) -> float:
+        return self.radius
 
     def surface_samples(self) -> np.ndarray:
         import trimesh
@@ -180,6 +191,9 @@ class Capsule(RigidObject):
 
     def contact_shape(self) -> tuple[int, np.ndarray]:
         return 2, np.array([self.radius, self.half_height, 0.0])
+
+    def half_thickness(self) -> float:
+        return self.radius
 
     def surface_samples(self) -> np.ndarray:
         return self._mesh().vertices.copy()
@@ -220,6 +234,9 @@ class MeshObject(RigidObject):
 
     def surface_samples(self) -> np.ndarray:
         return np.asarray(self.mesh.vertices, dtype=np.float64).copy()
+
+    def half_thickness(self) -> float:
+        return float(0.5 * self.mesh.extents.min())
 
 
 def _unit_second_moment_of_mesh(mesh) -> np.ndarray:

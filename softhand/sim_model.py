@@ -296,6 +296,7 @@ class HandModel:
     surface_faces: np.ndarray
     object_shape_kind: np.ndarray
     object_shape_size: np.ndarray
+    object_thickness: np.ndarray
     object_friction: np.ndarray
 
     @property
@@ -400,6 +401,7 @@ def build_hand_model(hand: Hand, material: Material, dt: float, objects=(), fric
         surface_faces=hand.surface_faces.astype(np.int32),
         object_shape_kind=np.array([o.contact_shape()[0] for o in objects], dtype=np.int32),
         object_shape_size=np.array([o.contact_shape()[1] for o in objects]).reshape(-1, 3),
+        object_thickness=np.array([o.half_thickness() for o in objects], dtype=np.float64),
         object_friction=np.array(friction_of, dtype=np.float64),
         floor_friction=np.concatenate([np.full(len(p), f) for p, f in zip(samples, friction_of)]) if objects else np.zeros(0),
     )

@@ -21,6 +21,9 @@ from .sim_model import HandModel
 
 SAMPLE_MARGIN = 0.005
 """m: an object sample looks for a skin triangle this close at the start of a frame."""
+ALLOWANCE_FRACTION = 0.5
+"""How deep into an object (as a fraction of its half thickness) a skin node may go in one Newton step
+or in the frame's first move (kernels.object_contact.contact_step_bound)."""
 
 
 @dataclass(frozen=True)
@@ -170,6 +173,7 @@ class NewtonSolver:
         self.n_objects = n_obj
         self.contact_stiffness = float(contact_stiffness)
         if n_obj:
+            self.contact_allowance = wp.array(ALLOWANCE_FRACTION * model.object_thickness, dtype=wp.float64, device=d)
             shape = (self.n_skin, n_obj)
             self.contact = [
                 wp.array(model.skin_nodes, dtype=int, device=d),
@@ -383,6 +387,7 @@ class NewtonSolver:
         self._gradient_hessian()
         self._linear_solve()
         wp.launch(newton.line_search_begin, 1, [self.ls, self.nt], device=d)
+        self._bound_step(self.x, self.com, self.rot)
         wp.launch(linalg.dot_into, self.n_blocks, [self.grad, self.step, self.ls, newton.SLOPE], device=d)
         wp.capture_while(self.nt[newton.LS_CONTINUE : newton.LS_CONTINUE + 1], self._line_search_trial)
         wp.launch(newton.step_norm, self.n_blocks, [self.step, self.n_nodes, self.ls], device=d)
@@ -394,6 +399,16 @@ class NewtonSolver:
         )
         wp.launch(newton.newton_decide, 1, [self.ls, self.nt, self.energy_history], device=d)
 
+    def _bound_step(self, x, com, rot) -> None:
+        """Cap ``ls[ALPHA]`` so that ``alpha step`` from (x, com, rot) keeps skin nodes out of objects."""
+        if self.n_skin:
+            wp.launch(
+                object_contact.contact_step_bound,
+                (self.n_skin, self.n_objects),
+                [*self.contact[:5], self.contact_allowance, x, com, rot, self.step, self.n_nodes, self.ls[newton.ALPHA : newton.ALPHA + 1]],
+                device=self.device,
+            )
+
     # --- one frame ----------------------------------------------------------------------------
     def frame(self, dt: float, damping: float, gravity: np.ndarray) -> None:
         """Launch one implicit Euler frame: inertial targets, the Newton loop, velocities."""
@@ -401,11 +416,22 @@ class NewtonSolver:
         g = m.groups
         sp_target = self.springs["local_b"]
         gvec = wp.vec3d(*gravity)
-        wp.launch(integrator.node_inertia_targets, self.n_nodes, [self.x_prev, self.v, dt, damping, gvec, g["node_inertia"].start, sp_target, self.x], device=d)
+        wp.launch(integrator.node_inertia_targets, self.n_nodes, [self.x_prev, self.v, dt, damping, gvec, g["node_inertia"].start, sp_target], device=d)
         wp.launch(
             integrator.body_inertia_targets,
             self.n_bodies,
-            [self.com_prev, self.vel, self.rot_prev, self.omega, self.principal_axes, dt, self.body_damping, gvec, g["body_inertia"].start, g["body_rot_inertia"].start, sp_target, self.com, self.rot],
+            [self.com_prev, self.vel, self.rot_prev, self.omega, self.principal_axes, dt, self.body_damping, gvec, g["body_inertia"].start, g["body_rot_inertia"].start, sp_target],
+            device=d,
+        )
+        # Newton starts where the velocities carry the state, or short of it where that would pass a
+        # skin node through an object.
+        wp.launch(integrator.carried_step, self.n_nodes + self.n_bodies, [self.v, self.vel, self.omega, dt, self.n_nodes, self.step], device=d)
+        wp.launch(newton.line_search_begin, 1, [self.ls, self.nt], device=d)
+        self._bound_step(self.x_prev, self.com_prev, self.rot_prev)
+        wp.launch(
+            integrator.apply_step,
+            self.n_nodes + self.n_bodies,
+            [self.x_prev, self.com_prev, self.rot_prev, self.step, self.ls[newton.ALPHA : newton.ALPHA + 1], self.n_nodes, self.x, self.com, self.rot],
             device=d,
         )
         if self.n_floor:

@@ -55,3 +55,80 @@ def test_a_6cm_cube_is_grasped_by_the_whole_hand_and_lifted(hand):
     assert result.lift > 0.045
     assert result.hold_slip < 1e-3
     assert abs(result.final_height - half) < 5e-4
+
+
+def winding_numbers(points, vertices, faces):
+    """Generalised winding number of a closed triangle surface at each point (1 inside, 0 outside)."""
+    out = []
+    for p in points:
+        a, b, c = (vertices[faces[:, k]] - p for k in range(3))
+        la, lb, lc = (np.linalg.norm(v, axis=1) for v in (a, b, c))
+        det = np.einsum("ij,ij->i", a, np.cross(b, c))
+        den = la * lb * lc + np.einsum("ij,ij->i", a, b) * lc + np.einsum("ij,ij->i", b, c) * la + np.einsum("ij,ij->i", c, a) * lb
+        out.append(np.arctan2(det, den).sum() / (2.0 * np.pi))
+    return np.array(out)
+
+
+def test_the_step_bound_stops_a_fast_node_at_the_allowance():
+    """A node flying at a box face: alpha lets it reach exactly ``allowance`` deep (convex bound)."""
+    import warp as wp
+
+    from kernels import object_contact
+
+    dev = "cpu"
+    half, allowance = 0.005, 0.002
+    # 15 mm off the +z face flying at it; 25 mm above, falling onto the top; moving away; sliding over it.
+    x = np.array([[0.0, 0.0, 0.02], [0.0, 0.03, 0.0], [0.02, 0.0, 0.0], [0.0, 0.006, 0.0]])
+    step = np.array([[0.0, 0.0, -0.05], [0.0, -0.05, 0.0], [0.05, 0.0, 0.0], [0.05, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    alpha = wp.array([1.0], dtype=wp.float64, device=dev)
+
+    def run(nodes):
+        alpha.fill_(1.0)
+        wp.launch(
+            object_contact.contact_step_bound,
+            (len(nodes), 1),
+            [
+                wp.array(nodes, dtype=int, device=dev), wp.array([0], dtype=int, device=dev),
+                wp.array([0], dtype=int, device=dev), wp.array([[half] * 3], dtype=wp.vec3d, device=dev),
+                wp.zeros(1, dtype=wp.vec3d, device=dev), wp.array([allowance], dtype=wp.float64, device=dev),
+                wp.array(x, dtype=wp.vec3d, device=dev), wp.zeros(1, dtype=wp.vec3d, device=dev),
+                wp.array(np.eye(3)[None], dtype=wp.mat33d, device=dev), wp.array(step, dtype=wp.vec3d, device=dev), 4, alpha,
+            ],  # fmt: skip
+            device=dev,
+        )
+        return alpha.numpy()[0]
+
+    assert run([0]) == pytest.approx((0.015 + allowance) / 0.05, rel=1e-9)
+    assert run([2]) == 1.0  # moving away
+    assert run([1]) == pytest.approx((0.025 + allowance) / 0.05, rel=1e-9)  # far, but the step is long
+    assert run([3]) == 1.0  # tangential
+    assert run([0, 1, 2, 3]) == pytest.approx((0.015 + allowance) / 0.05, rel=1e-9)  # the smallest bound
+
+
+def test_a_2m_per_s_sweep_pushes_a_1cm_cube_instead_of_passing_through_it(hand):
+    """The hand, fingers down and palm first, sweeps at 2 m/s (22 mm per frame, twice the cube) over
+    the floor where the cube stands; the cube's centre must never end up inside the hand."""
+    from softhand.kinematics import exp_so3, log_so3
+
+    turn = exp_so3(np.array([-np.pi / 2.0, 0.0, 0.0]))  # fingers point down, the palm faces +z
+    rest = hand.rest_vertices @ turn.T
+    q = hand.zero_pose()
+    q[3:6] = log_so3(turn)
+    q[0:3] = [0.0, 0.002 - rest[:, 1].min(), -0.05 - rest[:, 2].max()]
+    middle_tip = hand.fingertips(q)[2]
+    cube = sh.Box(half_extents=(CUBE_HALF,) * 3, mass=0.005, position=(middle_tip[0], CUBE_HALF, 0.0))
+    sim = sh.Simulator(hand, objects=[cube])
+    sim.reset(q)
+    speed, travel = 2.0, 0.15
+    z0 = q[2]
+    inside = []
+    for f in range(int((travel / speed + 0.1) / sim.dt)):
+        target = q.copy()
+        target[2] = z0 + speed * min(f * sim.dt, travel / speed)
+        sim.set_target(target)
+        sim.step()
+        centre = sim.object_transforms()[0, :3, 3]
+        inside.append(winding_numbers([centre], sim.vertices(), hand.surface_faces)[0])
+        assert sim.stats["max_penetration"] < CUBE_HALF
+    assert max(inside) < 0.5
+    assert centre[2] > CUBE_HALF  # moved along with the hand, not left behind it
