@@ -9,8 +9,10 @@ start of the frame, ``lam`` the normal force there and ``T`` the projector onto 
 plane. With ``w = dx - dc + d x dtheta`` (``d = x - c``) the variation of the node relative to the
 object, the gradient is exact and the Hessian is the Gauss–Newton ``J^T K J`` (positive semi-definite).
 
-Shapes (``shape_kind``, ``shape_size``, ``shape_offset`` = the shape frame's origin in the centre-of-mass
-frame): BOX (half extents), SPHERE (radius in x), CAPSULE (radius in x, half height in y, axis along y).
+Shapes (``shape_kind``, ``shape_size``, ``shape_mesh``, ``shape_offset`` = the shape frame's origin in
+the centre-of-mass frame): BOX (half extents), SPHERE (radius in x), CAPSULE (radius in x, half height
+in y, axis along y), MESH (a closed ``wp.Mesh``, its id in ``shape_mesh``; the distance is to its
+closest point, signed by ``wp.mesh_query_point_sign_normal``, in float32 as the mesh is).
 Unknown blocks follow kernels/springs.py. Each (node, object) pair writes 9 Hessian blocks over (node,
 object translation, object rotation).
 """
@@ -24,15 +26,30 @@ from .friction import f1_over_y as friction_f1_over_y
 BOX = wp.constant(0)
 SPHERE = wp.constant(1)
 CAPSULE = wp.constant(2)
+MESH = wp.constant(3)
+MESH_QUERY_DISTANCE = wp.constant(wp.float32(1.0))
+"""m: nodes farther than this from a mesh object count as far outside."""
 
 PAIR_HESSIAN_BLOCKS = 9
 
 
 @wp.func
-def shape_sdf(kind: int, size: wp.vec3d, p: wp.vec3d):
-    """Signed distance (m) of p (shape frame) to the shape's surface; negative inside (kind -1: none)."""
-    if kind < 0:
-        return wp.float64(1.0)
+def _mesh_offset(mesh: wp.uint64, p: wp.vec3d):
+    """(p minus its closest point on the mesh, -1 inside / +1 outside, face); face -1 when far."""
+    q = wp.mesh_query_point_sign_normal(mesh, wp.vec3f(p), MESH_QUERY_DISTANCE)
+    if not q.result:
+        return wp.vec3d(), wp.float64(1.0), int(-1)
+    return p - wp.vec3d(wp.mesh_eval_position(mesh, q.face, q.u, q.v)), wp.float64(q.sign), q.face
+
+
+@wp.func
+def shape_sdf(kind: int, size: wp.vec3d, mesh: wp.uint64, p: wp.vec3d):
+    """Signed distance (m) of p (shape frame) to the shape's surface; negative inside."""
+    if kind == MESH:
+        offset, sign, face = _mesh_offset(mesh, p)
+        if face < 0:
+            return wp.float64(MESH_QUERY_DISTANCE)
+        return sign * wp.length(offset)
     if kind == SPHERE:
         return wp.length(p) - size[0]
     if kind == CAPSULE:
@@ -44,13 +61,22 @@ def shape_sdf(kind: int, size: wp.vec3d, p: wp.vec3d):
 
 
 @wp.func
-def shape_normal(kind: int, size: wp.vec3d, p: wp.vec3d):
-    """Outward unit gradient of :func:`shape_sdf` at p (central differences of the exact distance)."""
+def shape_normal(kind: int, size: wp.vec3d, mesh: wp.uint64, p: wp.vec3d):
+    """Outward unit gradient of :func:`shape_sdf` at p (for the analytic shapes, central differences
+    of the exact distance)."""
+    if kind == MESH:
+        offset, sign, face = _mesh_offset(mesh, p)
+        length = wp.length(offset)
+        if face >= 0 and length > wp.float64(1e-9):
+            return sign * offset / length
+        if face >= 0:
+            return wp.vec3d(wp.mesh_eval_face_normal(mesh, face))
+        return wp.vec3d(wp.float64(0.0), wp.float64(1.0), wp.float64(0.0))
     h = wp.float64(1e-7)
     n = wp.vec3d(
-        shape_sdf(kind, size, p + wp.vec3d(h, wp.float64(0.0), wp.float64(0.0))) - shape_sdf(kind, size, p - wp.vec3d(h, wp.float64(0.0), wp.float64(0.0))),
-        shape_sdf(kind, size, p + wp.vec3d(wp.float64(0.0), h, wp.float64(0.0))) - shape_sdf(kind, size, p - wp.vec3d(wp.float64(0.0), h, wp.float64(0.0))),
-        shape_sdf(kind, size, p + wp.vec3d(wp.float64(0.0), wp.float64(0.0), h)) - shape_sdf(kind, size, p - wp.vec3d(wp.float64(0.0), wp.float64(0.0), h)),
+        shape_sdf(kind, size, mesh, p + wp.vec3d(h, wp.float64(0.0), wp.float64(0.0))) - shape_sdf(kind, size, mesh, p - wp.vec3d(h, wp.float64(0.0), wp.float64(0.0))),
+        shape_sdf(kind, size, mesh, p + wp.vec3d(wp.float64(0.0), h, wp.float64(0.0))) - shape_sdf(kind, size, mesh, p - wp.vec3d(wp.float64(0.0), h, wp.float64(0.0))),
+        shape_sdf(kind, size, mesh, p + wp.vec3d(wp.float64(0.0), wp.float64(0.0), h)) - shape_sdf(kind, size, mesh, p - wp.vec3d(wp.float64(0.0), wp.float64(0.0), h)),
     )
     length = wp.length(n)
     if length > wp.float64(0.0):
@@ -64,6 +90,7 @@ def contact_lag(
     object_body: wp.array(dtype=int),
     shape_kind: wp.array(dtype=int),
     shape_size: wp.array(dtype=wp.vec3d),
+    shape_mesh: wp.array(dtype=wp.uint64),
     shape_offset: wp.array(dtype=wp.vec3d),
     stiffness: wp.float64,
     x: wp.array(dtype=wp.vec3d),
@@ -79,16 +106,17 @@ def contact_lag(
     R = body_rot[b]
     xi = x[skin_nodes[i]]
     p = wp.transpose(R) * (xi - body_com[b])
-    depth = -shape_sdf(shape_kind[o], shape_size[o], p - shape_offset[o])
+    depth = -shape_sdf(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
     normal_force_out[i, o] = stiffness * wp.max(depth, wp.float64(0.0))
-    normal_out[i, o] = R * shape_normal(shape_kind[o], shape_size[o], p - shape_offset[o])
+    normal_out[i, o] = R * shape_normal(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
     material_point_out[i, o] = p
 
 
 @wp.func
 def _pair_terms(
     i: int, o: int, skin_nodes: wp.array(dtype=int), object_body: wp.array(dtype=int),
-    shape_kind: wp.array(dtype=int), shape_size: wp.array(dtype=wp.vec3d), shape_offset: wp.array(dtype=wp.vec3d),
+    shape_kind: wp.array(dtype=int), shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64),
+    shape_offset: wp.array(dtype=wp.vec3d),
     friction: wp.array(dtype=wp.float64), stiffness: wp.float64, eps: wp.float64,
     normal_force: wp.array2d(dtype=wp.float64), lag_normal: wp.array2d(dtype=wp.vec3d),
     material_point: wp.array2d(dtype=wp.vec3d),
@@ -100,12 +128,12 @@ def _pair_terms(
     R = body_rot[b]
     d = x[skin_nodes[i]] - body_com[b]
     p = wp.transpose(R) * d
-    depth = -shape_sdf(shape_kind[o], shape_size[o], p - shape_offset[o])
+    depth = -shape_sdf(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
     e = wp.float64(0.0)
     fn = wp.vec3d()
     Kn = wp.mat33d()
     if depth > wp.float64(0.0):
-        n = R * shape_normal(shape_kind[o], shape_size[o], p - shape_offset[o])
+        n = R * shape_normal(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
         e = wp.float64(0.5) * stiffness * depth * depth
         fn = -stiffness * depth * n
         Kn = stiffness * wp.outer(n, n)
@@ -133,7 +161,8 @@ def _pair_terms(
 @wp.kernel
 def contact_energy(
     skin_nodes: wp.array(dtype=int), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
-    shape_size: wp.array(dtype=wp.vec3d), shape_offset: wp.array(dtype=wp.vec3d), friction: wp.array(dtype=wp.float64),
+    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
+    friction: wp.array(dtype=wp.float64),
     stiffness: wp.float64, eps: wp.float64, normal_force: wp.array2d(dtype=wp.float64),
     lag_normal: wp.array2d(dtype=wp.vec3d), material_point: wp.array2d(dtype=wp.vec3d),
     x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
@@ -141,7 +170,7 @@ def contact_energy(
 ):  # fmt: skip
     i, o = wp.tid()
     e, fn, Kn, ff, Kf, d, a = _pair_terms(
-        i, o, skin_nodes, object_body, shape_kind, shape_size, shape_offset, friction, stiffness, eps,
+        i, o, skin_nodes, object_body, shape_kind, shape_size, shape_mesh, shape_offset, friction, stiffness, eps,
         normal_force, lag_normal, material_point, x, body_com, body_rot,
     )  # fmt: skip
     wp.atomic_add(energy_out, 0, e)
@@ -150,7 +179,8 @@ def contact_energy(
 @wp.kernel
 def contact_gradient_hessian(
     skin_nodes: wp.array(dtype=int), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
-    shape_size: wp.array(dtype=wp.vec3d), shape_offset: wp.array(dtype=wp.vec3d), friction: wp.array(dtype=wp.float64),
+    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
+    friction: wp.array(dtype=wp.float64),
     stiffness: wp.float64, eps: wp.float64, normal_force: wp.array2d(dtype=wp.float64),
     lag_normal: wp.array2d(dtype=wp.vec3d), material_point: wp.array2d(dtype=wp.vec3d),
     x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
@@ -159,7 +189,7 @@ def contact_gradient_hessian(
     """Gradient into the node and the object's blocks; 9 Gauss–Newton Hessian blocks per pair."""
     i, o = wp.tid()
     e, fn, Kn, ff, Kf, d, a = _pair_terms(
-        i, o, skin_nodes, object_body, shape_kind, shape_size, shape_offset, friction, stiffness, eps,
+        i, o, skin_nodes, object_body, shape_kind, shape_size, shape_mesh, shape_offset, friction, stiffness, eps,
         normal_force, lag_normal, material_point, x, body_com, body_rot,
     )  # fmt: skip
     b = object_body[o]
@@ -189,30 +219,33 @@ def contact_gradient_hessian(
 @wp.kernel
 def contact_step_bound(
     skin_nodes: wp.array(dtype=int), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
-    shape_size: wp.array(dtype=wp.vec3d), shape_offset: wp.array(dtype=wp.vec3d), allowance: wp.array(dtype=wp.float64),
+    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
+    allowance: wp.array(dtype=wp.float64),
     x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
     step: wp.array(dtype=wp.vec3d), n_nodes: int, alpha_out: wp.array(dtype=wp.float64),
 ):  # fmt: skip
     """Lower ``alpha_out[0]`` so that no skin node goes deeper than ``allowance`` into an object along
     ``alpha step`` (continuous collision: a fast hand cannot pass through a small object in one step).
 
-    The shapes are convex, so their signed distance lies above its tangent plane:
+    The analytic shapes are convex, so their signed distance lies above its tangent plane:
     ``sdf(p + w) >= sdf(p) + n . w``, with ``w = dx - dc - dtheta x (x - c)`` the node's motion
-    relative to the object (first order in the rotation). Nodes already deeper than the allowance
-    are left to the penalty."""
+    relative to the object (first order in the rotation); for a mesh only ``sdf(p + w) >= sdf(p) - |w|``
+    holds. Nodes already deeper than the allowance are left to the penalty."""
     i, o = wp.tid()
     b = object_body[o]
     R = body_rot[b]
     node = skin_nodes[i]
     d = x[node] - body_com[b]
     p = wp.transpose(R) * d - shape_offset[o]
-    phi = shape_sdf(shape_kind[o], shape_size[o], p)
+    phi = shape_sdf(shape_kind[o], shape_size[o], shape_mesh[o], p)
     room = phi + allowance[o]
     if room <= wp.float64(0.0):
         return
     t_dof = n_nodes + 2 * b
     w = step[node] - step[t_dof] - wp.cross(step[t_dof + 1], d)
-    approach = -wp.dot(R * shape_normal(shape_kind[o], shape_size[o], p), w)
+    approach = wp.length(w)  # a mesh may be concave: only the distance's 1-Lipschitz bound holds
+    if shape_kind[o] != MESH:
+        approach = -wp.dot(R * shape_normal(shape_kind[o], shape_size[o], shape_mesh[o], p), w)
     if approach > room:
         wp.atomic_min(alpha_out, 0, room / approach)
 
@@ -220,7 +253,7 @@ def contact_step_bound(
 @wp.kernel
 def contact_penetration(
     skin_nodes: wp.array(dtype=int), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
-    shape_size: wp.array(dtype=wp.vec3d), shape_offset: wp.array(dtype=wp.vec3d),
+    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
     stiffness: wp.float64, x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d),
     body_rot: wp.array(dtype=wp.mat33d), stats_out: wp.array(dtype=wp.float64),
 ):  # fmt: skip
@@ -229,7 +262,7 @@ def contact_penetration(
     i, o = wp.tid()
     b = object_body[o]
     p = wp.transpose(body_rot[b]) * (x[skin_nodes[i]] - body_com[b])
-    depth = -shape_sdf(shape_kind[o], shape_size[o], p - shape_offset[o])
+    depth = -shape_sdf(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
     if depth > wp.float64(0.0):
         wp.atomic_max(stats_out, 0, depth)
         wp.atomic_add(stats_out, 1, wp.float64(1.0))

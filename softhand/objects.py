@@ -99,9 +99,13 @@ class RigidObject:
         return self._mass_from(self.volume())
 
     def contact_shape(self) -> tuple[int, np.ndarray]:
-        """(kind, size) of the analytic shape the skin contacts (kernels/object_contact.py); kind -1:
-        the skin does not touch this object yet."""
-        return -1, np.zeros(3)
+        """(kind, size) of the shape the skin contacts (kernels/object_contact.py)."""
+        raise NotImplementedError
+
+    def contact_mesh(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(vertices (V, 3) m in the object frame, faces (F, 3)) of the surface the skin's nodes query
+        for their distance, or None for an analytic shape."""
+        return None
 
 
 @dataclass
@@ -237,6 +241,12 @@ class MeshObject(RigidObject):
 
     def half_thickness(self) -> float:
         return float(0.5 * self.mesh.extents.min())
+
+    def contact_shape(self) -> tuple[int, np.ndarray]:
+        return 3, np.zeros(3)
+
+    def contact_mesh(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.asarray(self.mesh.vertices, dtype=np.float64), np.asarray(self.mesh.faces, dtype=np.int32)
 
 
 def _unit_second_moment_of_mesh(mesh) -> np.ndarray:

@@ -297,6 +297,7 @@ class HandModel:
     object_shape_kind: np.ndarray
     object_shape_size: np.ndarray
     object_thickness: np.ndarray
+    object_meshes: tuple
     object_friction: np.ndarray
 
     @property
@@ -402,6 +403,7 @@ def build_hand_model(hand: Hand, material: Material, dt: float, objects=(), fric
         object_shape_kind=np.array([o.contact_shape()[0] for o in objects], dtype=np.int32),
         object_shape_size=np.array([o.contact_shape()[1] for o in objects]).reshape(-1, 3),
         object_thickness=np.array([o.half_thickness() for o in objects], dtype=np.float64),
+        object_meshes=tuple(o.contact_mesh() for o in objects),
         object_friction=np.array(friction_of, dtype=np.float64),
         floor_friction=np.concatenate([np.full(len(p), f) for p, f in zip(samples, friction_of)]) if objects else np.zeros(0),
     )

@@ -49,7 +49,8 @@ class Simulator:
         hand: the hand to simulate (:func:`softhand.load_hand`).
         objects: rigid objects (:class:`~softhand.objects.Box`, ``Sphere``, ``Capsule``, ``MeshObject``),
             simulated in the same solve; they touch the floor and the skin (the skin's surface nodes
-            against boxes, spheres and capsules; mesh objects touch only the floor so far).
+            against each object's signed distance, the object's surface samples against the skin's
+            triangles).
         floor: height of the floor plane y = floor (m); the hand does not touch it (as in the paper).
         gravity: (3,) m/s^2.
         dt: time step (s), one frame per :meth:`step`.

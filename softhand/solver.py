@@ -175,11 +175,17 @@ class NewtonSolver:
         if n_obj:
             self.contact_allowance = wp.array(ALLOWANCE_FRACTION * model.object_thickness, dtype=wp.float64, device=d)
             shape = (self.n_skin, n_obj)
+            # Mesh objects' surfaces for the skin's distance queries (kept alive with the solver).
+            self.object_meshes = [
+                None if m is None else wp.Mesh(points=wp.array(m[0], dtype=wp.vec3, device=d), indices=wp.array(m[1].ravel(), dtype=int, device=d))
+                for m in model.object_meshes
+            ]
             self.contact = [
                 wp.array(model.skin_nodes, dtype=int, device=d),
                 wp.array(16 + np.arange(n_obj), dtype=int, device=d),
                 wp.array(model.object_shape_kind, dtype=int, device=d),
                 vec(model.object_shape_size),
+                wp.array([0 if m is None else m.id for m in self.object_meshes], dtype=wp.uint64, device=d),
                 vec(-model.object_com_local),
                 wp.array(model.object_friction, dtype=wp.float64, device=d),
             ]
@@ -405,7 +411,7 @@ class NewtonSolver:
             wp.launch(
                 object_contact.contact_step_bound,
                 (self.n_skin, self.n_objects),
-                [*self.contact[:5], self.contact_allowance, x, com, rot, self.step, self.n_nodes, self.ls[newton.ALPHA : newton.ALPHA + 1]],
+                [*self.contact[:6], self.contact_allowance, x, com, rot, self.step, self.n_nodes, self.ls[newton.ALPHA : newton.ALPHA + 1]],
                 device=self.device,
             )
 
@@ -454,7 +460,7 @@ class NewtonSolver:
             wp.launch(
                 object_contact.contact_lag,
                 (self.n_skin, self.n_objects),
-                [*self.contact[:5], self.contact_stiffness, self.x_prev, self.com_prev, self.rot_prev, *self.contact_lag],
+                [*self.contact[:6], self.contact_stiffness, self.x_prev, self.com_prev, self.rot_prev, *self.contact_lag],
                 device=d,
             )
         self.cg_int[linalg.CG_TOTAL : linalg.CG_TOTAL + 1].zero_()
@@ -495,6 +501,6 @@ class NewtonSolver:
             wp.launch(
                 object_contact.contact_penetration,
                 (self.n_skin, self.n_objects),
-                [*self.contact[:5], self.contact_stiffness, self.x, self.com, self.rot, self.contact_stats],
+                [*self.contact[:6], self.contact_stiffness, self.x, self.com, self.rot, self.contact_stats],
                 device=d,
             )

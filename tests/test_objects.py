@@ -188,6 +188,7 @@ def contact_terms(c, x, com, rot, eps=1e-5, k=2000.0):
     args = [
         wp.array(c["skin"], dtype=int, device=dev), wp.array(c["body"], dtype=int, device=dev),
         wp.array(c["kind"], dtype=int, device=dev), wp.array(c["size"], dtype=wp.vec3d, device=dev),
+        wp.zeros(len(c["kind"]), dtype=wp.uint64, device=dev),
         wp.array(c["offset"], dtype=wp.vec3d, device=dev), wp.array(c["friction"], dtype=wp.float64, device=dev),
         k, eps, wp.array(c["lam"], dtype=wp.float64, device=dev), wp.array(c["normal"], dtype=wp.vec3d, device=dev),
         wp.array(c["material"], dtype=wp.vec3d, device=dev), wp.array(x, dtype=wp.vec3d, device=dev),
@@ -278,3 +279,60 @@ def test_bones_objects_and_recording_with_objects(hand, tmp_path):
     context = UsdValidation.ValidationContext(UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
     errors = [e for e in context.Validate(stage) if e.GetType() == UsdValidation.ValidationErrorType.Error]
     assert not errors, [e.GetMessage() for e in errors]
+
+
+def test_a_mesh_object_has_the_signed_distance_and_normal_of_its_shape():
+    """A box-shaped MeshObject's distance queries (wp.Mesh, float32) match the analytic box."""
+    import trimesh
+
+    from kernels import object_contact
+
+    @wp.kernel
+    def distances(kind: int, size: wp.vec3d, mesh: wp.uint64, p: wp.array(dtype=wp.vec3d), d: wp.array(dtype=wp.float64), n: wp.array(dtype=wp.vec3d)):
+        i = wp.tid()
+        d[i] = object_contact.shape_sdf(kind, size, mesh, p[i])
+        n[i] = object_contact.shape_normal(kind, size, mesh, p[i])
+
+    half = np.array([0.005, 0.008, 0.012])
+    box_mesh = sh.MeshObject(mesh=trimesh.creation.box(extents=2.0 * half), mass=0.01)
+    vertices, faces = box_mesh.contact_mesh()
+    mesh = wp.Mesh(points=wp.array(vertices, dtype=wp.vec3), indices=wp.array(faces.ravel(), dtype=int))
+    rng = np.random.default_rng(1)
+    points = rng.uniform(-1.6, 1.6, size=(200, 3)) * half
+    results = {}
+    for kind, mesh_id in ((object_contact.BOX, 0), (object_contact.MESH, mesh.id)):
+        d = wp.zeros(len(points), dtype=wp.float64)
+        n = wp.zeros(len(points), dtype=wp.vec3d)
+        wp.launch(distances, len(points), [kind, wp.vec3d(*half), wp.uint64(mesh_id), wp.array(points, dtype=wp.vec3d), d, n])
+        results[kind] = d.numpy(), n.numpy()
+    (d_box, n_box), (d_mesh, n_mesh) = results[object_contact.BOX], results[object_contact.MESH]
+    assert np.any(d_box < 0) and np.any(d_box > 0)
+    np.testing.assert_allclose(d_mesh, d_box, atol=1e-8)
+    clear = np.abs(np.sort(np.abs(points) / half, axis=1)[:, -1] - np.sort(np.abs(points) / half, axis=1)[:, -2]) > 0.02
+    np.testing.assert_allclose(n_mesh[clear], n_box[clear], atol=1e-4)  # away from the medial ridges inside
+
+
+def test_the_skin_presses_on_a_mesh_object_between_its_vertices(hand):
+    """A palm pressed onto the middle of a broad mesh plate, whose only vertices are its 8 corners:
+    only the skin nodes' distance queries against the mesh can hold the skin out of it."""
+    import trimesh
+
+    half = np.array([0.05, 0.005, 0.06])
+    rest = hand.rest_vertices
+    palm = (rest[:, 0] > -0.03) & (rest[:, 0] < 0.03) & (rest[:, 2] > -0.09) & (rest[:, 2] < -0.03)
+    centre = np.array([rest[palm, 0].mean(), half[1], rest[palm, 2].mean()])
+    plate = sh.MeshObject(mesh=trimesh.creation.box(extents=2.0 * half), mass=0.05, position=centre)
+    assert len(plate.surface_samples()) == 8
+    sim = sh.Simulator(hand, objects=[plate])
+    q = hand.zero_pose()
+    q[1] = 2.0 * half[1] + 0.002 - rest[palm, 1].min()  # the palm 2 mm above the plate
+    sim.reset(q)
+    pressed = q.copy()
+    pressed[1] -= 0.006  # the target pushes the palm 4 mm into the plate
+    sim.set_target(pressed)
+    for _ in range(45):
+        sim.step()
+    assert sim.stats["contacts"] > 8  # skin nodes, not only the plate's corners on the floor
+    assert sim.stats["max_penetration"] < 2.5e-3  # of the 4 mm the target asks for
+    assert sim.vertices()[palm, 1].min() > 2.0 * half[1] - 2.5e-3
+    assert sim.object_transforms()[0, 1, 3] > half[1] - 1.5e-3  # pressed into the floor, the penalty's way
