@@ -29,18 +29,37 @@ def test_pinch_plan_rejects_bad_sizes(hand):
         plan_pinch_lift(hand, CUBE_CENTRE, 0.005, squeeze=0.006)
 
 
-def test_a_pinched_1cm_cube_is_lifted_held_without_slip_and_dropped(hand):
-    """The grasping issue's acceptance case: 5 g, lifted 5 cm, held 1 s (slip < 1 mm), released."""
-    plan = plan_pinch_lift(hand, CUBE_CENTRE, CUBE_HALF)
-    cube = sh.Box(half_extents=(CUBE_HALF,) * 3, mass=0.005, position=CUBE_CENTRE, rotation=(0.0, plan.box_yaw, 0.0))
-    sim = sh.Simulator(hand, objects=[cube])
+def pinched_objects():
+    import trimesh
+
+    cube = trimesh.creation.box(extents=(2.0 * CUBE_HALF,) * 3)
+    return {
+        "box": lambda yaw: sh.Box(half_extents=(CUBE_HALF,) * 3, mass=0.005, position=CUBE_CENTRE, rotation=(0.0, yaw, 0.0)),
+        "sphere": lambda yaw: sh.Sphere(radius=CUBE_HALF + 0.001, mass=0.005, position=CUBE_CENTRE + [0.0, 0.001, 0.0]),
+        "mesh": lambda yaw: sh.MeshObject(mesh=cube, mass=0.005, position=CUBE_CENTRE, rotation=(0.0, yaw, 0.0)),
+    }
+
+
+@pytest.fixture(scope="module")
+def pinch_plan(hand):
+    return plan_pinch_lift(hand, CUBE_CENTRE, CUBE_HALF)
+
+
+@pytest.mark.parametrize("kind", ["box", "sphere", "mesh"])
+def test_a_pinched_1cm_object_is_lifted_held_without_slip_and_dropped(hand, pinch_plan, kind):
+    """The grasping issue's acceptance case (a 1 cm, 5 g cube lifted 5 cm, held 1 s with slip < 1 mm,
+    released onto the floor), and the same for a 12 mm ball and a cube given as a mesh."""
+    plan = pinch_plan
+    body = pinched_objects()[kind](plan.box_yaw)
+    rest_height = body.position[1]
+    sim = sh.Simulator(hand, objects=[body])
     result = run_pinch_lift(sim, plan)
     assert result.lift > 0.048
     assert result.hold_slip < 1e-3
     held = [s for t, s in zip(result.times, result.frame_stats) if plan.hold_at + 0.1 <= t <= plan.open_at]
     assert max(s["max_penetration"] for s in held) <= 5e-4
     assert min(s["normal_force"] for s in held) > 2.0 * 0.005 * 9.81 / sim.friction  # a real grip, not luck
-    assert abs(result.final_height - CUBE_HALF) < 5e-4  # back on the floor once the fingers open
+    assert abs(result.final_height - rest_height) < 5e-4  # back on the floor once the fingers open
     assert all(s["inverted_tets"] == 0 for s in result.frame_stats)
 
 
