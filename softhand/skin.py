@@ -9,11 +9,14 @@ Inigo Quilez's "distance functions" article; the polynomial smooth minimum is fr
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
 
 from .anthropometry import FINGER_BONE_START, FINGERS, HandProportions, RestGeometry, Segment
+
+if TYPE_CHECKING:
+    import trimesh  # imported where a surface is meshed: the simulator runs without it
 
 GRID_CELLS_PER_LENGTH = 150
 """Marching-cubes cells per hand length (about 1.4 mm for the 0.214 m hand)."""
@@ -120,6 +123,7 @@ class SkinField:
 
     def surface(self, offset: float = 0.0) -> trimesh.Trimesh:
         """The closed, outward-oriented surface ``sdf = offset`` (offset > 0 inflates), by marching cubes."""
+        import trimesh
         from skimage.measure import marching_cubes
 
         verts, faces, _, _ = marching_cubes(self.values, level=offset, spacing=(self.spacing,) * 3)
