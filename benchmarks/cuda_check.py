@@ -1,0 +1,81 @@
+"""The same kernels on the CPU and on CUDA: the renderer, batch retargeting and a pinch with contact.
+
+    python benchmarks/cuda_check.py [--device cuda]
+
+Runs each piece on ``cpu`` and on ``--device`` and prints how far apart the results are, with the time
+each took (after a first, compiling run). Needs only Warp and numpy (no USD, no trimesh).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import warp as wp
+
+import softhand as sh
+from softhand.pinch import plan_pinch_lift
+from softhand.render import Floor, Scene, frame_camera, render_scene
+from softhand.tracking_synthetic import SyntheticHand
+
+CUBE_HALF = 0.005
+CUBE_CENTRE = np.array([0.0, CUBE_HALF, -0.12])
+
+
+def timed(fn, *args):
+    fn(*args)  # compile and warm up
+    start = time.perf_counter()
+    out = fn(*args)
+    return out, time.perf_counter() - start
+
+
+def render(hand: sh.Hand, device: str) -> np.ndarray:
+    scene = Scene(
+        vertices=hand.rest_vertices + [0.0, 0.03, 0.0],
+        faces=hand.surface_faces,
+        face_material=np.zeros(len(hand.surface_faces), dtype=np.int32),
+        n_objects=0,
+        floor=Floor(0.0, np.array([-0.2, -0.3]), np.array([0.2, 0.1])),
+        frame=0.0,
+    )
+    lo, hi = scene.bounds()
+    return render_scene(scene, frame_camera(lo, hi, 640, 480), device)
+
+
+def retarget(hand: sh.Hand, device: str) -> np.ndarray:
+    user = SyntheticHand(0.18)
+    rng = np.random.default_rng(0)
+    tracked = [user.tracked(user.pinch_pose(0.01 + 0.001 * k, rng)) for k in range(64)]
+    rt = sh.Retargeter(hand, device=device)
+    rt.calibrate(user.tracked(user.open_pose()))
+    return rt.retarget_batch(tracked)
+
+
+def pinch(hand: sh.Hand, plan, device: str) -> np.ndarray:
+    cube = sh.Box(half_extents=(CUBE_HALF,) * 3, mass=0.005, position=CUBE_CENTRE, rotation=(0.0, plan.box_yaw, 0.0))
+    sim = sh.Simulator(hand, objects=[cube], device=device)
+    sim.reset(plan.target(0.0))
+    for f in range(int(1.4 / sim.dt)):  # through the close and into the lift
+        sim.set_target(plan.target(f * sim.dt))
+        sim.step()
+    return np.concatenate([sim.vertices().ravel(), sim.object_transforms().ravel()])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--device", default="cuda")
+    args = parser.parse_args()
+    wp.config.quiet = True
+    hand = sh.load_hand()
+    plan = plan_pinch_lift(hand, CUBE_CENTRE, CUBE_HALF)
+    for name, fn, extra in (("render 640x480", render, ()), ("retarget 64 hands", retarget, ()), ("pinch 126 frames", pinch, (plan,))):
+        a, ta = timed(fn, hand, *extra, "cpu")
+        b, tb = timed(fn, hand, *extra, args.device)
+        diff = np.abs(a.astype(np.float64) - b.astype(np.float64))
+        print(f"{name:18s} cpu {ta * 1e3:8.1f} ms  {args.device} {tb * 1e3:8.1f} ms  max |difference| {diff.max():.3g}  "
+              f"({np.mean(diff > 0) * 100:.2f}% of values differ)")
+
+
+if __name__ == "__main__":
+    main()
