@@ -458,6 +458,9 @@ LIFTED = 0.005
 IN_HAND_MARGIN = 0.01
 """m: the cube is in the hand while its centre is within its half diagonal plus this of the simulated
 pads' midpoint and it is off the floor."""
+DROP_CLEARANCE = 0.01
+"""m: a lifted cube that leaves the hand while the user means its bottom to be at least this high is
+dropped (lower down, a cube sagging onto the floor during the lowering is only a slip)."""
 SLIP_DISTANCE, SLIP_ANGLE = 0.003, np.radians(15.0)
 """A hold slips when the cube moves this far (m) or turns this much (rad) relative to the palm."""
 AT_REST_SPEED, ON_FLOOR = 0.02, 0.0015
@@ -485,7 +488,7 @@ class TrialResult:
         max_penetration_mm: the largest skin-object penetration of any frame, mm.
         pad_opposition_deg: median over the holding phases of the angle between the thumb pad's
             normal and the reversed index pad's normal (0: the pads face each other), degrees.
-        drops: holds that lost the cube before the user let go.
+        drops: holds that lost the cube in the air before the user let go (:data:`DROP_CLEARANCE`).
         slips: holds in which the cube moved (> 3 mm) or turned (> 15 deg) relative to the palm.
         attempts: attempts made (the user tries again after a failed one, up to ``max_attempts``).
         outcomes: per attempt, one of :data:`OUTCOMES`.
@@ -495,6 +498,7 @@ class TrialResult:
         wall_seconds: wall time of the trial, s.
         time, attempt, phase: (F,) per frame: time (s), attempt index, phase name.
         cube_position: (F, 3) the cube's centre, m; cube_rotation: (F, 3, 3).
+        grip_centre: (F, 3) where the user means the gripped cube's centre to be, m.
         sim_pads, pad_normals: (F, 2, 3) the simulated thumb and index pads (m) and their normals.
         target_pads: (F, 2, 3) the pads of the target pose, m.
         sim_tips, virtual_tips: (F, 2, 3) thumb and index fingertips of the simulated hand and the
@@ -525,6 +529,7 @@ class TrialResult:
     phase: np.ndarray = field(repr=False)
     cube_position: np.ndarray = field(repr=False)
     cube_rotation: np.ndarray = field(repr=False)
+    grip_centre: np.ndarray = field(repr=False)
     sim_pads: np.ndarray = field(repr=False)
     pad_normals: np.ndarray = field(repr=False)
     target_pads: np.ndarray = field(repr=False)
@@ -589,9 +594,11 @@ class _AttemptReview:
         holding = np.isin(phase, HOLDING_PHASES)
         released = np.isin(phase, RELEASED_PHASES)
         self.lift = float(max(lowest.max(initial=0.0), 0.0))
-        self.lifted = bool(np.any(holding & (lowest > LIFTED)))
-        last_hold = int(np.flatnonzero(holding)[-1]) if holding.any() else len(phase) - 1
-        self.dropped = self.lifted and not bool(in_hand[last_hold])
+        lifted = holding & (lowest > LIFTED)
+        self.lifted = bool(lifted.any())
+        aloft = frames["grip_centre"][:, 1] - 0.5 * task.cube_size > DROP_CLEARANCE
+        after_lift = np.cumsum(lifted) > 0
+        self.dropped = bool(np.any(holding & after_lift & aloft & ~in_hand))
         # Motion in the grip: the cube's pose in the palm's frame, from the first lifted frame on.
         held = np.flatnonzero(holding & in_hand & (lowest > LIFTED))
         self.slipped, self.grip_turn = False, 0.0
@@ -697,7 +704,7 @@ def run_trial(
                 log.append(
                     time=t, attempt=attempt, phase=plan.phase_at(t - start_time),
                     cube_position=cube_pose[:3, 3], cube_rotation=cube_pose[:3, :3],
-                    sim_pads=pads, pad_normals=normals, target_pads=simulated_pads(hand, hand.bone_transforms(q))[0],
+                    grip_centre=plan.centre_at(t - start_time)[0], sim_pads=pads, pad_normals=normals, target_pads=simulated_pads(hand, hand.bone_transforms(q))[0],
                     sim_tips=simulated_tips(hand, bones)[:2],
                     virtual_tips=wrist + scale * (tracked.fingertips[:2] - wrist),
                     palm_rotation=bones[0, :3, :3], penetration=sim.stats["max_penetration"],

@@ -179,7 +179,7 @@ def scripted_frames(task: PickAndDropTask, plan, dt: float, drop_at: str | None 
         pos[~held & ~released & (times > phase_start(plan, "lift"))] = start + [0.03, 0.0, 0.0]
     n = len(times)
     return {"phase": phase, "cube_position": pos, "cube_rotation": np.broadcast_to(np.eye(3), (n, 3, 3)),
-            "sim_pads": np.stack([centres - across, centres + across], axis=1),
+            "grip_centre": centres, "sim_pads": np.stack([centres - across, centres + across], axis=1),
             "palm_rotation": np.broadcast_to(np.eye(3), (n, 3, 3))}  # fmt: skip
 
 
@@ -214,6 +214,13 @@ def test_review_counts_a_drop_and_a_slip(hand, virtual):
     frames["cube_position"][lifting] += np.linspace(0.0, 0.005, lifting.sum())[:, None] * [0.0, 1.0, 0.0]
     review = _AttemptReview(task, frames, dt)
     assert review.slipped and not review.dropped and review.outcome == "success"
+    # Sagging onto the floor in the last few mm of the lowering is not a drop either.
+    frames = scripted_frames(task, plan, dt)
+    low = (frames["phase"] == "lower") & (frames["grip_centre"][:, 1] - 0.5 * task.cube_size < 0.008)
+    assert low.any()
+    frames["cube_position"][low, 1] = 0.5 * task.cube_size
+    review = _AttemptReview(task, frames, dt)
+    assert not review.dropped and review.outcome == "success"
     assert set(OUTCOMES) >= {"success", "dropped", "not_gripped", "missed", "not_released"}
 
 
