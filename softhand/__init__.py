@@ -6,7 +6,9 @@ SI units throughout (metres, kilograms, seconds, radians), +Y up. See DESIGN.md 
 from .hand import FORMAT_VERSION, RESOLUTIONS, Hand, build_hand, load_hand, mirror_hand
 from .objects import Box, Capsule, MeshObject, Sphere
 from .render import render_stage, render_to_png
+from .experiment import run_experiment
 from .retarget import Retargeter
+from .scenario import PickAndDropTask, SyntheticUser, TrialResult, make_task, make_user, run_demo, run_trial
 from .sim_model import Material
 from .simulator import Simulator
 from .solver import SolverSettings
@@ -18,4 +20,6 @@ __all__ += ["Retargeter", "TrackedHand", "read_tracking"]
 __all__ += ["Material", "Simulator", "SolverSettings", "UsdRecorder"]
 __all__ += ["Box", "Capsule", "MeshObject", "Sphere"]
 __all__ += ["render_stage", "render_to_png"]
+__all__ += ["PickAndDropTask", "SyntheticUser", "TrialResult", "make_task", "make_user", "run_demo", "run_trial"]
+__all__ += ["run_experiment"]
 __version__ = "0.1.0"
