@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from .hand import Hand, load_hand
-from .retarget import STRATEGIES, Retargeter
-from .scenario import TASKS, TrialResult, fit_user_grip, make_task, make_user, run_trial, virtual_grip
+from .retarget import STRATEGIES
+from .scenario import TASKS, TrialResult, make_task, make_user, run_trial, user_grip, virtual_grip
 
 FULL_LENGTHS = tuple(float(x) for x in np.round(np.linspace(0.159, 0.205, 10), 4))
 """Users' hand lengths of the full study, m: 10 spanning the paper's participants."""
@@ -144,8 +144,7 @@ def run_experiment(
         _require_matplotlib()
     hand = load_hand() if hand is None else hand
     users = {length: make_user(length, seed) for length in lengths}
-    virtual = {task: virtual_grip(hand, make_task(task), users[lengths[0]].squeeze) for task in tasks}
-    grips = {}
+    virtual, grips = {}, {}
     plan = [(length, trial, task, strategy) for length in lengths for trial in range(trials)
             for task in tasks for strategy in strategies]  # fmt: skip
     rows = []
@@ -153,8 +152,9 @@ def run_experiment(
     for length, trial, task, strategy in plan:
         user = users[length]
         if (length, task) not in grips:  # one grip per user and task, for every strategy and trial
-            scale = Retargeter(hand, "naive").calibrate(user.hand.tracked(user.hand.open_pose()))
-            grips[length, task] = fit_user_grip(user, hand, virtual[task], scale)
+            if (task, user.squeeze) not in virtual:
+                virtual[task, user.squeeze] = virtual_grip(hand, make_task(task), user.squeeze)
+            grips[length, task] = user_grip(hand, user, make_task(task), virtual[task, user.squeeze])
         rng = np.random.default_rng([seed, round(length * 1e4), tuple(TASKS).index(task), trial])
         result = run_trial(hand, user, make_task(task), strategy, device=device, rng=rng, max_attempts=max_attempts,
                            grip=grips[length, task])  # fmt: skip

@@ -309,6 +309,15 @@ def fit_user_grip(user: SyntheticUser, hand: Hand, virtual: PinchLift, scale: fl
     return UserGrip(opened, closed, virtual, float(scale))
 
 
+def user_grip(hand: Hand, user: SyntheticUser, task: PickAndDropTask, virtual: PinchLift | None = None) -> UserGrip:
+    """The user's grip of ``task`` for the simulated ``hand``: the retargeter's calibration scale for
+    the user's open palm (the same for both strategies) and :func:`fit_user_grip` onto ``virtual``
+    (None: :func:`virtual_grip` with the user's squeeze)."""
+    scale = Retargeter(hand, "naive").calibrate(user.hand.tracked(user.hand.open_pose()))
+    virtual = virtual_grip(hand, task, user.squeeze) if virtual is None else virtual
+    return fit_user_grip(user, hand, virtual, scale)
+
+
 def cube_face_yaw(cube_rotation: np.ndarray, axis: np.ndarray) -> float:
     """The turn about +Y (rad, smallest of four) that takes the horizontal grip ``axis`` onto a face
     normal of the cube (rotation (3, 3); the face axis nearest to vertical is the one it stands on)."""
@@ -671,9 +680,8 @@ def run_trial(
     wall_start = time.perf_counter()
     rt = Retargeter(hand, strategy, device=device)
     scale = rt.calibrate(user.hand.tracked(user.hand.open_pose()))
-    if grip is None:
-        grip = fit_user_grip(user, hand, virtual_grip(hand, task, user.squeeze), scale)
-    elif abs(grip.scale - scale) > 1e-9 * scale:
+    grip = user_grip(hand, user, task) if grip is None else grip
+    if abs(grip.scale - scale) > 1e-9 * scale:
         raise ValueError(f"grip: fitted for scale {grip.scale:.6f}, but this user and hand calibrate to {scale:.6f}")
     half = 0.5 * task.cube_size
     cube = Box(half_extents=(half, half, half), mass=task.cube_mass, position=task.cube_centre_start,

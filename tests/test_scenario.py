@@ -16,7 +16,6 @@ from softhand.scenario import (
     Timing,
     UserGrip,
     _AttemptReview,
-    fit_user_grip,
     make_task,
     make_user,
     plan_attempt,
@@ -24,6 +23,7 @@ from softhand.scenario import (
     run_trial,
     simulated_pads,
     tracked_frames,
+    user_grip,
     virtual_grip,
 )
 from softhand.tracking_synthetic import SyntheticHand
@@ -38,9 +38,8 @@ def virtual(hand):
     return {name: virtual_grip(hand, make_task(name), 0.0035) for name in ("fine", "gross")}
 
 
-def grip_of(hand, user, grip_plan) -> UserGrip:
-    scale = sh.Retargeter(hand, "naive").calibrate(user.hand.tracked(user.hand.open_pose()))
-    return fit_user_grip(user, hand, grip_plan, scale)
+def grip_of(hand, user, virtual, task_name: str) -> UserGrip:
+    return user_grip(hand, user, make_task(task_name), virtual[task_name])
 
 
 def phase_start(plan, name: str) -> float:
@@ -63,7 +62,7 @@ def moved_tips(hand, q, task, plan, centre) -> np.ndarray:
 def test_trajectory_overlays_the_virtual_grip(hand, virtual, task_name, length):
     """The user's scaled fingertips go where the virtual hand's are when its pads grip the cube."""
     user, task = make_user(length, **EXACT), make_task(task_name)
-    grip = grip_of(hand, user, virtual[task_name])
+    grip = grip_of(hand, user, virtual, task_name)
     plan = first_plan(user, grip, task)
     assert plan.phases == PHASES
     centre = task.cube_centre_start
@@ -96,7 +95,7 @@ def test_retargeted_grip_lands_on_the_cube(hand, virtual, task_name, length):
     """"ours" puts the simulated fingertips where the user aims them (their scaled tips), so the pads
     close around the cube; "naive" puts them elsewhere."""
     user, task = make_user(length, **EXACT), make_task(task_name)
-    grip = grip_of(hand, user, virtual[task_name])
+    grip = grip_of(hand, user, virtual, task_name)
     plan = first_plan(user, grip, task)
     errors = {}
     for strategy in ("ours", "naive"):
@@ -115,7 +114,7 @@ def test_retargeted_grip_lands_on_the_cube(hand, virtual, task_name, length):
 def test_tracker_noise_and_jitter_are_reproducible_with_a_seed(hand, virtual):
     user, task = make_user(0.18, tracker_noise=0.0003, frame_jitter=0.003), make_task("fine")
     exact = make_user(0.18, **EXACT)
-    plan = first_plan(exact, grip_of(hand, exact, virtual["fine"]), task)
+    plan = first_plan(exact, grip_of(hand, exact, virtual, "fine"), task)
     dt = 1.0 / 90.0
 
     def joints(who, seed):
@@ -136,7 +135,7 @@ def test_tracker_noise_and_jitter_are_reproducible_with_a_seed(hand, virtual):
 def test_timing_varies_within_its_bounds_and_plans_are_seeded(hand, virtual):
     task = make_task("gross")
     user, exact = make_user(0.17), make_user(0.17, **EXACT)
-    grip = grip_of(hand, exact, virtual["gross"])
+    grip = grip_of(hand, exact, virtual, "gross")
     nominal = first_plan(exact, grip, task).times
     plans = [first_plan(user, grip, task, seed) for seed in (1, 1, 2)]
     np.testing.assert_array_equal(plans[0].times, plans[1].times)
@@ -147,7 +146,7 @@ def test_timing_varies_within_its_bounds_and_plans_are_seeded(hand, virtual):
 
 def test_a_retry_starts_where_the_last_attempt_ended_and_grips_a_turned_cube(hand, virtual):
     user, task = make_user(0.19, **EXACT), make_task("fine")
-    grip = grip_of(hand, user, virtual["fine"])
+    grip = grip_of(hand, user, virtual, "fine")
     turn = exp_so3(np.array([0.0, 0.4, 0.0]))
     lying = np.array([0.02, 0.005, 0.03])
     start = np.array([0.06, 0.07, 0.0])
@@ -185,7 +184,7 @@ def scripted_frames(task: PickAndDropTask, plan, dt: float, drop_at: str | None 
 
 def test_review_of_an_ideal_attempt_is_a_success_at_the_release(hand, virtual):
     user, task = make_user(0.18, **EXACT), make_task("fine")
-    plan = first_plan(user, grip_of(hand, user, virtual["fine"]), task)
+    plan = first_plan(user, grip_of(hand, user, virtual, "fine"), task)
     dt = 1.0 / 90.0
     review = _AttemptReview(task, scripted_frames(task, plan, dt), dt)
     assert review.outcome == "success" and review.success and review.lifted and not review.dropped
@@ -199,7 +198,7 @@ def test_review_of_an_ideal_attempt_is_a_success_at_the_release(hand, virtual):
 
 def test_review_counts_a_drop_and_a_slip(hand, virtual):
     user, task = make_user(0.18, **EXACT), make_task("fine")
-    plan = first_plan(user, grip_of(hand, user, virtual["fine"]), task)
+    plan = first_plan(user, grip_of(hand, user, virtual, "fine"), task)
     dt = 1.0 / 90.0
     review = _AttemptReview(task, scripted_frames(task, plan, dt, drop_at="carry"), dt)
     assert review.dropped and review.lifted and review.outcome == "success"  # it still ends at B here
