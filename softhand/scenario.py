@@ -805,6 +805,6 @@ def demo_main(args) -> None:
     print(f"softhand demo: {r.task} cube, strategy {r.strategy}, user hand {r.hand_length * 100:.1f} cm "
           f"(scale {r.scale:.3f}), {len(r.time)} frames in {r.wall_seconds:.1f} s")  # fmt: skip
     print(f"  outcome         {r.outcomes[0]}; cube lifted {r.max_lift_mm:.1f} mm, ends {r.final_distance_mm:.1f} mm from B")
-    print(f"  grasp gap       {r.grasp_gap_mm:.2f} mm (simulated thumb-index distance minus cube size, median while holding)")
+    print(f"  grasp gap       {r.grasp_gap_mm:.2f} mm (simulated thumb-index pad distance minus cube size, median while holding)")
     print(f"  penetration     {r.max_penetration_mm:.2f} mm at most")
     print(f"  output          {args.out}")
