@@ -66,7 +66,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--device", default="cuda")
     args = parser.parse_args()
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     hand = sh.load_hand()
     plan = plan_pinch_lift(hand, CUBE_CENTRE, CUBE_HALF)
     for name, fn, extra in (("render 640x480", render, ()), ("retarget 64 hands", retarget, ()), ("pinch 126 frames", pinch, (plan,))):

@@ -48,6 +48,8 @@ def _cmd_replay(args: argparse.Namespace) -> None:
 
     import numpy as np
 
+    from tqdm import tqdm
+
     from .retarget import Retargeter
     from .simulator import Simulator
     from .tracking import read_tracking
@@ -69,7 +71,7 @@ def _cmd_replay(args: argparse.Namespace) -> None:
     rt.calibrate(valid[0])
     rec = UsdRecorder(args.out, sim, tetmesh=args.tetmesh)
     sim_ms, rt_ms, record_ms, inverted, unconverged = [], [], [], 0, 0
-    for i, tracked in enumerate(frames):
+    for tracked in tqdm(frames, desc="replay", unit="frame", file=sys.stderr):
         start = time.perf_counter()
         q = rt.retarget(tracked)
         rt_ms.append((time.perf_counter() - start) * 1e3)
@@ -81,9 +83,6 @@ def _cmd_replay(args: argparse.Namespace) -> None:
         start = time.perf_counter()
         rec.record(tracked=tracked, target=q)
         record_ms.append((time.perf_counter() - start) * 1e3)
-        if (i + 1) % 50 == 0 or i + 1 == len(frames):
-            print(f"\r  frame {i + 1}/{len(frames)}", end="", flush=True, file=sys.stderr)
-    print(file=sys.stderr)
     rec.close()
     print(f"softhand replay: {args.recording} ({args.format}, strategy {args.strategy}, device {args.device})")
     print(f"  frames          {len(frames)} ({len(frames) - sum(f.valid for f in frames)} without a tracked hand)")
@@ -103,6 +102,23 @@ def _cmd_render(args: argparse.Namespace) -> None:
     frame = render_to_png(args.file, args.out, frame=args.frame, width=args.width, height=args.height, device=args.device)
     seconds = time.perf_counter() - start
     print(f"softhand render: {args.file} frame {frame:g} -> {args.out} ({args.width}x{args.height}, {seconds:.2f} s)")
+
+
+def _cmd_bench(args: argparse.Namespace) -> None:
+    from .bench import GRASP_TASKS, grasp_summary, run_grasp_task, time_fist_cycle
+
+    if args.frames < 1:
+        raise ValueError(f"--frames must be a positive number of frames, got {args.frames}")
+    hand = load_hand(args.hand) if args.hand else load_hand(resolution=args.resolution)
+    print(f"softhand bench: {hand.n_tets} tets, device {args.device} (ms per frame: median / p95)")
+    rows = [("fist cycle", time_fist_cycle(hand, args.device, args.frames), "")]
+    if not args.no_contact:
+        for task in GRASP_TASKS:
+            plan, result = run_grasp_task(hand, task, args.device)
+            g = grasp_summary(plan, result)
+            rows.append((task, g, f"  lift {g['lift_mm']:.1f} mm, slip {g['slip_mm']:.2f} mm, penetration {g['penetration_mm']:.2f} mm"))
+    for name, r, extra in rows:
+        print(f"  {name:12s} {r['median_ms']:6.1f} / {r['p95_ms']:6.1f}  Newton {r['newton']:.1f}  CG {r['cg']:.0f}{extra}")
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -145,12 +161,23 @@ def make_parser() -> argparse.ArgumentParser:
     render.add_argument("--height", type=int, default=480, help="image height in pixels (default 480)")
     render.add_argument("--device", default="cpu", help="Warp device: cpu or cuda")
     render.set_defaults(func=_cmd_render)
+
+    bench = sub.add_parser("bench", help="frame time of the simulator, without and with contact")
+    bench.add_argument("--resolution", choices=tuple(RESOLUTIONS), default="default", help="which shipped hand")
+    bench.add_argument("--hand", metavar="PATH", help="a hand .npz instead of a shipped one")
+    bench.add_argument("--device", default="cpu", help="Warp device: cpu or cuda")
+    bench.add_argument("--frames", type=int, default=90, help="frames of the fist cycle (default 90)")
+    bench.add_argument("--no-contact", action="store_true", help="skip the 1 cm pinch and the 6 cm grasp")
+    bench.set_defaults(func=_cmd_bench)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; user mistakes print one line on stderr and return 2."""
     args = make_parser().parse_args(argv)
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING  # no banner or per-module load lines between the CLI's own output
     try:
         args.func(args)
     except (ValueError, FileNotFoundError, PermissionError) as e:

@@ -165,3 +165,14 @@ def test_cli_replay_bad_input(tmp_path, capsys):
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert main(["replay", str(tmp_path / "none.json"), "--format", "leap"]) == 2
     assert not (tmp_path / "x.usda").exists()
+
+
+def test_cli_bench_prints_the_frame_time(capsys):
+    assert main(["bench", "--resolution", "coarse", "--frames", "4", "--no-contact"]) == 0
+    out = capsys.readouterr().out
+    assert "2254 tets" in out
+    line = next(row for row in out.splitlines() if "fist cycle" in row)
+    median, p95 = (float(v) for v in line.split()[2:5:2])
+    assert 0.0 < median <= p95
+    assert main(["bench", "--frames", "0"]) == 2
+    assert "--frames" in capsys.readouterr().err
