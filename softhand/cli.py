@@ -169,6 +169,26 @@ def make_parser() -> argparse.ArgumentParser:
     bench.add_argument("--frames", type=int, default=90, help="frames of the fist cycle (default 90)")
     bench.add_argument("--no-contact", action="store_true", help="skip the 1 cm pinch and the 6 cm grasp")
     bench.set_defaults(func=_cmd_bench)
+
+    from .experiment import add_experiment_arguments, experiment_main
+    from .scenario import add_demo_arguments, demo_main
+
+    demo = sub.add_parser(
+        "demo",
+        help="the main job: a tracked user of another hand size pinches, carries and drops a cube -> USD",
+        description="A synthetic tracked user (their own hand size and skeleton) reaches, pinches a cube, "
+        "lifts, carries and drops it; the tracked hand is retargeted onto the simulated hand, simulated "
+        "with contact and recorded to USD.",
+    )
+    add_demo_arguments(demo)
+    demo.set_defaults(func=demo_main)
+
+    experiment = sub.add_parser(
+        "experiment",
+        help="the paper's study in simulation: fine vs gross pick-and-drop, ours vs naive, across hand sizes",
+    )
+    add_experiment_arguments(experiment)
+    experiment.set_defaults(func=experiment_main)
     return parser
 
 
