@@ -135,6 +135,8 @@ def run_experiment(
         raise ValueError(f"lengths must be hand lengths in metres between 0.1 and 0.3, got {lengths!r}")
     if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < 1:
         raise ValueError(f"trials must be a positive whole number, got {trials!r}")
+    if isinstance(max_attempts, bool) or not isinstance(max_attempts, (int, np.integer)) or max_attempts < 1:
+        raise ValueError(f"max_attempts must be a positive whole number, got {max_attempts!r}")
     tasks = _check_choices("tasks", tasks, tuple(TASKS))
     strategies = _check_choices("strategies", strategies, STRATEGIES)
     out = Path(out_dir)

@@ -97,6 +97,8 @@ def test_bad_input_raises_naming_the_argument(tmp_path):
         run_experiment(lengths=(0.5,), out_dir=tmp_path)
     with pytest.raises(ValueError, match="lengths"):
         run_experiment(lengths=("big",), out_dir=tmp_path)
+    with pytest.raises(ValueError, match="max_attempts"):
+        run_experiment(max_attempts=0, out_dir=tmp_path)
     with pytest.raises(ValueError, match="tasks"):
         run_experiment(tasks=("huge",), out_dir=tmp_path)
     with pytest.raises(ValueError, match="strategies"):
