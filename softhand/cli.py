@@ -99,7 +99,14 @@ def _cmd_render(args: argparse.Namespace) -> None:
     from .render import render_to_png
 
     start = time.perf_counter()
-    frame = render_to_png(args.file, args.out, frame=args.frame, width=args.width, height=args.height, device=args.device)
+    import numpy as np
+
+    if not -90.0 < args.elevation < 90.0:
+        raise ValueError(f"--elevation must be between -90 and 90 degrees, got {args.elevation:g}")
+    frame = render_to_png(
+        args.file, args.out, frame=args.frame, width=args.width, height=args.height, device=args.device,
+        elevation=np.radians(args.elevation), azimuth=np.radians(args.azimuth),
+    )  # fmt: skip
     seconds = time.perf_counter() - start
     print(f"softhand render: {args.file} frame {frame:g} -> {args.out} ({args.width}x{args.height}, {seconds:.2f} s)")
 
@@ -152,7 +159,7 @@ def make_parser() -> argparse.ArgumentParser:
         "render",
         help="a shaded PNG of one frame of a USD recording (no display needed)",
         description="Ray cast one frame of a USD recording written by softhand (replay or UsdRecorder): "
-        "the skin, the objects and the floor, seen from the front and above.",
+        "the skin, the objects and the floor, by default seen from the front and above.",
     )
     render.add_argument("file", help="a .usda or .usdc recording")
     render.add_argument("--frame", type=float, help="the frame (time code) to render (default: the last one)")
@@ -160,6 +167,8 @@ def make_parser() -> argparse.ArgumentParser:
     render.add_argument("--width", type=int, default=640, help="image width in pixels (default 640)")
     render.add_argument("--height", type=int, default=480, help="image height in pixels (default 480)")
     render.add_argument("--device", default="cpu", help="Warp device: cpu or cuda")
+    render.add_argument("--elevation", type=float, default=35.0, help="camera angle above the horizontal, degrees (default 35)")
+    render.add_argument("--azimuth", type=float, default=30.0, help="camera turn about +Y from the front (+Z) toward +X, degrees (default 30)")
     render.set_defaults(func=_cmd_render)
 
     bench = sub.add_parser("bench", help="frame time of the simulator, without and with contact")

@@ -93,13 +93,19 @@ class Camera:
         return pixels
 
 
+DEFAULT_ELEVATION = float(np.radians(35.0))
+"""rad: the default camera looks down on the scene from 35 degrees above the horizontal..."""
+DEFAULT_AZIMUTH = float(np.radians(30.0))
+"""rad: ...and from 30 degrees off the front (+Z) toward +X."""
+
+
 def frame_camera(
     lo: np.ndarray,
     hi: np.ndarray,
     width: int = 640,
     height: int = 480,
-    elevation: float = np.radians(35.0),
-    azimuth: float = np.radians(30.0),
+    elevation: float = DEFAULT_ELEVATION,
+    azimuth: float = DEFAULT_AZIMUTH,
     fov_y: float = np.radians(40.0),
     fill: float = 0.85,
 ) -> Camera:
@@ -227,18 +233,27 @@ def render_scene(scene: Scene, camera: Camera, device: str = "cpu") -> np.ndarra
     return np.clip(rgb * 255.0 + 0.5, 0.0, 255.0).astype(np.uint8)
 
 
-def scene_camera(scene: Scene, width: int = 640, height: int = 480) -> Camera:
-    """The camera :func:`render_stage` sees ``scene`` with: :func:`frame_camera` of its hand and objects."""
-    return frame_camera(*scene.bounds(), width, height)
+def scene_camera(
+    scene: Scene, width: int = 640, height: int = 480, elevation: float = DEFAULT_ELEVATION, azimuth: float = DEFAULT_AZIMUTH
+) -> Camera:
+    """The camera :func:`render_stage` sees ``scene`` with: :func:`frame_camera` of its hand and objects
+    (elevation and azimuth in radians, as there)."""
+    return frame_camera(*scene.bounds(), width, height, elevation=elevation, azimuth=azimuth)
 
 
 def render_stage(
-    path: str | os.PathLike, frame: float | None = None, width: int = 640, height: int = 480, device: str = "cpu"
+    path: str | os.PathLike,
+    frame: float | None = None,
+    width: int = 640,
+    height: int = 480,
+    device: str = "cpu",
+    elevation: float = DEFAULT_ELEVATION,
+    azimuth: float = DEFAULT_AZIMUTH,
 ) -> np.ndarray:
     """An (height, width, 3) uint8 picture of frame ``frame`` (None: the last) of a softhand USD
     recording, seen by :func:`scene_camera`, ray cast on the Warp ``device``."""
     scene = load_scene(path, frame)
-    return render_scene(scene, scene_camera(scene, width, height), device)
+    return render_scene(scene, scene_camera(scene, width, height, elevation, azimuth), device)
 
 
 def save_png(image: np.ndarray, path: str | os.PathLike) -> None:
@@ -266,12 +281,14 @@ def render_to_png(
     width: int = 640,
     height: int = 480,
     device: str = "cpu",
+    elevation: float = DEFAULT_ELEVATION,
+    azimuth: float = DEFAULT_AZIMUTH,
 ) -> float:
     """Render frame ``frame`` (None: the last) of the recording ``path`` into the PNG ``out``, and return
     the time code rendered. ``out`` is checked before rendering."""
     _check_png_path(out, "out")
     scene = load_scene(path, frame)
-    save_png(render_scene(scene, scene_camera(scene, width, height), device), out)
+    save_png(render_scene(scene, scene_camera(scene, width, height, elevation, azimuth), device), out)
     return scene.frame
 
 
