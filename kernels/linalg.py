@@ -147,6 +147,114 @@ def cg_finish_iteration(cg: wp.array(dtype=wp.float64), cg_int: wp.array(dtype=i
     cg[RR] = wp.float64(0.0)
 
 
+FUSED_BLOCK_DIM = 1024
+"""Threads of the one block :func:`cg_fused` runs on (CUDA; the CPU runs it with one)."""
+
+
+@wp.func
+def _block_sum(v: wp.vec2d):
+    """Sum of ``v`` over the threads of the block, returned to every thread; also a block barrier
+    (``tile_sum`` then ``tile_extract`` synchronise the block, which makes earlier global writes of
+    every thread visible to all of them)."""
+    return wp.tile_sum(wp.tile(v, preserve_type=True))[0]
+
+
+@wp.kernel
+def cg_fused(
+    offsets: wp.array(dtype=int),
+    columns: wp.array(dtype=int),
+    values: wp.array(dtype=wp.mat33d),
+    diag_index: wp.array(dtype=int),
+    grad: wp.array(dtype=wp.vec3d),
+    cg: wp.array(dtype=wp.float64),
+    cg_int: wp.array(dtype=int),
+    precond_out: wp.array(dtype=wp.mat33d),
+    x: wp.array(dtype=wp.vec3d),
+    r: wp.array(dtype=wp.vec3d),
+    z: wp.array(dtype=wp.vec3d),
+    p: wp.array(dtype=wp.vec3d),
+    Ap: wp.array(dtype=wp.vec3d),
+):
+    """The whole block-Jacobi PCG solve of H x = -grad in one launch of ONE block (``launch_tiled`` with
+    ``dim=1``): :func:`invert_blocks`, :func:`cg_begin`, :func:`cg_start`, then the iterations of
+    :func:`bsr_matvec_dot`, :func:`cg_update`, :func:`cg_direction` and :func:`cg_finish_iteration`
+    (same arithmetic, same stopping rule and counters), with block-wide sums in place of atomics.
+
+    Thread ``lane`` owns rows ``lane, lane + block_dim, ...``: it alone writes them, and reads other
+    rows only of ``p`` in the product, after a block barrier. Every thread gets the same sums, so all
+    take the same loop decisions and reach every barrier.
+    """
+    _block, lane = wp.tid()
+    stride = wp.block_dim()
+    n = grad.shape[0]
+    zero = wp.float64(0.0)
+    part = wp.vec2d()
+    for i in range(lane, n, stride):
+        D = values[diag_index[i]]
+        M = wp.identity(3, dtype=wp.float64)
+        if wp.abs(wp.determinant(D)) > wp.float64(1e-300):
+            M = wp.inverse(D)
+        precond_out[i] = M
+        ri = -grad[i]
+        zi = M * ri
+        x[i] = wp.vec3d()
+        r[i] = ri
+        z[i] = zi
+        p[i] = zi
+        part += wp.vec2d(wp.dot(ri, zi), wp.dot(ri, ri))
+    s = _block_sum(part)
+    rz = s[0]
+    rr0 = s[1]
+    tol2 = cg[TOL2]
+    max_it = cg_int[CG_MAX]
+    it = int(0)
+    keep = rr0 > zero and max_it > 0
+    while keep:
+        # Ap = A p and p.Ap
+        part = wp.vec2d()
+        for i in range(lane, n, stride):
+            acc = wp.vec3d()
+            for k in range(offsets[i], offsets[i + 1]):
+                acc += values[k] * p[columns[k]]
+            Ap[i] = acc
+            part += wp.vec2d(wp.dot(p[i], acc), zero)
+        pap = _block_sum(part)[0]
+        alpha = zero
+        if pap > zero:
+            alpha = rz / pap
+        # x += alpha p, r -= alpha Ap, z = M^-1 r; new r.z and r.r
+        part = wp.vec2d()
+        for i in range(lane, n, stride):
+            x[i] = x[i] + alpha * p[i]
+            ri = r[i] - alpha * Ap[i]
+            zi = precond_out[i] * ri
+            r[i] = ri
+            z[i] = zi
+            part += wp.vec2d(wp.dot(ri, zi), wp.dot(ri, ri))
+        s = _block_sum(part)
+        rz_new = s[0]
+        rr = s[1]
+        beta = zero
+        if rz > zero:
+            beta = rz_new / rz
+        for i in range(lane, n, stride):
+            p[i] = z[i] + beta * p[i]
+        it += 1
+        keep = rr > tol2 * rr0 and pap > zero and it < max_it
+        rz = rz_new
+        if keep:
+            _block_sum(wp.vec2d())  # barrier: the next product reads every row of p
+    if lane == 0:
+        cg_int[CG_ITER] = it
+        cg_int[CG_TOTAL] = cg_int[CG_TOTAL] + it
+        cg_int[CG_CONTINUE] = 0
+        cg[RZ] = rz
+        cg[RR0] = rr0
+        cg[PAP] = zero
+        cg[RZ_NEW] = zero
+        cg[RR] = zero
+
+
 def refill_plan(rows: np.ndarray, cols: np.ndarray, bsr_offsets: np.ndarray, bsr_columns: np.ndarray):
     """For :func:`gather_blocks`: the sources of each BSR block, given every source block's (row, col).
 
