@@ -212,6 +212,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError, PermissionError) as e:
         print(f"softhand {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except ModuleNotFoundError as e:  # an optional extra, e.g. matplotlib for the plots
+        print(f"softhand {args.command}: error: {e.name} is not installed (pip install \"softhand[plot]\")", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -651,6 +651,7 @@ def run_trial(
     rng: np.random.Generator | None = None,
     max_attempts: int = 2,
     grip: UserGrip | None = None,
+    max_frames: int | None = None,
 ) -> TrialResult:
     """Simulate one pick-and-drop trial of ``user`` with the retargeting ``strategy`` (full contact).
 
@@ -660,7 +661,8 @@ def run_trial(
     ``recorder_path`` (.usda / .usdc) the trial is written to USD (tracked joints and target included).
     ``rng`` draws the user's timing, tracker noise and jitter (seed it for a reproducible trial).
     ``grip`` is the user's :class:`UserGrip` for this task and hand (None: fitted here, a few seconds;
-    pass it to reuse it across strategies and trials).
+    pass it to reuse it across strategies and trials). ``max_frames`` cuts the trial short after that
+    many frames (a quick look; the cut attempt is judged as it stands).
     """
     if not isinstance(hand, Hand):
         raise ValueError(f"hand must be a softhand.Hand, got {type(hand).__name__}")
@@ -674,6 +676,8 @@ def run_trial(
         raise ValueError(f"strategy must be one of {', '.join(map(repr, STRATEGIES))}, got {strategy!r}")
     if int(max_attempts) < 1:
         raise ValueError(f"max_attempts must be at least 1, got {max_attempts!r}")
+    if max_frames is not None and (isinstance(max_frames, bool) or int(max_frames) < 1):
+        raise ValueError(f"max_frames must be a positive number of frames or None, got {max_frames!r}")
     if grip is not None and not isinstance(grip, UserGrip):
         raise ValueError(f"grip must be a softhand.scenario.UserGrip or None, got {type(grip).__name__}")
     rng = np.random.default_rng() if rng is None else rng
@@ -698,6 +702,8 @@ def run_trial(
             times, frames = tracked_frames(user, plan, sim.dt, rng, start_time)
             first = len(log)
             for t, tracked in zip(times, frames):
+                if max_frames is not None and len(log) >= max_frames:
+                    break
                 q = rt.retarget(tracked)
                 if sim.frame == 0:
                     sim.reset(q)
@@ -720,7 +726,7 @@ def run_trial(
                 )  # fmt: skip
             review = _AttemptReview(task, log.arrays(first), sim.dt)
             reviews.append(review)
-            if review.success or not review.at_rest:
+            if review.success or not review.at_rest or (max_frames is not None and len(log) >= max_frames):
                 break  # done, or the cube is not lying still anywhere to be picked up again
             start_point, start_time = plan.centres[-1], float(times[-1] + sim.dt)
     return _result(user, task, strategy, scale, sim.dt, log.arrays(), reviews, time.perf_counter() - wall_start)
@@ -777,13 +783,17 @@ def run_demo(
     device: str = "cpu",
     seed: int = 0,
     hand: Hand | None = None,
+    object_size: float | None = None,
+    frames: int | None = None,
 ) -> TrialResult:
     """One trial recorded to USD: a synthetic user (``length`` m, their own proportions and skeleton)
-    reaches, pinches the cube of ``task``, lifts, carries and drops it (one attempt)."""
+    reaches, pinches the cube of ``task``, lifts, carries and drops it (one attempt). ``object_size``
+    (m) changes the cube's edge (its mass stays the task's); ``frames`` cuts the trial short."""
     user = make_user(length, seed)
     rng = np.random.default_rng([int(seed), round(float(length) * 1e4)])
-    return run_trial(load_hand() if hand is None else hand, user, make_task(task), strategy, device=device,
-                     recorder_path=out, rng=rng, max_attempts=1)  # fmt: skip
+    chosen = make_task(task) if object_size is None else make_task(task, cube_size=object_size)
+    return run_trial(load_hand() if hand is None else hand, user, chosen, strategy, device=device,
+                     recorder_path=out, rng=rng, max_attempts=1, max_frames=frames)  # fmt: skip
 
 
 def add_demo_arguments(parser) -> None:
@@ -794,6 +804,8 @@ def add_demo_arguments(parser) -> None:
     parser.add_argument("--strategy", choices=STRATEGIES, default="ours")
     parser.add_argument("--device", default="cpu", help="Warp device: cpu or cuda")
     parser.add_argument("--seed", type=int, default=0, help="seeds the user's proportions and motion noise")
+    parser.add_argument("--object-size", type=float, metavar="M", help="the cube's edge in metres (default: the task's, 0.01 or 0.06)")
+    parser.add_argument("--frames", type=int, help="stop after this many frames (default: the whole trial, about 290)")
 
 
 def demo_main(args) -> None:
@@ -801,7 +813,11 @@ def demo_main(args) -> None:
     import warp as wp
 
     wp.config.log_level = wp.LOG_WARNING
-    r = run_demo(args.out, args.length, args.task, args.strategy, args.device, args.seed)
+    if args.frames is not None and args.frames < 1:
+        raise ValueError(f"--frames must be a positive number of frames, got {args.frames}")
+    if args.object_size is not None and not (np.isfinite(args.object_size) and args.object_size > 0.0):
+        raise ValueError(f"--object-size must be a positive edge length in metres, got {args.object_size:g}")
+    r = run_demo(args.out, args.length, args.task, args.strategy, args.device, args.seed, object_size=args.object_size, frames=args.frames)
     print(f"softhand demo: {r.task} cube, strategy {r.strategy}, user hand {r.hand_length * 100:.1f} cm "
           f"(scale {r.scale:.3f}), {len(r.time)} frames in {r.wall_seconds:.1f} s")  # fmt: skip
     print(f"  outcome         {r.outcomes[0]}; cube lifted {r.max_lift_mm:.1f} mm, ends {r.final_distance_mm:.1f} mm from B")

@@ -176,3 +176,30 @@ def test_cli_bench_prints_the_frame_time(capsys):
     assert 0.0 < median <= p95
     assert main(["bench", "--frames", "0"]) == 2
     assert "--frames" in capsys.readouterr().err
+
+
+def test_cli_demo_writes_the_scene_with_its_cube(tmp_path, capsys):
+    from pxr import Usd, UsdGeom
+
+    out = tmp_path / "demo.usda"
+    assert main(["demo", "--frames", "12", "--out", str(out)]) == 0
+    assert "softhand demo" in capsys.readouterr().out
+    stage = Usd.Stage.Open(str(out))
+    assert stage.GetEndTimeCode() == 12.0
+    cube = stage.GetPrimAtPath("/World/Objects/object0")
+    shape = UsdGeom.Cube(stage.GetPrimAtPath("/World/Objects/object0/Shape"))
+    local = np.array(shape.GetLocalTransformation(0))
+    edge = shape.GetSizeAttr().Get() * local[0, 0]  # a size-2 cube scaled by the half extents
+    assert cube.IsValid() and abs(edge - 0.01) < 1e-9
+    assert main(["demo", "--frames", "0", "--out", str(tmp_path / "none.usda")]) == 2
+    assert "--frames" in capsys.readouterr().err
+    assert not (tmp_path / "none.usda").exists()
+
+
+@pytest.mark.slow
+def test_cli_experiment_writes_the_results_table(tmp_path, capsys):
+    args = ["experiment", "--lengths", "0.18", "--trials", "1", "--tasks", "fine", "--strategies", "ours", "--no-plot"]
+    assert main([*args, "--out-dir", str(tmp_path)]) == 0
+    header = (tmp_path / "results.csv").read_text().splitlines()[0].split(",")
+    assert header[:8] == ["strategy", "task", "hand_length", "trial", "success", "time_s", "grasp_gap_mm", "max_penetration_mm"]
+    assert "ours" in (tmp_path / "results.md").read_text()
