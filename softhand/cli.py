@@ -51,12 +51,17 @@ def _cmd_replay(args: argparse.Namespace) -> None:
     from tqdm import tqdm
 
     from .retarget import Retargeter
+    from .scenario import simulated_tips
     from .simulator import Simulator
     from .tracking import read_tracking
     from .usd import UsdRecorder
 
     if args.frames is not None and args.frames < 1:
         raise ValueError(f"--frames must be a positive number of frames, got {args.frames}")
+    if args.plot:
+        from .preview import check_png_path
+
+        check_png_path(args.plot, "--plot")
     frames = read_tracking(args.recording, format=args.format)
     valid = [f for f in frames if f.valid]
     if not valid:
@@ -71,12 +76,17 @@ def _cmd_replay(args: argparse.Namespace) -> None:
     rt.calibrate(valid[0])
     rec = UsdRecorder(args.out, sim, tetmesh=args.tetmesh)
     sim_ms, rt_ms, record_ms, inverted, unconverged = [], [], [], 0, 0
+    tip_error, pinch = [], []  # for --plot: per frame, and thumb-index distance (tracked, target, simulated)
     for tracked in tqdm(frames, desc="replay", unit="frame", file=sys.stderr):
         start = time.perf_counter()
         q = rt.retarget(tracked)
         rt_ms.append((time.perf_counter() - start) * 1e3)
         sim.set_target(q)
         sim.step()
+        if args.plot:
+            tip_error.append(rt.last_stats["fingertip_error"] if tracked.valid else np.full(5, np.nan))
+            tips = [rt.scale * tracked.fingertips if tracked.valid else np.full((5, 3), np.nan), hand.fingertips(q), simulated_tips(hand, sim.bone_transforms())]
+            pinch.append([np.linalg.norm(t[0] - t[1]) for t in tips])
         sim_ms.append(sim.stats["seconds"] * 1e3)
         inverted = max(inverted, sim.stats["inverted_tets"])
         unconverged += not sim.stats["converged"]
@@ -84,6 +94,11 @@ def _cmd_replay(args: argparse.Namespace) -> None:
         rec.record(tracked=tracked, target=q)
         record_ms.append((time.perf_counter() - start) * 1e3)
     rec.close()
+    if args.plot:
+        from .preview import save_replay_plot
+
+        pinch = np.array(pinch)
+        save_replay_plot(args.plot, np.arange(1, len(frames) + 1) * sim.dt, np.array(tip_error), *pinch.T)
     print(f"softhand replay: {args.recording} ({args.format}, strategy {args.strategy}, device {args.device})")
     print(f"  frames          {len(frames)} ({len(frames) - sum(f.valid for f in frames)} without a tracked hand)")
     print(f"  retarget        {np.median(rt_ms):.2f} ms per frame (median)")
@@ -91,6 +106,8 @@ def _cmd_replay(args: argparse.Namespace) -> None:
     print(f"  record          {np.median(record_ms):.2f} ms per frame (median)")
     print(f"  inverted tets   {inverted} (most in any frame)")
     print(f"  output          {args.out}  (open with usdview, Omniverse or Blender)")
+    if args.plot:
+        print(f"  plot            {args.plot}")
 
 
 def _cmd_render(args: argparse.Namespace) -> None:
@@ -153,6 +170,7 @@ def make_parser() -> argparse.ArgumentParser:
     replay.add_argument("--frames", type=int, help="replay only the first N frames")
     replay.add_argument("--out", default="softhand_replay.usda", help="output .usda or .usdc")
     replay.add_argument("--tetmesh", action="store_true", help="also write the tetrahedral mesh")
+    replay.add_argument("--plot", metavar="PNG", help="also plot fingertip error and thumb-index distance over time (matplotlib)")
     replay.set_defaults(func=_cmd_replay)
 
     render = sub.add_parser(
@@ -212,8 +230,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError, PermissionError) as e:
         print(f"softhand {args.command}: error: {e}", file=sys.stderr)
         return 2
-    except ModuleNotFoundError as e:  # an optional extra, e.g. matplotlib for the plots
-        print(f"softhand {args.command}: error: {e.name} is not installed (pip install \"softhand[plot]\")", file=sys.stderr)
+    except ImportError as e:  # an optional extra, e.g. matplotlib for the plots
+        hint = f"{e.name} is not installed (pip install 'softhand[plot]')" if e.name else str(e)
+        print(f"softhand {args.command}: error: {hint}", file=sys.stderr)
         return 2
     return 0
 

@@ -9,6 +9,20 @@ import numpy as np
 
 from .hand import Hand
 
+def check_png_path(path: str | os.PathLike, name: str) -> Path:
+    """``path`` as a Path, if a PNG can be written there; errors name the argument ``name``."""
+    p = Path(path)
+    if p.suffix.lower() != ".png":
+        raise ValueError(f"{name} must end in .png, got {str(p)!r}")
+    if p.is_dir():
+        raise ValueError(f"{name} {str(p)!r} is a directory")
+    if not p.parent.is_dir():
+        raise FileNotFoundError(f"{name}: directory {str(p.parent)!r} does not exist")
+    if not os.access(p.parent, os.W_OK):
+        raise PermissionError(f"{name}: directory {str(p.parent)!r} is not writable")
+    return p
+
+
 _LIGHT = np.array([0.35, 0.85, 0.4]) / np.linalg.norm([0.35, 0.85, 0.4])
 
 
@@ -18,11 +32,7 @@ def save_hand_picture(hand: Hand, path: str | os.PathLike, q: np.ndarray | None 
     The skin is drawn from the rest surface carried rigidly by the nearest bone, which is enough to
     show the shape and the skeleton; it is not the simulated skin.
     """
-    path = Path(path)
-    if path.suffix.lower() != ".png":
-        raise ValueError(f"path must end in .png, got {str(path)!r}")
-    if not path.parent.is_dir():
-        raise FileNotFoundError(f"path: directory {str(path.parent)!r} does not exist")
+    path = check_png_path(path, "path")
     try:
         import matplotlib
 
@@ -86,3 +96,43 @@ def _rigidly_skinned(hand: Hand, transforms: np.ndarray) -> np.ndarray:
     owner = np.argmin(np.linalg.norm(rest[:, None, :] - closest, axis=2), axis=1)
     local = rest - starts[owner]
     return np.einsum("nij,nj->ni", transforms[owner, :3, :3], local) + transforms[owner, :3, 3]
+
+
+def save_replay_plot(
+    path: str | os.PathLike,
+    times: np.ndarray,
+    fingertip_error: np.ndarray,
+    pinch_tracked: np.ndarray,
+    pinch_target: np.ndarray,
+    pinch_simulated: np.ndarray,
+) -> None:
+    """Write a PNG of a replay over time (s): the retargeting's fingertip error per tip (m; (F, 5),
+    thumb..pinky) and the thumb–index tip distance (m; (F,) each) of the scaled tracked hand, of the
+    target pose and of the simulated hand."""
+    path = check_png_path(path, "path")
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise ImportError("plots need matplotlib: pip install 'softhand[plot]'") from None
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for k, name in enumerate(("thumb", "index", "middle", "ring", "pinky")):
+        top.plot(times, np.asarray(fingertip_error)[:, k] * 1e3, label=name, lw=1)
+    top.set_ylabel("fingertip error (mm)")
+    top.set_title("retargeting: simulated target tip to scaled tracked tip")
+    top.legend(ncol=5, fontsize=8)
+    for values, label in ((pinch_tracked, "tracked (scaled)"), (pinch_target, "target pose"), (pinch_simulated, "simulated hand")):
+        bottom.plot(times, np.asarray(values) * 1e3, label=label, lw=1)
+    bottom.set_ylabel("thumb–index distance (mm)")
+    bottom.set_xlabel("time (s)")
+    bottom.legend(fontsize=8)
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.stem}.partial.png")
+    try:
+        fig.savefig(tmp, dpi=100, format="png")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+        plt.close(fig)

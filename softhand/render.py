@@ -22,6 +22,7 @@ import warp as wp
 
 from kernels.raycast import render_image
 
+from .preview import check_png_path
 from .simulator import _device
 
 SKIN_PATH = "/World/Hand/Skin"
@@ -264,7 +265,7 @@ def save_png(image: np.ndarray, path: str | os.PathLike) -> None:
     image = np.asarray(image)
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8 or 0 in image.shape:
         raise ValueError(f"image must be an (H, W, 3) uint8 array, got {image.dtype} of shape {image.shape}")
-    path = _check_png_path(path, "path")
+    path = check_png_path(path, "path")
     tmp = path.with_name(f".{path.stem}.partial.png")
     try:
         Image.fromarray(image).save(tmp, format="PNG")
@@ -286,7 +287,7 @@ def render_to_png(
 ) -> float:
     """Render frame ``frame`` (None: the last) of the recording ``path`` into the PNG ``out``, and return
     the time code rendered. ``out`` is checked before rendering."""
-    _check_png_path(out, "out")
+    check_png_path(out, "out")
     scene = load_scene(path, frame)
     save_png(render_scene(scene, scene_camera(scene, width, height, elevation, azimuth), device), out)
     return scene.frame
@@ -405,17 +406,3 @@ def _image_size(width, height) -> tuple[int, int]:
         if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 0 < value <= MAX_IMAGE_SIDE:
             raise ValueError(f"{name} must be a whole number of pixels in [1, {MAX_IMAGE_SIDE}], got {value!r}")
     return int(width), int(height)
-
-
-def _check_png_path(path: str | os.PathLike, name: str) -> Path:
-    """``path`` as a Path, if a PNG can be written there; errors name the argument ``name``."""
-    p = Path(path)
-    if p.suffix.lower() != ".png":
-        raise ValueError(f"{name} must end in .png, got {str(p)!r}")
-    if p.is_dir():
-        raise ValueError(f"{name} {str(p)!r} is a directory")
-    if not p.parent.is_dir():
-        raise FileNotFoundError(f"{name}: directory {str(p.parent)!r} does not exist")
-    if not os.access(p.parent, os.W_OK):
-        raise PermissionError(f"{name}: directory {str(p.parent)!r} is not writable")
-    return p

@@ -146,9 +146,13 @@ DATA = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" / "d
 def test_cli_replay_writes_a_usd_that_follows_the_recording(tmp_path, capsys):
     from pxr import Usd, UsdGeom
 
-    out = tmp_path / "replay.usda"
-    assert main(["replay", str(DATA / "leap" / "pinch-57fps.json"), "--format", "leap", "--frames", "12", "--out", str(out)]) == 0
+    out, plot = tmp_path / "replay.usda", tmp_path / "replay.png"
+    recording = str(DATA / "leap" / "pinch-57fps.json")
+    assert main(["replay", recording, "--format", "leap", "--frames", "12", "--out", str(out), "--plot", str(plot)]) == 0
     assert "inverted tets   0" in capsys.readouterr().out
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["replay", recording, "--format", "leap", "--out", str(tmp_path / "b.usda"), "--plot", str(tmp_path / "p.jpg")]) == 2
+    assert "--plot" in capsys.readouterr().err and not (tmp_path / "b.usda").exists()
     stage = Usd.Stage.Open(str(out))
     assert stage.GetEndTimeCode() == 12.0
     tracked = np.array(UsdGeom.Points(stage.GetPrimAtPath("/World/Tracked")).GetPointsAttr().Get(12))
