@@ -3,16 +3,18 @@
 SI units throughout (metres, kilograms, seconds, radians), +Y up. See DESIGN.md for the data flow.
 """
 
+from .demo import run_demo
+from .experiment import run_experiment
 from .hand import FORMAT_VERSION, RESOLUTIONS, Hand, build_hand, load_hand, mirror_hand
 from .objects import Box, Capsule, MeshObject, Sphere
 from .render import render_stage, render_to_png
-from .experiment import run_experiment
 from .retarget import Retargeter
-from .scenario import PickAndDropTask, SyntheticUser, TrialResult, make_task, make_user, run_demo, run_trial
+from .scenario import PickAndDropTask, SyntheticUser, make_task, make_user
 from .sim_model import Material
 from .simulator import Simulator
 from .solver import SolverSettings
 from .tracking import TrackedHand, read_tracking
+from .trial import TrialResult, run_trial
 from .usd import UsdRecorder
 
 __all__ = ["FORMAT_VERSION", "RESOLUTIONS", "Hand", "build_hand", "load_hand", "mirror_hand"]

@@ -47,13 +47,12 @@ def _cmd_replay(args: argparse.Namespace) -> None:
     import time
 
     import numpy as np
-
     from tqdm import tqdm
 
     from .retarget import Retargeter
-    from .scenario import simulated_tips
     from .simulator import Simulator
     from .tracking import read_tracking
+    from .trial import simulated_tips
     from .usd import UsdRecorder
 
     if args.frames is not None and args.frames < 1:
@@ -197,8 +196,8 @@ def make_parser() -> argparse.ArgumentParser:
     bench.add_argument("--no-contact", action="store_true", help="skip the 1 cm pinch and the 6 cm grasp")
     bench.set_defaults(func=_cmd_bench)
 
+    from .demo import add_demo_arguments, demo_main
     from .experiment import add_experiment_arguments, experiment_main
-    from .scenario import add_demo_arguments, demo_main
 
     demo = sub.add_parser(
         "demo",

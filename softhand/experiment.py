@@ -1,6 +1,6 @@
 """The paper's user study (§4) with synthetic users: fine vs gross pick-and-drop, ours vs naive, by hand size.
 
-Every (user, trial, task, strategy) is one :func:`softhand.scenario.run_trial`, simulated with full
+Every (user, trial, task, strategy) is one :func:`softhand.trial.run_trial`, simulated with full
 contact. Users are :func:`softhand.scenario.make_user` hands at lengths spanning the paper's
 participants (0.159–0.205 m; the simulated hand is 0.214 m). The two strategies of a (user, task,
 trial) see the same user motion, tracker noise and jitter (one seed), so they are compared pairwise.
@@ -26,7 +26,8 @@ import numpy as np
 
 from .hand import Hand, load_hand
 from .retarget import STRATEGIES
-from .scenario import TASKS, TrialResult, make_task, make_user, run_trial, user_grip, virtual_grip
+from .scenario import TASKS, make_task, make_user, user_grip, virtual_grip
+from .trial import TrialResult, run_trial
 
 FULL_LENGTHS = tuple(float(x) for x in np.round(np.linspace(0.159, 0.205, 10), 4))
 """Users' hand lengths of the full study, m: 10 spanning the paper's participants."""

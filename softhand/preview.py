@@ -9,6 +9,7 @@ import numpy as np
 
 from .hand import Hand
 
+
 def check_png_path(path: str | os.PathLike, name: str) -> Path:
     """``path`` as a Path, if a PNG can be written there; errors name the argument ``name``."""
     p = Path(path)

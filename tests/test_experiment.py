@@ -18,7 +18,7 @@ from softhand.experiment import (
     trial_row,
     write_csv,
 )
-from softhand.scenario import TrialResult
+from softhand.trial import TrialResult
 
 REQUIRED = ("strategy", "task", "hand_length", "trial", "success", "time_s", "grasp_gap_mm", "max_penetration_mm")
 

@@ -8,25 +8,22 @@ import softhand as sh
 from softhand.kinematics import axis_angle_matrix, exp_so3
 from softhand.scenario import (
     HOLDING_PHASES,
-    OUTCOMES,
     PHASES,
     RELEASED_PHASES,
     PickAndDropTask,
     SyntheticUser,
     Timing,
     UserGrip,
-    _AttemptReview,
     make_task,
     make_user,
     plan_attempt,
     reference_centre,
-    run_trial,
-    simulated_pads,
     tracked_frames,
     user_grip,
     virtual_grip,
 )
 from softhand.tracking_synthetic import SyntheticHand
+from softhand.trial import OUTCOMES, _AttemptReview, run_trial, simulated_pads
 
 EXACT = {"tracker_noise": 0.0, "frame_jitter": 0.0, "timing_variation": 0.0}
 UP = np.array([0.0, 1.0, 0.0])
