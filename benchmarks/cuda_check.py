@@ -59,7 +59,7 @@ def pinch(hand: sh.Hand, plan, device: str) -> np.ndarray:
     for f in range(int(1.4 / sim.dt)):  # through the close and into the lift
         sim.set_target(plan.target(f * sim.dt))
         sim.step()
-    return np.concatenate([sim.vertices().ravel(), sim.object_transforms().ravel()])
+    return np.concatenate([sim.object_transforms()[0, :3, 3], sim.vertices().ravel()])
 
 
 def main() -> None:
@@ -75,6 +75,9 @@ def main() -> None:
         diff = np.abs(a.astype(np.float64) - b.astype(np.float64))
         print(f"{name:18s} cpu {ta * 1e3:8.1f} ms  {args.device} {tb * 1e3:8.1f} ms  max |difference| {diff.max():.3g}  "
               f"({np.mean(diff > 0) * 100:.2f}% of values differ)")
+        if fn is pinch:
+            print(f"{'':18s} cube centre {a[:3].round(4)} m on cpu, {np.linalg.norm(a[:3] - b[:3]) * 1e3:.2f} mm apart; "
+                  f"skin nodes at most {diff[3:].max() * 1e3:.2f} mm apart")
 
 
 if __name__ == "__main__":
