@@ -1,11 +1,10 @@
 """Frame time of the soft-hand simulator: median and p95 ms per frame, Newton and CG iterations.
 
-    python benchmarks/step.py [--device cpu|cuda] [--resolutions coarse default fine] [--frames 90] [--fused-cg]
+    python benchmarks/step.py [--device cpu|cuda] [--resolutions coarse default fine] [--frames 90]
 
 The hand follows a target that closes from the flat hand to a fist and opens again (one cycle over
 ``--frames`` frames at 90 Hz); the first frames (compilation, graph capture) are not timed. Prints a
 markdown table; timings are wall-clock per ``Simulator.step`` (which waits for the device).
-``--fused-cg`` solves each Newton system with the one-launch CG (``kernels.linalg.cg_fused``).
 """
 
 from __future__ import annotations
@@ -26,15 +25,11 @@ def main() -> None:
     parser.add_argument("--resolutions", nargs="+", default=["coarse", "default", "fine"])
     parser.add_argument("--frames", type=int, default=90)
     parser.add_argument("--warmup", type=int, default=5)
-    parser.add_argument("--fused-cg", action="store_true", help="the one-launch CG (kernels.linalg.cg_fused)")
     args = parser.parse_args()
     wp.config.log_level = wp.LOG_WARNING
     dev = wp.get_device(args.device)
-    if args.fused_cg:
-        sh.solver.FUSED_CG[dev.is_cuda] = True
     name = dev.name if dev.is_cuda else f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
-    cg = ", fused CG" if sh.solver.FUSED_CG[dev.is_cuda] else ""
-    print(f"# step: device {args.device} ({name}){cg}, {args.frames} frames after {args.warmup} warm-up\n")
+    print(f"# step: device {args.device} ({name}), {args.frames} frames after {args.warmup} warm-up\n")
     print("| hand | tets | median ms | p95 ms | Newton its | CG its / frame | residual m | inverted |")
     print("|---|---|---|---|---|---|---|---|")
     for res in args.resolutions:

@@ -147,10 +147,8 @@ def cg_finish_iteration(cg: wp.array(dtype=wp.float64), cg_int: wp.array(dtype=i
     cg[RR] = wp.float64(0.0)
 
 
-FUSED_BLOCK_DIM = 512
-"""Threads of the one block :func:`cg_fused` runs on (CUDA; the CPU runs it with one). On an H100 with
-the default hand (1185 block rows, 30 CG iterations) one solve took 1.76-1.87 ms for 256 to 1024
-threads (512 and 608 the best), against 1.27-1.32 ms for the launch-per-iteration loop."""
+FUSED_BLOCK_DIM = 1024
+"""Threads of the one block :func:`cg_fused` runs on (CUDA; the CPU runs it with one)."""
 
 
 @wp.func
@@ -185,10 +183,6 @@ def cg_fused(
     Thread ``lane`` owns rows ``lane, lane + block_dim, ...``: it alone writes them, and reads other
     rows only of ``p`` in the product, after a block barrier. Every thread gets the same sums, so all
     take the same loop decisions and reach every barrier.
-
-    Slower than the loop on an H100 (about 60 against 43 us per iteration, default hand): one SM's
-    loads of the ~1 MB matrix per product are latency-bound (also with the row loop unrolled by four),
-    which costs more than the four launches it saves. Hence off by default (``softhand.solver.FUSED_CG``).
     """
     _block, lane = wp.tid()
     stride = wp.block_dim()

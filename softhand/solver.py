@@ -18,17 +18,15 @@ from kernels import elasticity, floor_contact, integrator, joint_axes, linalg, n
 
 from .sim_model import HandModel
 
+
 SAMPLE_MARGIN = 0.005
 """m: an object sample looks for a skin triangle this close at the start of a frame."""
 ALLOWANCE_FRACTION = 0.5
 """How deep into an object (as a fraction of its half thickness) a skin node may go in one Newton step
 or in the frame's first move (kernels.object_contact.contact_step_bound)."""
 
-FUSED_CG = {False: False, True: False}
-"""Whether the linear solve is the fused one-launch CG (:func:`kernels.linalg.cg_fused`), by
-``device.is_cuda``. Off on both: same steps (bitwise on the CPU), but no faster on the CPU (2.2-2.5 ms a
-solve either way) and slower on an H100 (1.8 against 1.3 ms a solve, 4.1 against 3.1 ms a frame,
-default hand); ``benchmarks/step.py --fused-cg`` measures it."""
+FUSED_CG = {False: True, True: True}
+"""Whether the linear solve is the fused one-launch CG, by ``device.is_cuda`` (see ``_linear_solve``)."""
 
 
 @dataclass(frozen=True)
