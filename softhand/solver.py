@@ -25,9 +25,6 @@ ALLOWANCE_FRACTION = 0.5
 """How deep into an object (as a fraction of its half thickness) a skin node may go in one Newton step
 or in the frame's first move (kernels.object_contact.contact_step_bound)."""
 
-FUSED_CG = {False: True, True: True}
-"""Whether the linear solve is the fused one-launch CG, by ``device.is_cuda`` (see ``_linear_solve``)."""
-
 
 @dataclass(frozen=True)
 class SolverSettings:
@@ -105,16 +102,12 @@ class NewtonSolver:
         floor: float,
         friction_eps: float,
         contact_stiffness: float,
-        fused_cg: bool | None = None,
     ) -> None:
-        """``fused_cg``: solve each Newton system with :func:`kernels.linalg.cg_fused` (one launch) instead
-        of one launch sequence per CG iteration; None takes :data:`FUSED_CG` for the device."""
         self.model = model
         self.floor_height = float(floor)
         self.friction_eps = float(friction_eps)
         self.settings = settings
         self.device = device
-        self.fused_cg = FUSED_CG[device.is_cuda] if fused_cg is None else bool(fused_cg)
         d = device
         n, nb = model.n_nodes, len(model.bodies.mass)
         self.n_nodes, self.n_bodies, self.n_blocks = n, nb, model.n_blocks
@@ -377,19 +370,6 @@ class NewtonSolver:
                 ],
                 device=d,
             )  # fmt: skip
-        if self.fused_cg:
-            # The whole PCG loop in one launch of one block (kernels.linalg.cg_fused).
-            wp.launch_tiled(
-                linalg.cg_fused,
-                dim=1,
-                inputs=[
-                    A.offsets, A.columns, A.values, self.diag_index, self.grad, self.cg, self.cg_int,
-                    self.precond, self.step, self.r, self.z, self.p, self.Ap,
-                ],
-                block_dim=linalg.FUSED_BLOCK_DIM,
-                device=d,
-            )  # fmt: skip
-            return
         wp.launch(linalg.invert_blocks, nb, [self.matrix.values, self.diag_index, self.precond], device=d)
         self.cg[0 : linalg.TOL2].zero_()
         wp.launch(linalg.cg_begin, nb, [self.grad, self.precond, self.cg, self.step, self.r, self.z, self.p], device=d)
