@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import math
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -124,7 +126,7 @@ def run_experiment(
         max_attempts: attempts per trial (the user retries after a failed attempt).
         hand: the simulated hand (default: the shipped 0.214 m hand).
         plot: write ``results.png`` (needs matplotlib; checked before any trial runs).
-        progress: report each trial (a tqdm bar where tqdm is installed, else a line per trial on stderr).
+        progress: show a progress bar of the trials (tqdm, on stderr).
     """
     lengths = (QUICK_LENGTHS if quick else FULL_LENGTHS) if lengths is None else tuple(lengths)
     trials = (QUICK_TRIALS if quick else FULL_TRIALS) if trials is None else trials
@@ -167,7 +169,7 @@ def run_experiment(
     summary = summarise(rows)
     csv_path, table_path = out / FILES[0], out / FILES[1]
     write_csv(rows, csv_path)
-    table_path.write_text(markdown_tables(rows, summary))
+    _write_atomically(table_path, lambda tmp: tmp.write_text(markdown_tables(rows, summary)))
     plot_path = None
     if plot:
         plot_path = out / FILES[2]
@@ -176,43 +178,43 @@ def run_experiment(
 
 
 class _Progress:
-    """A tqdm bar over the trials where tqdm is installed, otherwise one line per trial on stderr."""
+    """A tqdm bar over the trials (on stderr), with the last trial's outcome beside it."""
 
     def __init__(self, total: int, enabled: bool) -> None:
-        self.total, self.done, self.enabled, self.bar = total, 0, enabled, None
-        self.start = time.perf_counter()
-        if enabled:
-            try:
-                from tqdm import tqdm
-            except ImportError:
-                return
-            self.bar = tqdm(total=total, unit="trial", file=sys.stderr)
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total, unit="trial", file=sys.stderr, disable=not enabled)
 
     def trial_done(self, row: dict) -> None:
-        self.done += 1
-        if not self.enabled:
-            return
         text = (f"{row['strategy']} {row['task']} L={row['hand_length']:.3f} m trial {row['trial']}: "
                 f"{'success' if row['success'] else 'fail'} ({row['outcomes']}), time {row['time_s']} s, "
                 f"gap {row['grasp_gap_mm']} mm, {row['wall_seconds']} s wall")  # fmt: skip
-        if self.bar is not None:
-            self.bar.set_postfix_str(text, refresh=False)
-            self.bar.update()
-        else:
-            print(f"[{self.done}/{self.total}] {text}", file=sys.stderr, flush=True)
+        self.bar.set_postfix_str(text, refresh=False)
+        self.bar.update()
 
     def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
+        self.bar.close()
 
 
 # --- tables -------------------------------------------------------------------------------------
+def _write_atomically(path: str | Path, write) -> None:
+    """``write(temporary_path)``, then rename it to ``path``: a failure leaves no half-written file."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.partial")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def write_csv(rows: list[dict], path: str | Path) -> None:
     """``results.csv``: :data:`CSV_COLUMNS` then :data:`EXTRA_COLUMNS`, one row per trial."""
-    with open(path, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=CSV_COLUMNS + EXTRA_COLUMNS)
-        writer.writeheader()
-        writer.writerows(rows)
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=CSV_COLUMNS + EXTRA_COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    _write_atomically(path, lambda tmp: tmp.write_text(text.getvalue()))
 
 
 def _mean_se(values: list[float]) -> tuple[float, float]:
@@ -319,7 +321,7 @@ def plot_results(rows: list[dict], summary: list[dict], path: str | Path) -> Non
     for ax in (ax_rate_size, ax_time_size):
         ax.legend(fontsize=8)
     fig.suptitle("Synthetic pick-and-drop study (simulated hand 21.4 cm)")
-    fig.savefig(path, dpi=120)
+    _write_atomically(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
 
 
 # --- command line -------------------------------------------------------------------------------
