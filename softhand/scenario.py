@@ -236,7 +236,7 @@ class SyntheticUser:
         row_weight = np.sqrt(weights)[:, None]
         goal = target.joints
         ready = self.ready_pose()
-        lo, hi = self.hand._ranges()
+        lo, hi = self.hand.joint_ranges()
 
         def placed(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             at_origin = pose.copy()

@@ -118,7 +118,7 @@ class SyntheticHand:
 
     def random_pose(self, rng: np.random.Generator) -> np.ndarray:
         """A random pose inside the synthetic hand's ranges, its root near the origin."""
-        lo, hi = self._ranges()
+        lo, hi = self.joint_ranges()
         return np.concatenate([rng.normal(scale=0.05, size=3), rng.normal(scale=0.5, size=3), rng.uniform(lo, hi)])
 
     def pinch_pose(self, separation: float, rng: np.random.Generator, iterations: int = 60) -> np.ndarray:
@@ -127,7 +127,7 @@ class SyntheticHand:
         Damped Gauss–Newton on the thumb and index angles from a random half-curled pose, with
         numerical derivatives of :meth:`positions`, kept inside the ranges.
         """
-        lo, hi = self._ranges()
+        lo, hi = self.joint_ranges()
         pose = self.random_pose(rng)
         joints = pose[6:]
         mid = 0.5 * (lo + hi)
@@ -148,7 +148,8 @@ class SyntheticHand:
             joints[free] = np.clip(joints[free] + step, lo[free], hi[free])
         return pose
 
-    def _ranges(self) -> tuple[np.ndarray, np.ndarray]:
+    def joint_ranges(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) of every joint DOF (the pose's entries after the root), radians."""
         r = np.radians(np.vstack([_RANGES_DEG[d] for d in TIP_ORDER]))
         return r[:, 0], r[:, 1]
 
