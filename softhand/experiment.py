@@ -17,7 +17,6 @@ import argparse
 import csv
 import io
 import math
-import os
 import sys
 import time
 from collections.abc import Sequence
@@ -26,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import write_atomically
 from .hand import Hand, load_hand
 from .retarget import STRATEGIES
 from .scenario import TASKS, make_task, make_user, user_grip, virtual_grip
@@ -169,7 +169,7 @@ def run_experiment(
     summary = summarise(rows)
     csv_path, table_path = out / FILES[0], out / FILES[1]
     write_csv(rows, csv_path)
-    _write_atomically(table_path, lambda tmp: tmp.write_text(markdown_tables(rows, summary)))
+    write_atomically(table_path, lambda tmp: tmp.write_text(markdown_tables(rows, summary)))
     plot_path = None
     if plot:
         plot_path = out / FILES[2]
@@ -197,24 +197,13 @@ class _Progress:
 
 
 # --- tables -------------------------------------------------------------------------------------
-def _write_atomically(path: str | Path, write) -> None:
-    """``write(temporary_path)``, then rename it to ``path``: a failure leaves no half-written file."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.partial")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
 def write_csv(rows: list[dict], path: str | Path) -> None:
     """``results.csv``: :data:`CSV_COLUMNS` then :data:`EXTRA_COLUMNS`, one row per trial."""
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=CSV_COLUMNS + EXTRA_COLUMNS, lineterminator="\n")
     writer.writeheader()
     writer.writerows(rows)
-    _write_atomically(path, lambda tmp: tmp.write_text(text.getvalue()))
+    write_atomically(path, lambda tmp: tmp.write_text(text.getvalue()))
 
 
 def _mean_se(values: list[float]) -> tuple[float, float]:
@@ -321,7 +310,7 @@ def plot_results(rows: list[dict], summary: list[dict], path: str | Path) -> Non
     for ax in (ax_rate_size, ax_time_size):
         ax.legend(fontsize=8)
     fig.suptitle("Synthetic pick-and-drop study (simulated hand 21.4 cm)")
-    _write_atomically(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    write_atomically(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
 
 
 # --- command line -------------------------------------------------------------------------------

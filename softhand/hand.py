@@ -8,7 +8,6 @@ right hand of 0.214 m (the paper's simulated hand).
 from __future__ import annotations
 
 import os
-import tempfile
 import time
 import zipfile
 from dataclasses import dataclass
@@ -20,6 +19,7 @@ import numpy as np
 from . import kinematics
 from .anthropometry import DEFAULT_PROPORTIONS, TIP_ORDER, HandProportions, rest_geometry
 from .attachment import Attachment, attach_skin
+from .files import write_atomically
 from .skeleton import BONE_NAMES, PARENTS, Skeleton, build_skeleton
 
 FORMAT_VERSION = 1
@@ -225,15 +225,12 @@ class Hand:
             "design_volume": np.float64(self.design_volume),
             "build_seconds": np.float64(self.build_seconds),
         }
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
+
+        def write(tmp: Path) -> None:
+            with open(tmp, "wb") as f:  # a file object: np.savez would append .npz to another suffix
                 np.savez_compressed(f, **arrays)
-            os.chmod(tmp, 0o644)  # mkstemp creates owner-only files; a hand file is meant to be shared
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+
+        write_atomically(path, write)
 
     def __repr__(self) -> str:
         return (

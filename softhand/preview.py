@@ -7,21 +7,13 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import check_output_path, write_atomically
 from .hand import Hand
 
 
 def check_png_path(path: str | os.PathLike, name: str) -> Path:
     """``path`` as a Path, if a PNG can be written there; errors name the argument ``name``."""
-    p = Path(path)
-    if p.suffix.lower() != ".png":
-        raise ValueError(f"{name} must end in .png, got {str(p)!r}")
-    if p.is_dir():
-        raise ValueError(f"{name} {str(p)!r} is a directory")
-    if not p.parent.is_dir():
-        raise FileNotFoundError(f"{name}: directory {str(p.parent)!r} does not exist")
-    if not os.access(p.parent, os.W_OK):
-        raise PermissionError(f"{name}: directory {str(p.parent)!r} is not writable")
-    return p
+    return check_output_path(path, name, (".png",))
 
 
 _LIGHT = np.array([0.35, 0.85, 0.4]) / np.linalg.norm([0.35, 0.85, 0.4])
@@ -82,8 +74,10 @@ def save_hand_picture(hand: Hand, path: str | os.PathLike, q: np.ndarray | None 
         f"{s['volume_m3'] * 1e6:.0f} cm$^3$ (red: fingertips)"
     )
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    try:
+        write_atomically(path, lambda tmp: fig.savefig(tmp, dpi=90, format="png"))
+    finally:
+        plt.close(fig)
 
 
 def _rigidly_skinned(hand: Hand, transforms: np.ndarray) -> np.ndarray:
@@ -130,10 +124,7 @@ def save_replay_plot(
     bottom.set_xlabel("time (s)")
     bottom.legend(fontsize=8)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.stem}.partial.png")
     try:
-        fig.savefig(tmp, dpi=100, format="png")
-        os.replace(tmp, path)
+        write_atomically(path, lambda tmp: fig.savefig(tmp, dpi=100, format="png"))
     finally:
-        tmp.unlink(missing_ok=True)
         plt.close(fig)

@@ -22,6 +22,7 @@ import warp as wp
 
 from kernels.raycast import render_image
 
+from .files import write_atomically
 from .preview import check_png_path
 from .simulator import _device
 
@@ -265,14 +266,7 @@ def save_png(image: np.ndarray, path: str | os.PathLike) -> None:
     image = np.asarray(image)
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8 or 0 in image.shape:
         raise ValueError(f"image must be an (H, W, 3) uint8 array, got {image.dtype} of shape {image.shape}")
-    path = check_png_path(path, "path")
-    tmp = path.with_name(f".{path.stem}.partial.png")
-    try:
-        Image.fromarray(image).save(tmp, format="PNG")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    write_atomically(check_png_path(path, "path"), lambda tmp: Image.fromarray(image).save(tmp, format="PNG"))
 
 
 def render_to_png(

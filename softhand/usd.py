@@ -22,23 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import check_output_path, write_atomically
 from .simulator import Simulator
 from .tracking import TrackedHand
 
 SUFFIXES = (".usda", ".usdc")
-
-
-def _check_output_path(path: str | os.PathLike) -> Path:
-    p = Path(path)
-    if p.suffix.lower() not in SUFFIXES:
-        raise ValueError(f"path must end in .usda or .usdc, got {str(p)!r}")
-    if not p.parent.is_dir():
-        raise FileNotFoundError(f"path: directory {str(p.parent)!r} does not exist")
-    if not os.access(p.parent, os.W_OK):
-        raise PermissionError(f"path: directory {str(p.parent)!r} is not writable")
-    if p.is_dir():
-        raise ValueError(f"path {str(p)!r} is a directory")
-    return p
 
 
 def _usd_matrix(T: np.ndarray):
@@ -94,7 +82,7 @@ class UsdRecorder:
 
         if not isinstance(sim, Simulator):
             raise ValueError(f"sim must be a softhand.Simulator, got {type(sim).__name__}")
-        self.path = _check_output_path(path)
+        self.path = check_output_path(path, "path", SUFFIXES)
         self.sim = sim
         self._closed = False
         self._first = None
@@ -199,14 +187,12 @@ class UsdRecorder:
         self._closed = True
         self.stage.SetStartTimeCode(self._first or 0.0)
         self.stage.SetEndTimeCode(self._last or 0.0)
-        tmp = self.path.with_name(f".{self.path.stem}.partial{self.path.suffix}")
-        try:
+
+        def export(tmp: Path) -> None:
             if not self.stage.GetRootLayer().Export(str(tmp)):
                 raise OSError(f"path: USD could not write {str(tmp)!r}")
-            os.replace(tmp, self.path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
+
+        write_atomically(self.path, export)
 
     def __enter__(self) -> "UsdRecorder":
         return self
