@@ -11,6 +11,7 @@ the tip radius toward the palm); its normal is that bone's palmar direction.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,8 +36,10 @@ def _distal_bone(hand: Hand, digit: str) -> int:
     return int(hand.skeleton.tip_bones[hand.tip_names.index(digit)])
 
 
+@functools.lru_cache(maxsize=16)
 def pad_frames(hand: Hand, digits: tuple[str, ...] = PINCH_DIGITS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(bones (D,), pad points (D, 3), pad normals (D, 3)) of ``digits`` in their bone frames (m)."""
+    """(bones (D,), pad points (D, 3), pad normals (D, 3)) of ``digits`` in their bone frames (m),
+    read-only. Cached: a hand never changes, and the fit and every logged frame ask for them."""
     q0 = hand.zero_pose()
     tips = hand.fingertips(q0)
     jac = hand.fingertip_jacobian(q0)
@@ -52,15 +55,23 @@ def pad_frames(hand: Hand, digits: tuple[str, ...] = PINCH_DIGITS) -> tuple[np.n
         bones.append(b)
         points.append(end + radius * palmar - hand.joint_positions[b])  # rest frames are world-aligned
         normals.append(palmar)
-    return np.array(bones), np.array(points), np.array(normals)
+    frames = np.array(bones), np.array(points), np.array(normals)
+    for a in frames:
+        a.setflags(write=False)
+    return frames
+
+
+def carried_pads(hand: Hand, bone_transforms: np.ndarray, digits: tuple[str, ...] = PINCH_DIGITS) -> tuple[np.ndarray, np.ndarray]:
+    """World positions (D, 3) and outward normals (D, 3) of the pads of ``digits`` carried by the
+    bones' (16, 4, 4) transforms (a pose's, or a simulation's ``Simulator.bone_transforms()``)."""
+    bones, points, normals = pad_frames(hand, digits)
+    R, t = bone_transforms[bones, :3, :3], bone_transforms[bones, :3, 3]
+    return t + np.einsum("kij,kj->ki", R, points), np.einsum("kij,kj->ki", R, normals)
 
 
 def pads(hand: Hand, q: np.ndarray, digits: tuple[str, ...] = PINCH_DIGITS) -> tuple[np.ndarray, np.ndarray]:
     """World positions (D, 3) and outward normals (D, 3) of the pads of ``digits`` at pose ``q``."""
-    bones, points, normals = pad_frames(hand, digits)
-    T = hand.bone_transforms(q)[bones]
-    R = T[:, :3, :3]
-    return T[:, :3, 3] + np.einsum("kij,kj->ki", R, points), np.einsum("kij,kj->ki", R, normals)
+    return carried_pads(hand, hand.bone_transforms(q), digits)
 
 
 def _smallest_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -14,7 +14,7 @@ import numpy as np
 from .hand import Hand
 from .kinematics import log_so3
 from .objects import Box
-from .pinch import pad_frames
+from .pinch import carried_pads
 from .retarget import STRATEGIES, Retargeter
 from .scenario import HOLDING_PHASES, RELEASED_PHASES, PickAndDropTask, SyntheticUser, UserGrip, plan_attempt, tracked_frames, user_grip
 from .simulator import Simulator
@@ -117,14 +117,6 @@ def simulated_tips(hand: Hand, bone_transforms: np.ndarray) -> np.ndarray:
     sk = hand.skeleton
     T = bone_transforms[sk.tip_bones]
     return T[:, :3, 3] + np.einsum("kij,kj->ki", T[:, :3, :3], sk.tip_local)
-
-
-def simulated_pads(hand: Hand, bone_transforms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(2, 3) thumb and index pads carried by the simulated bones, m, and (2, 3) their normals
-    (the pads of :func:`softhand.pinch.pad_frames`)."""
-    bones, points, normals = pad_frames(hand)
-    R, t = bone_transforms[bones, :3, :3], bone_transforms[bones, :3, 3]
-    return t + np.einsum("kij,kj->ki", R, points), np.einsum("kij,kj->ki", R, normals)
 
 
 class _FrameLog:
@@ -271,12 +263,12 @@ def run_trial(
                     recorder.record(tracked=tracked, target=q)
                 bones = sim.bone_transforms()
                 cube_pose = sim.object_transforms()[0]
-                pads, normals = simulated_pads(hand, bones)
+                pads, normals = carried_pads(hand, bones)
                 wrist = tracked.wrist
                 log.append(
                     time=t, attempt=attempt, phase=plan.phase_at(t - start_time),
                     cube_position=cube_pose[:3, 3], cube_rotation=cube_pose[:3, :3],
-                    grip_centre=plan.centre_at(t - start_time)[0], sim_pads=pads, pad_normals=normals, target_pads=simulated_pads(hand, hand.bone_transforms(q))[0],
+                    grip_centre=plan.centre_at(t - start_time)[0], sim_pads=pads, pad_normals=normals, target_pads=carried_pads(hand, hand.bone_transforms(q))[0],
                     sim_tips=simulated_tips(hand, bones)[:2],
                     virtual_tips=wrist + scale * (tracked.fingertips[:2] - wrist),
                     palm_rotation=bones[0, :3, :3], penetration=sim.stats["max_penetration"],

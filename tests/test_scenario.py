@@ -6,6 +6,7 @@ import pytest
 
 import softhand as sh
 from softhand.kinematics import axis_angle_matrix, exp_so3
+from softhand.pinch import carried_pads
 from softhand.scenario import (
     HOLDING_PHASES,
     PHASES,
@@ -23,7 +24,7 @@ from softhand.scenario import (
     virtual_grip,
 )
 from softhand.tracking_synthetic import SyntheticHand
-from softhand.trial import OUTCOMES, _AttemptReview, run_trial, simulated_pads
+from softhand.trial import OUTCOMES, _AttemptReview, run_trial
 
 EXACT = {"tracker_noise": 0.0, "frame_jitter": 0.0, "timing_variation": 0.0}
 UP = np.array([0.0, 1.0, 0.0])
@@ -102,7 +103,7 @@ def test_retargeted_grip_lands_on_the_cube(hand, virtual, task_name, length):
             q = rt.retarget(user.hand.tracked(plan.pose(t)))
         errors[strategy] = np.abs(hand.fingertips(q)[:2] - plan.virtual_tips(t)).max()
         if strategy == "ours":
-            pads, _ = simulated_pads(hand, hand.bone_transforms(q))
+            pads, _ = carried_pads(hand, hand.bone_transforms(q))
             assert np.linalg.norm(pads.mean(axis=0) - task.cube_centre_start) < 0.5 * task.cube_size
     assert errors["ours"] < 0.5e-3
     assert errors["naive"] > 2e-3
