@@ -3,7 +3,8 @@
     python benchmarks/cuda_check.py [--device cuda]
 
 Runs each piece on ``cpu`` and on ``--device`` and prints how far apart the results are, with the time
-each took (after a first, compiling run). Needs only Warp and numpy (no USD, no trimesh).
+each took (after a first, compiling run; the pinch's time includes fitting its grip). Needs only Warp
+and numpy (no USD, no trimesh).
 """
 
 from __future__ import annotations
@@ -15,12 +16,9 @@ import numpy as np
 import warp as wp
 
 import softhand as sh
-from softhand.pinch import plan_pinch_lift
+from softhand.bench import grasp_task
 from softhand.render import Floor, Scene, frame_camera, render_scene
 from softhand.tracking_synthetic import SyntheticHand
-
-CUBE_HALF = 0.005
-CUBE_CENTRE = np.array([0.0, CUBE_HALF, -0.12])
 
 
 def timed(fn, *args):
@@ -52,9 +50,8 @@ def retarget(hand: sh.Hand, device: str) -> np.ndarray:
     return rt.retarget_batch(tracked)
 
 
-def pinch(hand: sh.Hand, plan, device: str) -> np.ndarray:
-    cube = sh.Box(half_extents=(CUBE_HALF,) * 3, mass=0.005, position=CUBE_CENTRE, rotation=(0.0, plan.box_yaw, 0.0))
-    sim = sh.Simulator(hand, objects=[cube], device=device)
+def pinch(hand: sh.Hand, device: str) -> np.ndarray:
+    plan, sim = grasp_task(hand, "pinch", device)
     sim.reset(plan.target(0.0))
     for f in range(int(1.4 / sim.dt)):  # through the close and into the lift
         sim.set_target(plan.target(f * sim.dt))
@@ -68,10 +65,9 @@ def main() -> None:
     args = parser.parse_args()
     wp.config.log_level = wp.LOG_WARNING
     hand = sh.load_hand()
-    plan = plan_pinch_lift(hand, CUBE_CENTRE, CUBE_HALF)
-    for name, fn, extra in (("render 640x480", render, ()), ("retarget 64 hands", retarget, ()), ("pinch 126 frames", pinch, (plan,))):
-        a, ta = timed(fn, hand, *extra, "cpu")
-        b, tb = timed(fn, hand, *extra, args.device)
+    for name, fn in (("render 640x480", render), ("retarget 64 hands", retarget), ("pinch 126 frames", pinch)):
+        a, ta = timed(fn, hand, "cpu")
+        b, tb = timed(fn, hand, args.device)
         diff = np.abs(a.astype(np.float64) - b.astype(np.float64))
         print(f"{name:18s} cpu {ta * 1e3:8.1f} ms  {args.device} {tb * 1e3:8.1f} ms  max |difference| {diff.max():.3g}  "
               f"({np.mean(diff > 0) * 100:.2f}% of values differ)")

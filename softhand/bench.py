@@ -62,15 +62,21 @@ def time_fist_cycle(hand: Hand, device: str = "cpu", frames: int = 90, warmup: i
     return {"tets": hand.n_tets, **summarise(stats)}
 
 
-def run_grasp_task(hand: Hand, task: str = "pinch", device: str = "cpu", squeeze: float | None = None) -> tuple[PinchLift, PinchLiftResult]:
-    """Plan and run one of :data:`GRASP_TASKS` (approach, close, lift 5 cm, hold 1 s, open)."""
+def grasp_task(hand: Hand, task: str = "pinch", device: str = "cpu", squeeze: float | None = None) -> tuple[PinchLift, Simulator]:
+    """The plan of one of :data:`GRASP_TASKS` and a simulator holding its cube, turned to the grip."""
     if task not in GRASP_TASKS:
         raise ValueError(f"task must be one of {', '.join(GRASP_TASKS)}, got {task!r}")
     half, mass, fingers, default_squeeze = GRASP_TASKS[task]
     centre = np.array([0.0, half, GRASP_CENTRE_Z])
     plan = plan_pinch_lift(hand, centre, half, squeeze=default_squeeze if squeeze is None else squeeze, fingers=fingers)
     cube = Box(half_extents=(half,) * 3, mass=mass, position=centre, rotation=(0.0, plan.box_yaw, 0.0), friction=0.8)
-    return plan, run_pinch_lift(Simulator(hand, objects=[cube], device=device), plan)
+    return plan, Simulator(hand, objects=[cube], device=device)
+
+
+def run_grasp_task(hand: Hand, task: str = "pinch", device: str = "cpu", squeeze: float | None = None) -> tuple[PinchLift, PinchLiftResult]:
+    """Plan and run one of :data:`GRASP_TASKS` (approach, close, lift 5 cm, hold 1 s, open)."""
+    plan, sim = grasp_task(hand, task, device, squeeze)
+    return plan, run_pinch_lift(sim, plan)
 
 
 def grasp_summary(plan: PinchLift, result: PinchLiftResult) -> dict:
