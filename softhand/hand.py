@@ -55,20 +55,62 @@ The skin handed to fTetWild is inflated by that much so that the tets keep the d
 TETWILD_ATTEMPTS = 4
 
 
-def _usable_tet_mesh(vertices: np.ndarray, tets: np.ndarray, faces: np.ndarray, design_volume: float) -> bool:
-    """A closed, consistently wound boundary, positive tets and the designed volume within 2%."""
+MIN_TET_QUALITY = 0.2
+"""Smallest acceptable mean-ratio quality; fTetWild's optimised meshes of this hand measure >= 0.31."""
+
+MAX_TETS_PER_IDEAL_TET = 20.0
+"""Most tets per regular tet of the target edge length that fits in the volume. Good meshes of this
+hand measure 8.7 (fine) to 12.4 (default); the bad outputs seen had 2.5-3x the usual count."""
+
+THIN_SKIN = 1e-4
+"""Depth (m) below each boundary face that must be inside the skin: no sheet of skin is this thin.
+A CI build once gave a coarse hand (2.6x the usual tets) with a boundary face that failed this."""
+
+
+def _tet_mesh_defect(
+    vertices: np.ndarray, tets: np.ndarray, faces: np.ndarray, design_volume: float, edge_length: float
+) -> str | None:
+    """Why a tet mesh of the skin is unusable, or None: the boundary must be closed, consistently and
+    outward wound, with no sheet thinner than ``THIN_SKIN``; the tets positive, of decent quality, of
+    about the count the ``edge_length`` (m) asks for, and holding the designed volume within 2%."""
     import trimesh
 
-    from .tetmesh import signed_volumes
+    from .tetmesh import mean_ratio_quality, signed_volumes
 
     boundary = trimesh.Trimesh(vertices, faces, process=False)
+    if not (boundary.is_watertight and boundary.is_winding_consistent):
+        return "the boundary is not closed and consistently wound"
     volumes = signed_volumes(vertices, tets)
-    return bool(
-        boundary.is_watertight
-        and boundary.is_winding_consistent
-        and np.all(volumes > 0.0)
-        and abs(volumes.sum() / design_volume - 1.0) < 0.02
-    )
+    if not np.all(volumes > 0.0):
+        return "a tet is inverted or flat"
+    if abs(volumes.sum() / design_volume - 1.0) >= 0.02:
+        return f"the tets hold {volumes.sum() / design_volume:.1%} of the designed volume"
+    quality = mean_ratio_quality(vertices, tets).min()
+    if quality <= MIN_TET_QUALITY:
+        return f"the worst tet's quality is {quality:.2f}"
+    ideal_tets = volumes.sum() / (edge_length**3 / (6.0 * np.sqrt(2.0)))
+    if len(tets) > MAX_TETS_PER_IDEAL_TET * ideal_tets:
+        return f"{len(tets)} tets, {len(tets) / ideal_tets:.0f} per ideal tet"
+    if _thinnest_skin(vertices, faces, boundary.triangles_center, boundary.face_normals) < THIN_SKIN:
+        return f"the skin is thinner than {THIN_SKIN * 1e3:.1f} mm somewhere"
+    return None
+
+
+def _thinnest_skin(vertices: np.ndarray, faces: np.ndarray, centroids: np.ndarray, normals: np.ndarray) -> float:
+    """Smallest skin thickness (m, up to 2 ``THIN_SKIN``) below a boundary face, by ray casting on the CPU."""
+    import warp as wp
+
+    from kernels.skin_thickness import thickness_below_faces
+
+    def vec3s(a: np.ndarray) -> wp.array:
+        return wp.array(np.asarray(a, dtype=np.float32), dtype=wp.vec3, device="cpu")
+
+    mesh = wp.Mesh(vec3s(vertices), wp.array(np.asarray(faces, dtype=np.int32).ravel(), dtype=wp.int32, device="cpu"))
+    thickness = wp.zeros(len(faces), dtype=float, device="cpu")
+    # The ray starts 1 um below its face: far above float32 round-off at hand scale (~1e-8 m).
+    inputs = [mesh.id, vec3s(centroids), vec3s(-normals), 1e-6, 2.0 * THIN_SKIN, thickness]
+    wp.launch(thickness_below_faces, dim=len(faces), inputs=inputs, device="cpu")
+    return float(thickness.numpy().min())
 
 
 class Hand:
@@ -289,15 +331,18 @@ def build_hand(
     design = field.surface()
     envelope = settings.epsilon * float(np.linalg.norm(np.ptp(design.vertices, axis=0)))
     surface = field.surface(offset=ENVELOPE_SHRINK * envelope)
-    # fTetWild's output varies from run to run and now and then is unusable (seen: a coarse hand with
-    # 3x the usual tets and a non-manifold boundary); check each result and run it again if need be.
+    # fTetWild's output varies from run to run, even on one thread, and now and then is unusable (seen:
+    # coarse hands with 2.5-3x the usual tets, a non-manifold boundary or a sliver of skin); check each
+    # result and run it again if need be.
+    edge_length = settings.edge_length_fac * float(np.linalg.norm(np.ptp(surface.vertices, axis=0)))
     for _ in range(TETWILD_ATTEMPTS):
         vertices, tets = tetrahedralize(surface.vertices, surface.faces, settings.edge_length_fac, settings.epsilon)
         faces = boundary_faces(tets)
-        if _usable_tet_mesh(vertices, tets, faces, design.volume):
+        defect = _tet_mesh_defect(vertices, tets, faces, design.volume, edge_length)
+        if defect is None:
             break
     else:
-        raise RuntimeError(f"fTetWild gave no usable tet mesh in {TETWILD_ATTEMPTS} attempts")
+        raise RuntimeError(f"fTetWild gave no usable tet mesh in {TETWILD_ATTEMPTS} attempts (last: {defect})")
     tips = _skin_tips(vertices, faces, geometry)
     skeleton = build_skeleton(geometry, tips)
     attachment = attach_skin(vertices, np.unique(faces), geometry, length)

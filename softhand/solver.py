@@ -18,7 +18,6 @@ from kernels import elasticity, floor_contact, integrator, joint_axes, linalg, n
 
 from .sim_model import HandModel
 
-
 SAMPLE_MARGIN = 0.005
 """m: an object sample looks for a skin triangle this close at the start of a frame."""
 ALLOWANCE_FRACTION = 0.5

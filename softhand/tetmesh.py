@@ -40,6 +40,23 @@ def mean_ratio_quality(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
     return np.sign(v) * 12.0 * np.cbrt(3.0 * np.abs(v)) ** 2 / edge_sq
 
 
+def winding_numbers(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, chunk: int = 128) -> np.ndarray:
+    """Generalised winding number of each point (m) about a closed triangle surface: 1 inside an
+    outward-wound surface, 0 outside (Jacobson et al. 2013, solid angles by Van Oosterom & Strackee)."""
+    points = np.atleast_2d(np.asarray(points, dtype=np.float64))
+    out = np.empty(len(points))
+    corners = [np.asarray(vertices, dtype=np.float64)[faces[:, k]] for k in range(3)]
+    for start in range(0, len(points), chunk):
+        p = points[start : start + chunk, None]
+        a, b, c = (x[None] - p for x in corners)
+        la, lb, lc = (np.linalg.norm(x, axis=2) for x in (a, b, c))
+        det = np.einsum("pfi,pfi->pf", a, np.cross(b, c))
+        den = la * lb * lc + np.einsum("pfi,pfi->pf", a, b) * lc + np.einsum("pfi,pfi->pf", b, c) * la
+        den += np.einsum("pfi,pfi->pf", c, a) * lb
+        out[start : start + chunk] = np.arctan2(det, den).sum(axis=1) / (2.0 * np.pi)
+    return out
+
+
 def boundary_faces(tets: np.ndarray) -> np.ndarray:
     """(F, 3) faces that belong to exactly one tet, wound outward (counter-clockwise seen from outside)."""
     faces = tets[:, _TET_FACES].reshape(-1, 3)

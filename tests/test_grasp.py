@@ -5,6 +5,7 @@ import pytest
 
 import softhand as sh
 from softhand.pinch import curled_start, pads, pinch_pose, plan_pinch_lift, run_pinch_lift
+from softhand.tetmesh import winding_numbers
 
 CUBE_HALF = 0.005
 CUBE_CENTRE = np.array([0.0, CUBE_HALF, -0.12])
@@ -74,18 +75,6 @@ def test_a_6cm_cube_is_grasped_by_the_whole_hand_and_lifted(hand):
     assert result.lift > 0.045
     assert result.hold_slip < 1e-3
     assert abs(result.final_height - half) < 5e-4
-
-
-def winding_numbers(points, vertices, faces):
-    """Generalised winding number of a closed triangle surface at each point (1 inside, 0 outside)."""
-    out = []
-    for p in points:
-        a, b, c = (vertices[faces[:, k]] - p for k in range(3))
-        la, lb, lc = (np.linalg.norm(v, axis=1) for v in (a, b, c))
-        det = np.einsum("ij,ij->i", a, np.cross(b, c))
-        den = la * lb * lc + np.einsum("ij,ij->i", a, b) * lc + np.einsum("ij,ij->i", b, c) * la + np.einsum("ij,ij->i", c, a) * lb
-        out.append(np.arctan2(det, den).sum() / (2.0 * np.pi))
-    return np.array(out)
 
 
 def test_the_step_bound_stops_a_fast_node_at_the_allowance():

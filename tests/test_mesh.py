@@ -5,19 +5,7 @@ import pytest
 import trimesh
 
 import softhand as sh
-from softhand.tetmesh import boundary_faces, mean_ratio_quality, signed_volumes
-
-QUALITY_FLOOR = 0.2  # mean ratio; fTetWild's optimised meshes of this hand measure >= 0.34
-
-
-def winding_numbers(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Generalised winding number of each point (1 inside a closed outward surface, 0 outside)."""
-    a, b, c = (vertices[faces[:, k]][None] - points[:, None] for k in range(3))
-    la, lb, lc = (np.linalg.norm(x, axis=2) for x in (a, b, c))
-    det = np.einsum("pfi,pfi->pf", a, np.cross(b, c))
-    dots = la * lb * lc + np.einsum("pfi,pfi->pf", a, b) * lc + np.einsum("pfi,pfi->pf", b, c) * la
-    dots += np.einsum("pfi,pfi->pf", c, a) * lb
-    return np.arctan2(det, dots).sum(axis=1) / (2.0 * np.pi)
+from softhand.tetmesh import boundary_faces, mean_ratio_quality, signed_volumes, winding_numbers
 
 
 def surface_mesh(hand: sh.Hand) -> trimesh.Trimesh:
@@ -38,7 +26,7 @@ def check_mesh(hand: sh.Hand) -> None:
     np.testing.assert_allclose(w_out, 0.0, atol=0.05)
     np.testing.assert_allclose(w_in, 1.0, atol=0.05)
     assert np.all(signed_volumes(hand.rest_vertices, hand.tets) > 0.0)
-    assert mean_ratio_quality(hand.rest_vertices, hand.tets).min() > QUALITY_FLOOR
+    assert mean_ratio_quality(hand.rest_vertices, hand.tets).min() > 0.2
     np.testing.assert_array_equal(np.sort(np.sort(boundary_faces(hand.tets), 1), 0), np.sort(np.sort(hand.surface_faces, 1), 0))
     # Every node belongs to a tet.
     assert len(np.unique(hand.tets)) == hand.n_vertices
@@ -90,12 +78,29 @@ def test_built_hands_are_valid_and_volume_scales_with_length_cubed(built_pair, h
 
 
 def test_unusable_tet_meshes_are_recognised(hand):
-    from softhand.hand import _usable_tet_mesh
+    from softhand.hand import RESOLUTIONS, _tet_mesh_defect
 
     v, t, f = hand.rest_vertices, hand.tets, hand.surface_faces
-    assert _usable_tet_mesh(v, t, f, hand.design_volume)
-    assert not _usable_tet_mesh(v, t, f[1:], hand.design_volume), "a hole in the boundary"
+    edge = RESOLUTIONS[hand.resolution].edge_length_fac * float(np.linalg.norm(np.ptp(v, axis=0)))
+    assert _tet_mesh_defect(v, t, f, hand.design_volume, edge) is None
+    assert "closed" in _tet_mesh_defect(v, t, f[1:], hand.design_volume, edge), "a hole in the boundary"
     flipped = t.copy()
     flipped[0] = flipped[0][[0, 2, 1, 3]]
-    assert not _usable_tet_mesh(v, flipped, f, hand.design_volume), "an inverted tet"
-    assert not _usable_tet_mesh(v, t, f, 1.05 * hand.design_volume), "5% of the volume missing"
+    assert "inverted" in _tet_mesh_defect(v, flipped, f, hand.design_volume, edge)
+    assert "volume" in _tet_mesh_defect(v, t, f, 1.05 * hand.design_volume, edge), "5% of the volume missing"
+    assert "tets" in _tet_mesh_defect(v, t, f, hand.design_volume, 2.0 * edge), "8x the tets a 2x longer edge asks for"
+
+
+def test_a_sliver_of_skin_and_a_poor_tet_are_recognised(monkeypatch):
+    from softhand import hand as hand_module
+
+    cube = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=float)
+    tets = np.array([[0, 1, 3, 5], [0, 3, 2, 6], [0, 5, 4, 6], [3, 6, 7, 5], [0, 3, 6, 5]])
+    inverted = signed_volumes(cube, tets) < 0
+    tets[inverted] = tets[inverted][:, [0, 2, 1, 3]]
+    faces = boundary_faces(tets)
+    assert hand_module._tet_mesh_defect(0.01 * cube, tets, faces, 1e-6, 0.01) is None, "a 1 cm cube is fine"
+    slab = 0.01 * cube * [1.0, 1.0, 0.005]  # 10 x 10 x 0.05 mm
+    assert "quality" in hand_module._tet_mesh_defect(slab, tets, faces, 5e-9, 5e-4)
+    monkeypatch.setattr(hand_module, "MIN_TET_QUALITY", 0.0)
+    assert "thinner" in hand_module._tet_mesh_defect(slab, tets, faces, 5e-9, 5e-4)
