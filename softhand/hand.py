@@ -58,9 +58,10 @@ TETWILD_ATTEMPTS = 4
 MIN_TET_QUALITY = 0.2
 """Smallest acceptable mean-ratio quality; fTetWild's optimised meshes of this hand measure >= 0.31."""
 
-MAX_TETS_PER_IDEAL_TET = 20.0
+MAX_TETS_PER_IDEAL_TET = 17.0
 """Most tets per regular tet of the target edge length that fits in the volume. Good meshes of this
-hand measure 8.7 (fine) to 12.4 (default); the bad outputs seen had 2.5-3x the usual count."""
+hand measure 8.7 (fine) to 12.4 (default), coarse ones 10-11.5; the bad outputs seen had 2.5-3x the
+usual count."""
 
 THIN_SKIN = 1e-4
 """Depth (m) below each boundary face that must be inside the skin: no sheet of skin is this thin.
