@@ -119,6 +119,44 @@ def _rotation_variant_svd(F: wp.mat33d, single_precision: int):
 
 
 @wp.func
+def _add_tet_gradient(
+    x_in: wp.array(dtype=wp.vec3d),
+    idx: wp.vec4i,
+    B: wp.mat33d,
+    vol: wp.float64,
+    mu: wp.float64,
+    lam: wp.float64,
+    grad_out: wp.array(dtype=wp.vec3d),
+):
+    """Add one tet's gradient vol P b_a to its nodes (b_0 = -(b_1 + b_2 + b_3)); return F."""
+    F = deformation_gradient(x_in, idx, B)
+    P = snh_stress(F, mu, lam)
+    g1 = vol * (P * wp.vec3d(B[0, 0], B[0, 1], B[0, 2]))
+    g2 = vol * (P * wp.vec3d(B[1, 0], B[1, 1], B[1, 2]))
+    g3 = vol * (P * wp.vec3d(B[2, 0], B[2, 1], B[2, 2]))
+    wp.atomic_add(grad_out, idx[0], -(g1 + g2 + g3))
+    wp.atomic_add(grad_out, idx[1], g1)
+    wp.atomic_add(grad_out, idx[2], g2)
+    wp.atomic_add(grad_out, idx[3], g3)
+    return F
+
+
+@wp.kernel
+def tet_gradient(
+    x_in: wp.array(dtype=wp.vec3d),
+    tets: wp.array(dtype=wp.vec4i),
+    dm_inv: wp.array(dtype=wp.mat33d),
+    rest_volume: wp.array(dtype=wp.float64),
+    mu: wp.float64,
+    lam: wp.float64,
+    grad_out: wp.array(dtype=wp.vec3d),
+):
+    """Per tet: add its gradient to ``grad_out`` (the gradient part of :func:`tet_gradient_hessian`)."""
+    t = wp.tid()
+    _add_tet_gradient(x_in, tets[t], dm_inv[t], rest_volume[t], mu, lam, grad_out)
+
+
+@wp.func
 def _principal_block(c_a: wp.vec3d, c_b: wp.vec3d, A: wp.mat33d, alpha: wp.vec3d, beta: wp.vec3d):
     """``sum_modes l (M c_a)(M c_b)^T`` of the nine eigenmodes in the SVD frame (module docstring):
     scalings give ``diag(c_a) A diag(c_b)``; the twist/flip pair of axes (i, j) = (k+1, k+2) adds
@@ -154,20 +192,11 @@ def tet_gradient_hessian(
     t = wp.tid()
     idx = tets[t]
     B = dm_inv[t]
-    F = deformation_gradient(x_in, idx, B)
     vol = rest_volume[t]
-
+    F = _add_tet_gradient(x_in, idx, B, vol, mu, lam, grad_out)
     b1 = wp.vec3d(B[0, 0], B[0, 1], B[0, 2])
     b2 = wp.vec3d(B[1, 0], B[1, 1], B[1, 2])
     b3 = wp.vec3d(B[2, 0], B[2, 1], B[2, 2])
-    P = snh_stress(F, mu, lam)
-    g1 = vol * (P * b1)
-    g2 = vol * (P * b2)
-    g3 = vol * (P * b3)
-    wp.atomic_add(grad_out, idx[0], -(g1 + g2 + g3))
-    wp.atomic_add(grad_out, idx[1], g1)
-    wp.atomic_add(grad_out, idx[2], g2)
-    wp.atomic_add(grad_out, idx[3], g3)
 
     # Analytic eigensystem of d2Psi/dF2 (module docstring), assembled in the SVD frame: the mode
     # U M V^T applied to b_a is U M c_a with c_a = V^T b_a, so block (a, b) is vol U K_ab U^T.

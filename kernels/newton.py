@@ -4,14 +4,16 @@ Scalars (``ls`` array, float64): ``E0`` energy of the current state, ``E_TRIAL``
 state, ``SLOPE`` = grad . step, ``ALPHA`` step length, ``RESIDUAL`` the accepted step's infinity norm
 (m; rotation blocks count ``ROTATION_SCALE`` metres per radian), ``TOL`` its convergence threshold.
 Counters (``nt`` array): ``N_ITER``, ``N_CONTINUE``, ``N_MAX``, ``LS_TRIES``, ``LS_CONTINUE``,
-``LS_MAX``, ``ACCEPTED``, ``CONVERGED``.
+``LS_MAX``, ``ACCEPTED``, ``CONVERGED``, ``HESSIAN_DUE`` (1 when this iteration rebuilds the matrix),
+``MATRIX_BUILDS`` (in this frame).
 """
 
 import warp as wp
 
 E0, E_TRIAL, SLOPE, ALPHA, RESIDUAL, TOL = 0, 1, 2, 3, 4, 5
 N_ITER, N_CONTINUE, N_MAX, LS_TRIES, LS_CONTINUE, LS_MAX, ACCEPTED, CONVERGED = 0, 1, 2, 3, 4, 5, 6, 7
-N_LS_SCALARS, N_NEWTON_INTS = 8, 8
+HESSIAN_DUE, MATRIX_BUILDS = 8, 9
+N_LS_SCALARS, N_NEWTON_INTS = 8, 10
 
 ARMIJO = 1e-4
 ROTATION_SCALE = 0.01
@@ -28,8 +30,27 @@ def newton_begin(ls: wp.array(dtype=wp.float64), nt: wp.array(dtype=int), histor
     """Start a frame's Newton loop; ``history[k]`` will hold the energy after k iterations."""
     history[0] = ls[E0]
     nt[N_ITER] = 0
+    nt[MATRIX_BUILDS] = 0
     nt[N_CONTINUE] = wp.where(nt[N_MAX] > 0, 1, 0)
     nt[CONVERGED] = 0
+
+
+LAGGED_HESSIAN_RESIDUAL = 10.0
+"""A Newton iteration reuses the last matrix only after a full step (no backtracking) whose residual
+was within this many tolerances: near convergence, where a lagged Hessian costs no iterations."""
+
+
+@wp.kernel
+def hessian_due(ls: wp.array(dtype=wp.float64), nt: wp.array(dtype=int), contact_stats: wp.array(dtype=wp.float64), period: int):
+    """Rebuild the matrix on a frame's first Newton iteration, every ``period``-th after it, after an
+    iteration far from convergence (``ls`` still holds its step length and residual) and whenever the
+    last frame had contacts (``contact_stats[1]``): contacts switching on and off change the Hessian
+    too much to reuse it (measured: more frames at the iteration budget in the pinch and grasp)."""
+    near = ls[ALPHA] == wp.float64(1.0) and ls[RESIDUAL] < wp.float64(LAGGED_HESSIAN_RESIDUAL) * ls[TOL]
+    near = near and contact_stats[1] == wp.float64(0.0)
+    due = wp.where(nt[N_ITER] % period == 0 or not near, 1, 0)
+    nt[HESSIAN_DUE] = due
+    nt[MATRIX_BUILDS] = nt[MATRIX_BUILDS] + due
 
 
 @wp.kernel

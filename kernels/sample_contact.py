@@ -198,10 +198,11 @@ def sample_gradient_hessian(
     normal_force: wp.array(dtype=wp.float64), start_offset: wp.array(dtype=wp.vec3d),
     friction: wp.array(dtype=wp.float64), stiffness: wp.float64, eps: wp.float64, x: wp.array(dtype=wp.vec3d),
     body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d), n_nodes: int,
-    grad_out: wp.array(dtype=wp.vec3d), bsr_offsets: wp.array(dtype=int), bsr_columns: wp.array(dtype=int),
-    bsr_values: wp.array(dtype=wp.mat33d),
+    grad_out: wp.array(dtype=wp.vec3d), add_blocks: int, bsr_offsets: wp.array(dtype=int),
+    bsr_columns: wp.array(dtype=int), bsr_values: wp.array(dtype=wp.mat33d),
 ):  # fmt: skip
-    """Gradient into the body's and the triangle's blocks; Gauss–Newton blocks added into the matrix.
+    """Gradient into the body's and the triangle's blocks; Gauss–Newton blocks added into the matrix
+    if ``add_blocks`` (not when the solver reuses an earlier iteration's matrix).
 
     Both parts act on the sample's offset from its triangle point ``o = p - sum b_m x_m``, whose
     Jacobian per unknown block is ``I`` (body translation), ``-[a]x`` (rotation), ``-b_m I`` (node m)."""
@@ -235,6 +236,8 @@ def sample_gradient_hessian(
     for i in range(5):
         Ji = _offset_jacobian(i, a, w3)
         wp.atomic_add(grad_out, dofs[i], wp.transpose(Ji) * f)
+        if add_blocks == 0:
+            continue
         for j in range(5):
             _add_block(bsr_values, bsr_offsets, bsr_columns, dofs[i], dofs[j], wp.transpose(Ji) * K * _offset_jacobian(j, a, w3))
 

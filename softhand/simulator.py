@@ -39,7 +39,9 @@ def _device(name) -> wp.context.Device:
 class Simulator:
     """A soft hand (and, with grasping, rigid objects) simulated by implicit Euler steps in Warp.
 
-    After each :meth:`step`, ``stats`` holds ``newton_iterations``, ``linear_iterations`` (CG, summed),
+    After each :meth:`step`, ``stats`` holds ``newton_iterations``, ``matrix_builds`` (Newton iterations
+    that rebuilt the Hessian; the others reused it, ``SolverSettings.hessian_period``),
+    ``linear_iterations`` (CG, summed),
     ``residual`` (infinity norm of the last accepted Newton step, m), ``converged``, ``energy`` (the
     frame's incremental potential up to a constant, J) and ``energy_history`` (after each Newton
     iteration), ``max_penetration`` (m), ``contacts`` (samples and skin nodes in contact),
@@ -165,6 +167,7 @@ class Simulator:
         self.frame += 1
         self.stats = {
             "newton_iterations": int(nt[newton.N_ITER]),
+            "matrix_builds": int(nt[newton.MATRIX_BUILDS]),
             "linear_iterations": int(cg_int[linalg.CG_TOTAL]),
             "residual": float(ls[newton.RESIDUAL]),
             "converged": bool(nt[newton.CONVERGED]),

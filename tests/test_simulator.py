@@ -95,6 +95,21 @@ def test_a_30cm_jump_of_the_target_recovers_within_a_second(hand):
     assert stats[-1]["inverted_tets"] == 0
 
 
+def test_a_reused_matrix_reaches_plain_newtons_state(hand):
+    """The default rebuilds the Hessian once per frame near convergence; plain Newton every iteration."""
+    fist = fist_pose(hand)
+    lagged, plain = sh.Simulator(hand), sh.Simulator(hand, settings=sh.SolverSettings(hessian_period=1))
+    lagged_stats = run(lagged, 15, lambda f: fist * min(1.0, f / 10.0))
+    plain_stats = run(plain, 15, lambda f: fist * min(1.0, f / 10.0))
+    assert all(s["converged"] for s in lagged_stats + plain_stats)
+    assert all(s["matrix_builds"] == s["newton_iterations"] for s in plain_stats)
+    reused = sum(s["newton_iterations"] - s["matrix_builds"] for s in lagged_stats)
+    assert reused >= 10, "most frames reuse their first matrix"
+    # Both stop within the Newton tolerance (0.1 mm per step) of the same frame solution.
+    assert np.abs(lagged.vertices() - plain.vertices()).max() < 3e-4
+    assert np.abs(lagged.bone_transforms()[:, :3, 3] - plain.bone_transforms()[:, :3, 3]).max() < 3e-4
+
+
 def test_cpu_result_is_deterministic(hand):
     fist = fist_pose(hand)
     a, b = sh.Simulator(hand), sh.Simulator(hand)
