@@ -30,12 +30,12 @@ def main() -> None:
     dev = wp.get_device(args.device)
     name = dev.name if dev.is_cuda else f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
     print(f"# step: device {args.device} ({name}), {args.frames} frames after {args.warmup} warm-up\n")
-    print("| hand | tets | median ms | p95 ms | Newton its | CG its / frame | residual m | inverted |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| hand | tets | median ms | p95 ms | Newton its | matrix builds | CG its / frame | residual m | inverted |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for res in args.resolutions:
         r = time_fist_cycle(sh.load_hand(resolution=res), args.device, args.frames, args.warmup)
         print(
-            f"| {res} | {r['tets']} | {r['median_ms']:.1f} | {r['p95_ms']:.1f} | {r['newton']:.1f} | {r['cg']:.0f} | "
+            f"| {res} | {r['tets']} | {r['median_ms']:.1f} | {r['p95_ms']:.1f} | {r['newton']:.1f} | {r['matrix_builds']:.1f} | {r['cg']:.0f} | "
             f"{r['residual']:.1e} | {r['inverted']} |",
             flush=True,
         )
