@@ -157,23 +157,12 @@ def tet_gradient(
 
 
 @wp.func
-def _principal_block(c_a: wp.vec3d, c_b: wp.vec3d, A: wp.mat33d, alpha: wp.vec3d, beta: wp.vec3d):
-    """``sum_modes l (M c_a)(M c_b)^T`` of the nine eigenmodes in the SVD frame (module docstring):
-    scalings give ``diag(c_a) A diag(c_b)``; the twist/flip pair of axes (i, j) = (k+1, k+2) adds
-    ``alpha_k`` times ``c_a[j] c_b[j]`` at (i, i) and ``c_a[i] c_b[i]`` at (j, j), and ``beta_k`` times
-    ``c_a[j] c_b[i]`` at (i, j) and ``c_a[i] c_b[j]`` at (j, i)."""
-    K = wp.mat33d()
-    for p in range(3):
-        for r in range(3):
-            K[p, r] = c_a[p] * A[p, r] * c_b[r]
-    for k in range(3):
-        i = (k + 1) % 3
-        j = (k + 2) % 3
-        K[i, i] += alpha[k] * c_a[j] * c_b[j]
-        K[j, j] += alpha[k] * c_a[i] * c_b[i]
-        K[i, j] += beta[k] * c_a[j] * c_b[i]
-        K[j, i] += beta[k] * c_a[i] * c_b[j]
-    return K
+def _pair_matrix(U: wp.mat33d, V: wp.mat33d, i: int, j: int, sign: wp.float64):
+    M = wp.mat33d()
+    s = wp.float64(0.70710678118654752440)
+    M[i, j] = s
+    M[j, i] = sign * s
+    return U * M * wp.transpose(V)
 
 
 @wp.kernel
@@ -192,49 +181,68 @@ def tet_gradient_hessian(
     t = wp.tid()
     idx = tets[t]
     B = dm_inv[t]
+    F = deformation_gradient(x_in, idx, B)
     vol = rest_volume[t]
-    F = _add_tet_gradient(x_in, idx, B, vol, mu, lam, grad_out)
+
     b1 = wp.vec3d(B[0, 0], B[0, 1], B[0, 2])
     b2 = wp.vec3d(B[1, 0], B[1, 1], B[1, 2])
     b3 = wp.vec3d(B[2, 0], B[2, 1], B[2, 2])
+    P = snh_stress(F, mu, lam)
+    g1 = vol * (P * b1)
+    g2 = vol * (P * b2)
+    g3 = vol * (P * b3)
+    wp.atomic_add(grad_out, idx[0], -(g1 + g2 + g3))
+    wp.atomic_add(grad_out, idx[1], g1)
+    wp.atomic_add(grad_out, idx[2], g2)
+    wp.atomic_add(grad_out, idx[3], g3)
 
-    # Analytic eigensystem of d2Psi/dF2 (module docstring), assembled in the SVD frame: the mode
-    # U M V^T applied to b_a is U M c_a with c_a = V^T b_a, so block (a, b) is vol U K_ab U^T.
+    # Analytic eigensystem of d2Psi/dF2 (module docstring).
     U, S, V = _rotation_variant_svd(F, project_spd)
     J = S[0] * S[1] * S[2]
     c = lam * (J - wp.float64(1.0)) - mu
     zero = wp.float64(0.0)
-    half = wp.float64(0.5)
 
     dJ = wp.vec3d(S[1] * S[2], S[0] * S[2], S[0] * S[1])
     A = mu * wp.identity(3, dtype=wp.float64) + lam * wp.outer(dJ, dJ)
     A = A + c * wp.mat33d(zero, S[2], S[1], S[2], zero, S[0], S[1], S[0], zero)
-    alpha = wp.vec3d()
-    beta = wp.vec3d()
-    for k in range(3):
-        twist = mu + c * S[k]
-        flip = mu - c * S[k]
-        if project_spd != 0:
-            twist = wp.max(twist, zero)
-            flip = wp.max(flip, zero)
-        alpha[k] = half * (twist + flip)
-        beta[k] = half * (flip - twist)
-    if project_spd != 0:
-        Qs, ls = symmetric_eigen3(A)
-        A = Qs * wp.diag(wp.vec3d(wp.max(ls[0], zero), wp.max(ls[1], zero), wp.max(ls[2], zero))) * wp.transpose(Qs)
+    Qs, ls = symmetric_eigen3(A)
 
-    Vt = wp.transpose(V)
-    c1 = Vt * b1
-    c2 = Vt * b2
-    c3 = Vt * b3
-    Ut = wp.transpose(U)
-    Uv = vol * U
-    h11 = Uv * _principal_block(c1, c1, A, alpha, beta) * Ut
-    h12 = Uv * _principal_block(c1, c2, A, alpha, beta) * Ut
-    h13 = Uv * _principal_block(c1, c3, A, alpha, beta) * Ut
-    h22 = Uv * _principal_block(c2, c2, A, alpha, beta) * Ut
-    h23 = Uv * _principal_block(c2, c3, A, alpha, beta) * Ut
-    h33 = Uv * _principal_block(c3, c3, A, alpha, beta) * Ut
+    # Blocks of nodes 1..3 (six distinct), summed over the nine eigenmodes: vol l (Q b_a)(Q b_b)^T.
+    h11 = wp.mat33d()
+    h12 = wp.mat33d()
+    h13 = wp.mat33d()
+    h22 = wp.mat33d()
+    h23 = wp.mat33d()
+    h33 = wp.mat33d()
+    Bt = wp.transpose(B)
+    for mode in range(9):
+        Q = wp.mat33d()
+        l = wp.float64(0.0)
+        if mode < 6:
+            k = mode // 2
+            sign = wp.float64(1.0)
+            if mode % 2 == 0:
+                sign = wp.float64(-1.0)  # twist
+            Q = _pair_matrix(U, V, (k + 1) % 3, (k + 2) % 3, sign)
+            l = mu - sign * c * S[k]
+        else:
+            m = mode - 6
+            Q = U * wp.diag(wp.vec3d(Qs[0, m], Qs[1, m], Qs[2, m])) * wp.transpose(V)
+            l = ls[m]
+        if project_spd != 0:
+            l = wp.max(l, zero)
+        W = Q * Bt  # column a-1 is Q b_a
+        w1 = wp.vec3d(W[0, 0], W[1, 0], W[2, 0])
+        w2 = wp.vec3d(W[0, 1], W[1, 1], W[2, 1])
+        w3 = wp.vec3d(W[0, 2], W[1, 2], W[2, 2])
+        v1 = (vol * l) * w1
+        v2 = (vol * l) * w2
+        h11 += wp.outer(v1, w1)
+        h12 += wp.outer(v1, w2)
+        h13 += wp.outer(v1, w3)
+        h22 += wp.outer(v2, w2)
+        h23 += wp.outer(v2, w3)
+        h33 += (vol * l) * wp.outer(w3, w3)
 
     # Node 0 moves F by -(b1 + b2 + b3): its blocks are minus the sums of the others'.
     h21 = wp.transpose(h12)
@@ -260,7 +268,6 @@ def tet_gradient_hessian(
     hess_out[base + 13] = h31
     hess_out[base + 14] = h32
     hess_out[base + 15] = h33
-
 
 def snh_lame(youngs_modulus: float, poisson_ratio: float) -> tuple[float, float]:
     """``(mu, lam)`` of :func:`snh_energy_density` that match linear elasticity of (E Pa, nu) at rest."""

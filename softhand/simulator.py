@@ -141,6 +141,7 @@ class Simulator:
         ):  # fmt: skip
             wp.copy(dest, wp.array(values, dtype=dtype, device=d), count=len(values))
         solver.v.zero_()
+        solver.assume_contact()
         self.frame = 0
         self.stats = {}
         self.set_target(q)

@@ -177,6 +177,7 @@ class NewtonSolver:
         ]
         self.contact_stats = wp.zeros(3, dtype=wp.float64, device=d)
         n_obj = len(model.object_shape_kind)
+        self.assume_contact()
         self.n_skin = len(model.skin_nodes) if n_obj else 0
         self.n_objects = n_obj
         self.contact_stiffness = float(contact_stiffness)
@@ -432,6 +433,12 @@ class NewtonSolver:
             device=d,
         )
         wp.launch(newton.newton_decide, 1, [self.ls, self.nt, self.energy_history], device=d)
+
+    def assume_contact(self) -> None:
+        """Count the frame before the first (and a reset) as one with contacts when there are objects,
+        so that the first frame runs plain Newton (``kernels.newton.hessian_due``)."""
+        if len(self.model.object_shape_kind):
+            self.contact_stats.assign(np.array([0.0, 1.0, 0.0]))
 
     def _bound_step(self, x, com, rot) -> None:
         """Cap ``ls[ALPHA]`` so that ``alpha step`` from (x, com, rot) keeps skin nodes out of objects."""
