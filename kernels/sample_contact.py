@@ -243,6 +243,38 @@ def sample_gradient_hessian(
 
 
 @wp.kernel
+def sample_step_bound(
+    sample_body: wp.array(dtype=int), sample_local: wp.array(dtype=wp.vec3d), faces: wp.array(dtype=wp.vec3i),
+    face: wp.array(dtype=int), weights: wp.array(dtype=wp.vec3d), first_object_body: int,
+    allowance: wp.array(dtype=wp.float64), x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d),
+    body_rot: wp.array(dtype=wp.mat33d), step: wp.array(dtype=wp.vec3d), n_nodes: int,
+    alpha_out: wp.array(dtype=wp.float64),
+):  # fmt: skip
+    """Lower ``alpha_out[0]`` so that no sample outside the skin moves, relative to its triangle point,
+    farther than its distance from it plus the object's ``allowance``: an object's corner cannot pass
+    between skin nodes into the hand in one step (the node bound, kernels/object_contact.py, only
+    keeps nodes out of objects). The motion is first order in the rotation; a sample already inside
+    is left to the penalty."""
+    s = wp.tid()
+    if face[s] < 0:
+        return
+    b = sample_body[s]
+    f = faces[face[s]]
+    w = weights[s]
+    a = body_rot[b] * sample_local[s]
+    offset = body_com[b] + a - (w[0] * x[f[0]] + w[1] * x[f[1]] + w[2] * x[f[2]])
+    n = wp.cross(x[f[1]] - x[f[0]], x[f[2]] - x[f[0]])
+    if wp.dot(n, offset) < wp.float64(0.0):
+        return
+    room = wp.length(offset) + allowance[b - first_object_body]
+    t_dof = n_nodes + 2 * b
+    relative = step[t_dof] + wp.cross(step[t_dof + 1], a) - (w[0] * step[f[0]] + w[1] * step[f[1]] + w[2] * step[f[2]])
+    motion = wp.length(relative)
+    if motion > room:
+        wp.atomic_min(alpha_out, 0, room / motion)
+
+
+@wp.kernel
 def sample_penetration(
     sample_body: wp.array(dtype=int), sample_local: wp.array(dtype=wp.vec3d), faces: wp.array(dtype=wp.vec3i),
     face: wp.array(dtype=int), normal: wp.array(dtype=wp.vec3d), weights: wp.array(dtype=wp.vec3d),

@@ -18,8 +18,10 @@ from kernels import elasticity, floor_contact, integrator, joint_axes, linalg, n
 
 from .sim_model import HandModel
 
-SAMPLE_MARGIN = 0.005
-"""m: an object sample looks for a skin triangle this close at the start of a frame."""
+SAMPLE_MARGIN = 0.03
+"""m: an object sample looks for a skin triangle this close at the start of a frame (its contact and
+friction act only once it is below the triangle; the step bound acts from this far: 2.7 m/s of
+relative speed per 1/90 s frame)."""
 ALLOWANCE_FRACTION = 0.5
 """How deep into an object (as a fraction of its half thickness) a skin node may go in one Newton step
 or in the frame's first move (kernels.object_contact.contact_step_bound)."""
@@ -441,40 +443,30 @@ class NewtonSolver:
             self.contact_stats.assign(np.array([0.0, 1.0, 0.0]))
 
     def _bound_step(self, x, com, rot) -> None:
-        """Cap ``ls[ALPHA]`` so that ``alpha step`` from (x, com, rot) keeps skin nodes out of objects."""
+        """Cap ``ls[ALPHA]`` so that ``alpha step`` from (x, com, rot) keeps skin nodes out of objects
+        and objects' samples out of the skin."""
         if self.n_skin:
+            alpha = self.ls[newton.ALPHA : newton.ALPHA + 1]
             wp.launch(
                 object_contact.contact_step_bound,
                 (self.n_skin, self.n_objects),
-                [*self.contact[:6], self.contact_allowance, x, com, rot, self.step, self.n_nodes, self.ls[newton.ALPHA : newton.ALPHA + 1]],
+                [*self.contact[:6], self.contact_allowance, x, com, rot, self.step, self.n_nodes, alpha],
                 device=self.device,
             )
+            wp.launch(
+                sample_contact.sample_step_bound,
+                self.n_floor,
+                [
+                    self.floor[0], self.floor[1], self.faces, self.sample_lag[0], self.sample_lag[2], newton.N_BONES,
+                    self.contact_allowance, x, com, rot, self.step, self.n_nodes, alpha,
+                ],
+                device=self.device,
+            )  # fmt: skip
 
-    # --- one frame ----------------------------------------------------------------------------
-    def frame(self, dt: float, damping: float, gravity: np.ndarray) -> None:
-        """Launch one implicit Euler frame: inertial targets, the Newton loop, velocities."""
-        d, m = self.device, self.model
-        g = m.groups
-        sp_target = self.springs["local_b"]
-        gvec = wp.vec3d(*gravity)
-        wp.launch(integrator.node_inertia_targets, self.n_nodes, [self.x_prev, self.v, dt, damping, gvec, g["node_inertia"].start, sp_target], device=d)
-        wp.launch(
-            integrator.body_inertia_targets,
-            self.n_bodies,
-            [self.com_prev, self.vel, self.rot_prev, self.omega, self.principal_axes, dt, self.body_damping, gvec, g["body_inertia"].start, g["body_rot_inertia"].start, sp_target],
-            device=d,
-        )
-        # Newton starts where the velocities carry the state, or short of it where that would pass a
-        # skin node through an object.
-        wp.launch(integrator.carried_step, self.n_nodes + self.n_bodies, [self.v, self.vel, self.omega, dt, self.n_nodes, self.step], device=d)
-        wp.launch(newton.line_search_begin, 1, [self.ls, self.nt], device=d)
-        self._bound_step(self.x_prev, self.com_prev, self.rot_prev)
-        wp.launch(
-            integrator.apply_step,
-            self.n_nodes + self.n_bodies,
-            [self.x_prev, self.com_prev, self.rot_prev, self.step, self.ls[newton.ALPHA : newton.ALPHA + 1], self.n_nodes, self.x, self.com, self.rot],
-            device=d,
-        )
+    def _lag_contacts(self) -> None:
+        """The lagged contact data, from the frame's start state: each contact's normal force, normal and
+        where its slip is measured from, and each object sample's skin triangle."""
+        d = self.device
         if self.n_floor:
             wp.launch(
                 floor_contact.floor_lag,
@@ -498,6 +490,33 @@ class NewtonSolver:
                 [*self.contact[:6], self.contact_stiffness, self.x_prev, self.com_prev, self.rot_prev, *self.contact_lag],
                 device=d,
             )
+
+    # --- one frame ----------------------------------------------------------------------------
+    def frame(self, dt: float, damping: float, gravity: np.ndarray) -> None:
+        """Launch one implicit Euler frame: inertial targets, the Newton loop, velocities."""
+        d, m = self.device, self.model
+        g = m.groups
+        sp_target = self.springs["local_b"]
+        gvec = wp.vec3d(*gravity)
+        wp.launch(integrator.node_inertia_targets, self.n_nodes, [self.x_prev, self.v, dt, damping, gvec, g["node_inertia"].start, sp_target], device=d)
+        wp.launch(
+            integrator.body_inertia_targets,
+            self.n_bodies,
+            [self.com_prev, self.vel, self.rot_prev, self.omega, self.principal_axes, dt, self.body_damping, gvec, g["body_inertia"].start, g["body_rot_inertia"].start, sp_target],
+            device=d,
+        )
+        self._lag_contacts()
+        # Newton starts where the velocities carry the state, or short of it where that would pass a
+        # skin node through an object or an object's sample into the skin.
+        wp.launch(integrator.carried_step, self.n_nodes + self.n_bodies, [self.v, self.vel, self.omega, dt, self.n_nodes, self.step], device=d)
+        wp.launch(newton.line_search_begin, 1, [self.ls, self.nt], device=d)
+        self._bound_step(self.x_prev, self.com_prev, self.rot_prev)
+        wp.launch(
+            integrator.apply_step,
+            self.n_nodes + self.n_bodies,
+            [self.x_prev, self.com_prev, self.rot_prev, self.step, self.ls[newton.ALPHA : newton.ALPHA + 1], self.n_nodes, self.x, self.com, self.rot],
+            device=d,
+        )
         self.cg_int[linalg.CG_TOTAL : linalg.CG_TOTAL + 1].zero_()
         self.ls[newton.E0 : newton.E_TRIAL + 1].zero_()
         self._energy(self.x, self.com, self.rot, newton.E0)

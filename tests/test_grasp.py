@@ -114,9 +114,12 @@ def test_the_step_bound_stops_a_fast_node_at_the_allowance():
     assert run([0, 1, 2, 3]) == pytest.approx((0.015 + allowance) / 0.05, rel=1e-9)  # the smallest bound
 
 
-def test_a_2m_per_s_sweep_pushes_a_1cm_cube_instead_of_passing_through_it(hand):
+@pytest.mark.parametrize("offset", [0.0, 1e-9, 2e-3])
+def test_a_2m_per_s_sweep_pushes_a_1cm_cube_instead_of_passing_through_it(hand, offset):
     """The hand, fingers down and palm first, sweeps at 2 m/s (22 mm per frame, twice the cube) over
-    the floor where the cube stands; the cube's centre must never end up inside the hand."""
+    the floor where the cube stands; the cube's centre must never end up inside the hand. Violent
+    frames end at the Newton budget, so the cube is moved sideways by 1 nm and 2 mm as well (without
+    the bound on object samples, 1 nm and 2 mm each put the cube inside the hand)."""
     from softhand.kinematics import exp_so3, log_so3
 
     turn = exp_so3(np.array([-np.pi / 2.0, 0.0, 0.0]))  # fingers point down, the palm faces +z
@@ -125,7 +128,7 @@ def test_a_2m_per_s_sweep_pushes_a_1cm_cube_instead_of_passing_through_it(hand):
     q[3:6] = log_so3(turn)
     q[0:3] = [0.0, 0.002 - rest[:, 1].min(), -0.05 - rest[:, 2].max()]
     middle_tip = hand.fingertips(q)[2]
-    cube = sh.Box(half_extents=(CUBE_HALF,) * 3, mass=0.005, position=(middle_tip[0], CUBE_HALF, 0.0))
+    cube = sh.Box(half_extents=(CUBE_HALF,) * 3, mass=0.005, position=(middle_tip[0] + offset, CUBE_HALF, 0.0))
     sim = sh.Simulator(hand, objects=[cube])
     sim.reset(q)
     speed, travel = 2.0, 0.15
