@@ -57,11 +57,12 @@ class SolverSettings:
 
     def __post_init__(self) -> None:
         for name in ("max_newton", "max_cg", "max_line_search", "hessian_period"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
         for name in ("newton_tol", "cg_tol"):
             value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0.0:
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not np.isfinite(value) or value <= 0.0:
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
 
 

@@ -147,6 +147,11 @@ def test_bad_settings_raise():
         sh.SolverSettings(max_cg=0)
     with pytest.raises(ValueError, match="newton_tol"):
         sh.SolverSettings(newton_tol=-1e-3)
+    for bad in (0, 2.5, "8", True):
+        with pytest.raises(ValueError, match="hessian_period"):
+            sh.SolverSettings(hessian_period=bad)
+    with pytest.raises(ValueError, match="cg_tol"):
+        sh.SolverSettings(cg_tol="0.01")
 
 
 def test_reset_places_the_hand_at_a_root_pose(hand):
