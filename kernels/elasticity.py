@@ -181,20 +181,8 @@ def tet_gradient_hessian(
     t = wp.tid()
     idx = tets[t]
     B = dm_inv[t]
-    F = deformation_gradient(x_in, idx, B)
     vol = rest_volume[t]
-
-    b1 = wp.vec3d(B[0, 0], B[0, 1], B[0, 2])
-    b2 = wp.vec3d(B[1, 0], B[1, 1], B[1, 2])
-    b3 = wp.vec3d(B[2, 0], B[2, 1], B[2, 2])
-    P = snh_stress(F, mu, lam)
-    g1 = vol * (P * b1)
-    g2 = vol * (P * b2)
-    g3 = vol * (P * b3)
-    wp.atomic_add(grad_out, idx[0], -(g1 + g2 + g3))
-    wp.atomic_add(grad_out, idx[1], g1)
-    wp.atomic_add(grad_out, idx[2], g2)
-    wp.atomic_add(grad_out, idx[3], g3)
+    F = _add_tet_gradient(x_in, idx, B, vol, mu, lam, grad_out)
 
     # Analytic eigensystem of d2Psi/dF2 (module docstring).
     U, S, V = _rotation_variant_svd(F, project_spd)
