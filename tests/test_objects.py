@@ -107,6 +107,30 @@ def test_box_on_the_floor_settles_and_stays(hand):
     assert np.abs(R - np.eye(3)).max() < 1e-3, "it lands flat"
 
 
+def test_scenes_with_contact_rebuild_the_matrix_every_newton_iteration(hand):
+    """Reusing the matrix is for free motion (SolverSettings.hessian_period): with a box resting on the
+    floor, a hand closing to a fist away from it runs plain Newton (alone, it reuses the matrix)."""
+    from softhand.bench import fist_pose
+
+    def close_fist(sim):
+        stats = []
+        for f in range(12):
+            sim.set_target(away(hand) + fist_pose(hand, f / 12.0))
+            sim.step()
+            stats.append(sim.stats)
+        return stats
+
+    alone = sh.Simulator(hand)
+    alone.reset(away(hand))
+    assert sum(s["newton_iterations"] - s["matrix_builds"] for s in close_fist(alone)) >= 5
+    box = sh.Box(half_extents=(0.005,) * 3, mass=0.005, position=(0.0, 0.005, 0.0))
+    with_box = sh.Simulator(hand, objects=[box])
+    with_box.reset(away(hand))
+    stats = close_fist(with_box)
+    assert all(s["contacts"] > 0 for s in stats), "the box rests on the floor"
+    assert all(s["matrix_builds"] == s["newton_iterations"] for s in stats)
+
+
 @pytest.mark.parametrize("degrees, slides", [(20.0, False), (40.0, True)])
 def test_tilted_gravity_sticks_or_slides_as_coulomb_says(hand, degrees, slides):
     mu, g, t = 0.5, 9.81, np.radians(degrees)
