@@ -112,8 +112,14 @@ def bone_transforms(skeleton: Skeleton, q: np.ndarray) -> np.ndarray:
 def fingertips(skeleton: Skeleton, q: np.ndarray) -> np.ndarray:
     """(5, 3) world fingertip positions (skin tips), thumb..pinky, metres."""
     rot, pos, _ = forward_kinematics(skeleton, q)
+    return tips_of_bones(skeleton, rot, pos)
+
+
+def tips_of_bones(skeleton: Skeleton, rotations: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """(5, 3) fingertips (m) carried by bones of world ``rotations`` (16, 3, 3) and joint
+    ``positions`` (16, 3), m: the kinematic pose's or the simulated bones'."""
     b = skeleton.tip_bones
-    return pos[b] + np.einsum("kij,kj->ki", rot[b], skeleton.tip_local)
+    return positions[b] + np.einsum("kij,kj->ki", rotations[b], skeleton.tip_local)
 
 
 def _ancestors(bone: int) -> set[int]:
@@ -128,15 +134,14 @@ def fingertip_jacobian(skeleton: Skeleton, q: np.ndarray) -> np.ndarray:
     """(15, n_dofs) Jacobian of the fingertips: rows 3i..3i+2 are d fingertip_i / d q."""
     q = check_pose(skeleton, q)
     rot, pos, axes_world = forward_kinematics(skeleton, q)
-    b = skeleton.tip_bones
-    tips = pos[b] + np.einsum("kij,kj->ki", rot[b], skeleton.tip_local)
+    tips = tips_of_bones(skeleton, rot, pos)
     jac = np.zeros((15, skeleton.n_dofs))
     root_axes = left_jacobian_so3(q[3:6])
     for i, tip in enumerate(tips):
         rows = slice(3 * i, 3 * i + 3)
         jac[rows, 0:3] = np.eye(3)
         jac[rows, 3:6] = np.cross(root_axes.T, tip - pos[0]).T
-        chain = _ancestors(int(b[i]))
+        chain = _ancestors(int(skeleton.tip_bones[i]))
         for d, bone in enumerate(skeleton.dof_bones):
             if bone in chain:
                 jac[rows, N_ROOT_DOFS + d] = np.cross(axes_world[d], tip - pos[bone])

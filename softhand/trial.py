@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .hand import Hand
-from .kinematics import log_so3
+from .kinematics import log_so3, tips_of_bones
 from .objects import Box
 from .pinch import carried_pads
 from .retarget import STRATEGIES, Retargeter
@@ -114,9 +114,7 @@ class TrialResult:
 
 def simulated_tips(hand: Hand, bone_transforms: np.ndarray) -> np.ndarray:
     """(5, 3) the fingertips carried by the simulated bones (``Simulator.bone_transforms()``), m."""
-    sk = hand.skeleton
-    T = bone_transforms[sk.tip_bones]
-    return T[:, :3, 3] + np.einsum("kij,kj->ki", T[:, :3, :3], sk.tip_local)
+    return tips_of_bones(hand.skeleton, bone_transforms[:, :3, :3], bone_transforms[:, :3, 3])
 
 
 class _FrameLog:

@@ -191,3 +191,14 @@ def test_joint_angles_invert_bone_transforms(hand):
         q = random_pose(hand, rng)
         q[3:6] = q[3:6] / max(1.0, np.linalg.norm(q[3:6]) / 3.0)  # a rotation vector of norm < pi
         np.testing.assert_allclose(joint_angles(hand.skeleton, hand.bone_transforms(q)), q, atol=1e-10)
+
+
+def test_tips_of_the_simulated_bones_match_the_kinematic_tips(hand):
+    """``trial.simulated_tips`` reads tips off bone transforms; on a pose's own transforms it must give
+    that pose's fingertips."""
+    from softhand.trial import simulated_tips
+
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        q = random_pose(hand, rng)
+        np.testing.assert_allclose(simulated_tips(hand, hand.bone_transforms(q)), hand.fingertips(q), atol=1e-12)
