@@ -245,10 +245,10 @@ def sample_gradient_hessian(
 @wp.kernel
 def sample_step_bound(
     sample_body: wp.array(dtype=int), sample_local: wp.array(dtype=wp.vec3d), faces: wp.array(dtype=wp.vec3i),
-    face: wp.array(dtype=int), weights: wp.array(dtype=wp.vec3d), first_object_body: int,
-    allowance: wp.array(dtype=wp.float64), x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d),
-    body_rot: wp.array(dtype=wp.mat33d), step: wp.array(dtype=wp.vec3d), n_nodes: int,
-    alpha_out: wp.array(dtype=wp.float64),
+    face: wp.array(dtype=int), normal: wp.array(dtype=wp.vec3d), weights: wp.array(dtype=wp.vec3d),
+    first_object_body: int, allowance: wp.array(dtype=wp.float64), x: wp.array(dtype=wp.vec3d),
+    body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d), step: wp.array(dtype=wp.vec3d),
+    n_nodes: int, alpha_out: wp.array(dtype=wp.float64),
 ):  # fmt: skip
     """Lower ``alpha_out[0]`` so that no sample outside the skin moves, relative to its triangle point,
     farther than its distance from it plus the object's ``allowance``: an object's corner cannot pass
@@ -258,13 +258,12 @@ def sample_step_bound(
     s = wp.tid()
     if face[s] < 0:
         return
+    _lagged_gap, a, offset = _gap(s, sample_body, sample_local, faces, face, normal, weights, x, body_com, body_rot)
     b = sample_body[s]
     f = faces[face[s]]
     w = weights[s]
-    a = body_rot[b] * sample_local[s]
-    offset = body_com[b] + a - (w[0] * x[f[0]] + w[1] * x[f[1]] + w[2] * x[f[2]])
-    n = wp.cross(x[f[1]] - x[f[0]], x[f[2]] - x[f[0]])
-    if wp.dot(n, offset) < wp.float64(0.0):
+    # Inside or outside by the triangle's current normal (the lagged one steers the penalty).
+    if wp.dot(wp.cross(x[f[1]] - x[f[0]], x[f[2]] - x[f[0]]), offset) < wp.float64(0.0):
         return
     room = wp.length(offset) + allowance[b - first_object_body]
     t_dof = n_nodes + 2 * b

@@ -44,7 +44,7 @@ class SolverSettings:
             the last step was far from converged or the last frame had contacts
             (``kernels.newton.hessian_due``). 1 is plain Newton; the default, ``max_newton``'s,
             builds it once per frame in free motion: on the default hand the fist cycle takes the
-            same Newton and CG iterations to the same residual in 7.3 instead of 10.2 ms per frame
+            same Newton and CG iterations to the same residual in 7.1-7.3 instead of 10.2 ms per frame
             (2-core CPU).
     """
 
@@ -180,9 +180,9 @@ class NewtonSolver:
         ]
         self.contact_stats = wp.zeros(3, dtype=wp.float64, device=d)
         n_obj = len(model.object_shape_kind)
-        self.assume_contact()
         self.n_skin = len(model.skin_nodes) if n_obj else 0
         self.n_objects = n_obj
+        self.assume_contact()
         self.contact_stiffness = float(contact_stiffness)
         if n_obj:
             self.contact_allowance = wp.array(ALLOWANCE_FRACTION * model.object_thickness, dtype=wp.float64, device=d)
@@ -440,7 +440,7 @@ class NewtonSolver:
     def assume_contact(self) -> None:
         """Count the frame before the first (and a reset) as one with contacts when there are objects,
         so that the first frame runs plain Newton (``kernels.newton.hessian_due``)."""
-        if len(self.model.object_shape_kind):
+        if self.n_objects:
             self.contact_stats.assign(np.array([0.0, 1.0, 0.0]))
 
     def _bound_step(self, x, com, rot) -> None:
@@ -458,7 +458,7 @@ class NewtonSolver:
                 sample_contact.sample_step_bound,
                 self.n_floor,
                 [
-                    self.floor[0], self.floor[1], self.faces, self.sample_lag[0], self.sample_lag[2], newton.N_BONES,
+                    self.floor[0], self.floor[1], self.faces, *self.sample_lag[0:3], newton.N_BONES,
                     self.contact_allowance, x, com, rot, self.step, self.n_nodes, alpha,
                 ],
                 device=self.device,
