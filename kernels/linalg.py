@@ -31,6 +31,21 @@ def gather_blocks(
     values_out[k] = acc
 
 
+MATVEC_LANES = 32
+"""Threads per block row of :func:`bsr_matvec_dot_lanes` on CUDA: a row's blocks are shared among them,
+so that the rows of the bones (up to ~70 blocks) do not keep the launch waiting on one thread's chain
+of loads (H100, default hand: 2.9 -> 1.7 ms per frame)."""
+
+
+@wp.func
+def row_times(offsets: wp.array(dtype=int), columns: wp.array(dtype=int), values: wp.array(dtype=wp.mat33d), p: wp.array(dtype=wp.vec3d), i: int, first: int, stride: int):
+    """Blocks ``first, first + stride, ...`` of row ``i`` of a BSR matrix times ``p``, summed."""
+    acc = wp.vec3d()
+    for k in range(offsets[i] + first, offsets[i + 1], stride):
+        acc += values[k] * p[columns[k]]
+    return acc
+
+
 @wp.kernel
 def bsr_matvec_dot(
     offsets: wp.array(dtype=int),
@@ -42,11 +57,36 @@ def bsr_matvec_dot(
 ):
     """Ap = A p for a BSR matrix (one row of blocks per thread), and p.Ap accumulated into cg[PAP]."""
     i = wp.tid()
-    acc = wp.vec3d()
-    for k in range(offsets[i], offsets[i + 1]):
-        acc += values[k] * p[columns[k]]
-    Ap_out[i] = acc
-    wp.atomic_add(cg, PAP, wp.dot(p[i], acc))
+    row = row_times(offsets, columns, values, p, i, 0, 1)
+    Ap_out[i] = row
+    wp.atomic_add(cg, PAP, wp.dot(p[i], row))
+
+
+@wp.kernel
+def bsr_matvec_dot_lanes(
+    offsets: wp.array(dtype=int),
+    columns: wp.array(dtype=int),
+    values: wp.array(dtype=wp.mat33d),
+    p: wp.array(dtype=wp.vec3d),
+    Ap_out: wp.array(dtype=wp.vec3d),
+    cg: wp.array(dtype=wp.float64),
+):
+    """:func:`bsr_matvec_dot` with a block of threads per row (``wp.launch_tiled``, one block per row)."""
+    i, lane = wp.tid()
+    row = wp.tile_sum(wp.tile(row_times(offsets, columns, values, p, i, lane, wp.block_dim()), preserve_type=True))[0]
+    if lane == 0:
+        Ap_out[i] = row
+        wp.atomic_add(cg, PAP, wp.dot(p[i], row))
+
+
+def launch_matvec_dot(A, p: wp.array, Ap_out: wp.array, cg: wp.array, device) -> None:
+    """Ap = A p and p.Ap into cg[PAP] (accumulated): one thread per row on the CPU, where a tiled launch
+    measured slower (6.5 -> 7.1 ms per frame), :data:`MATVEC_LANES` per row on CUDA."""
+    inputs = [A.offsets, A.columns, A.values, p, Ap_out, cg]
+    if wp.get_device(device).is_cuda:
+        wp.launch_tiled(bsr_matvec_dot_lanes, dim=[A.nrow], inputs=inputs, block_dim=MATVEC_LANES, device=device)
+    else:
+        wp.launch(bsr_matvec_dot, A.nrow, inputs, device=device)
 
 
 @wp.kernel

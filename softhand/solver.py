@@ -363,7 +363,7 @@ class NewtonSolver:
     # --- linear solve -------------------------------------------------------------------------
     def _cg_iteration(self) -> None:
         d, nb, A = self.device, self.n_blocks, self.matrix
-        wp.launch(linalg.bsr_matvec_dot, nb, [A.offsets, A.columns, A.values, self.p, self.Ap, self.cg], device=d)
+        linalg.launch_matvec_dot(A, self.p, self.Ap, self.cg, d)
         wp.launch(linalg.cg_update, nb, [self.p, self.Ap, self.precond, self.cg, self.step, self.r, self.z], device=d)
         wp.launch(linalg.cg_direction, nb, [self.z, self.cg, self.p], device=d)
         wp.launch(linalg.cg_finish_iteration, 1, [self.cg, self.cg_int], device=d)

@@ -53,7 +53,7 @@ def block_cg(A, diag_index, rhs: np.ndarray, tol: float, max_iter: int):
     wp.launch(linalg.cg_start, 1, [cg, cg_int], device=DEV)
 
     def iteration():
-        wp.launch(linalg.bsr_matvec_dot, n, [A.offsets, A.columns, A.values, p, Ap, cg], device=DEV)
+        linalg.launch_matvec_dot(A, p, Ap, cg, DEV)
         wp.launch(linalg.cg_update, n, [p, Ap, precond, cg, x, r, z], device=DEV)
         wp.launch(linalg.cg_direction, n, [z, cg, p], device=DEV)
         wp.launch(linalg.cg_finish_iteration, 1, [cg, cg_int], device=DEV)
@@ -130,3 +130,19 @@ def test_refill_gathers_every_source_block_into_its_place():
     np.testing.assert_allclose(diag_blocks, [dense[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] for i in range(25)], atol=1e-12)
     with pytest.raises(ValueError, match="outside"):
         linalg.refill_plan(np.array([0]), np.array([24]), A.offsets.numpy()[:26], A.columns.numpy()[:nnz])
+
+
+@pytest.mark.parametrize("kernel", ["bsr_matvec_dot", "bsr_matvec_dot_lanes"])
+def test_matvec_kernels_multiply_and_accumulate_the_dot(system, kernel):
+    dense, A, _ = system
+    p_np = np.random.default_rng(5).normal(size=len(dense))
+    p = wp.array(p_np.reshape(-1, 3), dtype=wp.vec3d, device=DEV)
+    Ap = wp.zeros_like(p)
+    cg = wp.array(np.full(linalg.N_CG_SCALARS, 0.25), dtype=wp.float64, device=DEV)  # PAP accumulates onto 0.25
+    inputs = [A.offsets, A.columns, A.values, p, Ap, cg]
+    if kernel == "bsr_matvec_dot_lanes":  # on the CPU a tiled launch has one thread per block
+        wp.launch_tiled(linalg.bsr_matvec_dot_lanes, dim=[A.nrow], inputs=inputs, block_dim=linalg.MATVEC_LANES, device=DEV)
+    else:
+        wp.launch(linalg.bsr_matvec_dot, A.nrow, inputs, device=DEV)
+    np.testing.assert_allclose(Ap.numpy().ravel(), dense @ p_np, rtol=1e-12, atol=1e-12)
+    assert cg.numpy()[linalg.PAP] == pytest.approx(0.25 + p_np @ dense @ p_np, rel=1e-12)
