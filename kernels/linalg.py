@@ -1,19 +1,35 @@
-"""Block-Jacobi preconditioned conjugate gradients on 3-vector blocks, with device-side scalars.
+"""Block-Jacobi preconditioned conjugate gradients on 3-vector blocks, two launches per iteration.
 
-Every scalar of the iteration lives in a small device array, so an iteration is a fixed sequence of
-launches (the kernels below) that can be replayed in a CUDA graph and looped with
-``wp.capture_while`` on the ``CG_CONTINUE`` flag. Scalars (``cg`` array, float64): ``RZ`` = r.z,
-``PAP`` = p.Ap, ``RZ_NEW``, ``RR`` = r.r, ``RR0`` = r0.r0, ``TOL2`` = relative tolerance squared.
-Counters (``cg_int`` array): ``CG_ITER`` (this solve), ``CG_CONTINUE`` (loop flag), ``CG_MAX``,
-``CG_TOTAL`` (iterations summed over a frame).
+The iteration is Chronopoulos and Gear's form of PCG (J. Comput. Appl. Math. 25, 1989; Ghysels and
+Vanroose, Parallel Computing 40, 2014, Alg. 2): the same iterates as textbook PCG in exact arithmetic,
+but both of an iteration's inner products come from one pass, so an iteration is two kernels:
+:func:`cg_update` (direction, step, residual, preconditioned residual u = M^-1 r, and r.u and r.r) and
+the mat-vec w = A u with u.w. With the block scalars on the device they replay in a CUDA graph, looped
+by ``wp.capture_while`` on ``CG_CONTINUE``; on an H100 each launch in the loop costs a few microseconds
+whatever it does, so the count of launches, not the arithmetic, sets the solve's time.
+
+Scalars (``scalars`` array, float64): the sums (GAMMA = r.u, DELTA = u.w, RR = r.r) gathered for
+iteration ``it`` are at ``slot(it)``, two sets used in turn, so that an iteration reads one set while
+it gathers the next; ``ALPHA`` (two, in turn), ``GAMMA_PREV``, ``RR_START`` = r0.r0 and ``TOL2`` (the
+relative tolerance squared). Counters (``counters`` array): ``CG_ITER`` (read by the update),
+``CG_ITER_MATVEC`` (its copy, read by the mat-vec, so that neither kernel's bookkeeping thread writes a
+counter that its own kernel reads), ``CG_CONTINUE`` (loop flag), ``CG_MAX``, ``CG_TOTAL`` (iterations
+summed over a frame), ``CG_BREAKDOWN`` (p.Ap <= 0 was met).
 """
 
 import numpy as np
 import warp as wp
 
-RZ, PAP, RZ_NEW, RR, RR0, TOL2 = 0, 1, 2, 3, 4, 5
-CG_ITER, CG_CONTINUE, CG_MAX, CG_TOTAL = 0, 1, 2, 3
-N_CG_SCALARS, N_CG_INTS = 8, 4
+GAMMA, DELTA, RR = 0, 1, 2
+ALPHA, GAMMA_PREV, RR_START, TOL2 = 6, 8, 9, 10
+CG_ITER, CG_ITER_MATVEC, CG_CONTINUE, CG_MAX, CG_TOTAL, CG_BREAKDOWN = 0, 1, 2, 3, 4, 5
+N_CG_SCALARS, N_CG_INTS = 11, 6
+
+
+@wp.func
+def slot(it: int) -> int:
+    """First of the three sums (GAMMA, DELTA, RR) gathered for iteration ``it`` (>= -1)."""
+    return (it & 1) * 3
 
 
 @wp.kernel
@@ -46,47 +62,59 @@ def row_times(offsets: wp.array(dtype=int), columns: wp.array(dtype=int), values
     return acc
 
 
+@wp.func
+def matvec_finish(row: wp.vec3d, i: int, u: wp.array(dtype=wp.vec3d), scalars: wp.array(dtype=wp.float64), counters: wp.array(dtype=int), w_out: wp.array(dtype=wp.vec3d)):
+    """Store row ``i`` of w = A u, add its u.w to the sums; row 0 then closes the iteration: counts it,
+    retires the sums it read, and decides whether CG goes on (||r|| > tol ||r0||, no breakdown, under
+    the budget)."""
+    it = counters[CG_ITER_MATVEC]
+    w_out[i] = row
+    wp.atomic_add(scalars, slot(it + 1) + DELTA, wp.dot(u[i], row))
+    if i == 0:
+        done = it + 1
+        counters[CG_ITER] = done
+        if done == 0:
+            scalars[RR_START] = scalars[slot(0) + RR]
+        else:
+            counters[CG_TOTAL] = counters[CG_TOTAL] + 1
+        old = slot(it)
+        scalars[GAMMA_PREV] = scalars[old + GAMMA]
+        for k in range(3):
+            scalars[old + k] = wp.float64(0.0)
+        keep = counters[CG_BREAKDOWN] == 0 and scalars[slot(done) + RR] > scalars[TOL2] * scalars[RR_START] and done < counters[CG_MAX]
+        counters[CG_CONTINUE] = wp.where(keep, 1, 0)
+
+
 @wp.kernel
-def bsr_matvec_dot(
+def cg_matvec(
     offsets: wp.array(dtype=int),
     columns: wp.array(dtype=int),
     values: wp.array(dtype=wp.mat33d),
-    p: wp.array(dtype=wp.vec3d),
-    Ap_out: wp.array(dtype=wp.vec3d),
-    cg: wp.array(dtype=wp.float64),
+    u: wp.array(dtype=wp.vec3d),
+    scalars: wp.array(dtype=wp.float64),
+    counters: wp.array(dtype=int),
+    w_out: wp.array(dtype=wp.vec3d),
 ):
-    """Ap = A p for a BSR matrix (one row of blocks per thread), and p.Ap accumulated into cg[PAP]."""
+    """w = A u for a BSR matrix, one row of blocks per thread (:func:`matvec_finish`)."""
     i = wp.tid()
-    row = row_times(offsets, columns, values, p, i, 0, 1)
-    Ap_out[i] = row
-    wp.atomic_add(cg, PAP, wp.dot(p[i], row))
+    matvec_finish(row_times(offsets, columns, values, u, i, 0, 1), i, u, scalars, counters, w_out)
 
 
 @wp.kernel
-def bsr_matvec_dot_lanes(
+def cg_matvec_lanes(
     offsets: wp.array(dtype=int),
     columns: wp.array(dtype=int),
     values: wp.array(dtype=wp.mat33d),
-    p: wp.array(dtype=wp.vec3d),
-    Ap_out: wp.array(dtype=wp.vec3d),
-    cg: wp.array(dtype=wp.float64),
+    u: wp.array(dtype=wp.vec3d),
+    scalars: wp.array(dtype=wp.float64),
+    counters: wp.array(dtype=int),
+    w_out: wp.array(dtype=wp.vec3d),
 ):
-    """:func:`bsr_matvec_dot` with a block of threads per row (``wp.launch_tiled``, one block per row)."""
+    """:func:`cg_matvec` with a block of threads per row (``wp.launch_tiled``, one block per row)."""
     i, lane = wp.tid()
-    row = wp.tile_sum(wp.tile(row_times(offsets, columns, values, p, i, lane, wp.block_dim()), preserve_type=True))[0]
+    row = wp.tile_sum(wp.tile(row_times(offsets, columns, values, u, i, lane, wp.block_dim()), preserve_type=True))[0]
     if lane == 0:
-        Ap_out[i] = row
-        wp.atomic_add(cg, PAP, wp.dot(p[i], row))
-
-
-def launch_matvec_dot(A, p: wp.array, Ap_out: wp.array, cg: wp.array, device) -> None:
-    """Ap = A p and p.Ap into cg[PAP] (accumulated): one thread per row on the CPU, where a tiled launch
-    measured slower (6.5 -> 7.1 ms per frame), :data:`MATVEC_LANES` per row on CUDA."""
-    inputs = [A.offsets, A.columns, A.values, p, Ap_out, cg]
-    if wp.get_device(device).is_cuda:
-        wp.launch_tiled(bsr_matvec_dot_lanes, dim=[A.nrow], inputs=inputs, block_dim=MATVEC_LANES, device=device)
-    else:
-        wp.launch(bsr_matvec_dot, A.nrow, inputs, device=device)
+        matvec_finish(row, i, u, scalars, counters, w_out)
 
 
 @wp.kernel
@@ -104,87 +132,119 @@ def invert_blocks(values: wp.array(dtype=wp.mat33d), diag_index: wp.array(dtype=
 def cg_begin(
     grad: wp.array(dtype=wp.vec3d),
     precond: wp.array(dtype=wp.mat33d),
-    cg: wp.array(dtype=wp.float64),
+    scalars: wp.array(dtype=wp.float64),
+    counters: wp.array(dtype=int),
     x_out: wp.array(dtype=wp.vec3d),
     r_out: wp.array(dtype=wp.vec3d),
-    z_out: wp.array(dtype=wp.vec3d),
+    u_out: wp.array(dtype=wp.vec3d),
     p_out: wp.array(dtype=wp.vec3d),
+    s_out: wp.array(dtype=wp.vec3d),
 ):
-    """Solve H x = -grad from x = 0: r = -grad, z = M^-1 r, p = z; accumulate r.z and r.r."""
+    """Start solving H x = -grad from x = 0: r = -grad, u = M^-1 r, p = s = 0; r.u and r.r into the
+    sums of iteration 0 (which the caller zeroed). The mat-vec that follows gives w = A u and u.w."""
     i = wp.tid()
     r = -grad[i]
-    z = precond[i] * r
+    u = precond[i] * r
     x_out[i] = wp.vec3d()
     r_out[i] = r
-    z_out[i] = z
-    p_out[i] = z
-    wp.atomic_add(cg, RZ, wp.dot(r, z))
-    wp.atomic_add(cg, RR, wp.dot(r, r))
-
-
-@wp.kernel
-def cg_start(cg: wp.array(dtype=wp.float64), cg_int: wp.array(dtype=int)):
-    cg[RR0] = cg[RR]
-    cg[PAP] = wp.float64(0.0)
-    cg[RZ_NEW] = wp.float64(0.0)
-    cg[RR] = wp.float64(0.0)
-    cg_int[CG_ITER] = 0
-    cg_int[CG_CONTINUE] = wp.where(cg[RR0] > wp.float64(0.0) and cg_int[CG_MAX] > 0, 1, 0)
-
-
-@wp.kernel
-def dot_into(a: wp.array(dtype=wp.vec3d), b: wp.array(dtype=wp.vec3d), out: wp.array(dtype=wp.float64), slot: int):
-    i = wp.tid()
-    wp.atomic_add(out, slot, wp.dot(a[i], b[i]))
+    u_out[i] = u
+    p_out[i] = wp.vec3d()
+    s_out[i] = wp.vec3d()
+    wp.atomic_add(scalars, slot(0) + GAMMA, wp.dot(r, u))
+    wp.atomic_add(scalars, slot(0) + RR, wp.dot(r, r))
+    if i == 0:
+        counters[CG_ITER_MATVEC] = -1
+        counters[CG_BREAKDOWN] = 0
 
 
 @wp.kernel
 def cg_update(
-    p: wp.array(dtype=wp.vec3d),
-    Ap: wp.array(dtype=wp.vec3d),
     precond: wp.array(dtype=wp.mat33d),
-    cg: wp.array(dtype=wp.float64),
+    scalars: wp.array(dtype=wp.float64),
+    counters: wp.array(dtype=int),
+    w: wp.array(dtype=wp.vec3d),
     x: wp.array(dtype=wp.vec3d),
     r: wp.array(dtype=wp.vec3d),
-    z: wp.array(dtype=wp.vec3d),
+    u: wp.array(dtype=wp.vec3d),
+    p: wp.array(dtype=wp.vec3d),
+    s: wp.array(dtype=wp.vec3d),
 ):
-    """x += alpha p, r -= alpha Ap, z = M^-1 r; accumulate the new r.z and r.r."""
+    """One CG step: beta = gamma / gamma_prev, p.Ap = delta - beta gamma / alpha_prev, alpha =
+    gamma / p.Ap; p = u + beta p, s = A p = w + beta s, x += alpha p, r -= alpha s, u = M^-1 r; the
+    new r.u and r.r into the next iteration's sums."""
     i = wp.tid()
-    pap = cg[PAP]
+    it = counters[CG_ITER]
+    sums = slot(it)
+    gamma = scalars[sums + GAMMA]
+    pap = scalars[sums + DELTA]
+    gamma_prev = scalars[GAMMA_PREV]
+    alpha_prev = scalars[ALPHA + ((it + 1) & 1)]
+    beta = wp.float64(0.0)
+    if it > 0 and gamma_prev > wp.float64(0.0) and alpha_prev > wp.float64(0.0):
+        beta = gamma / gamma_prev
+        pap = pap - beta * gamma / alpha_prev
     alpha = wp.float64(0.0)
     if pap > wp.float64(0.0):
-        alpha = cg[RZ] / pap
-    x[i] = x[i] + alpha * p[i]
-    ri = r[i] - alpha * Ap[i]
-    zi = precond[i] * ri
+        alpha = gamma / pap
+    pi = u[i] + beta * p[i]
+    si = w[i] + beta * s[i]
+    p[i] = pi
+    s[i] = si
+    x[i] = x[i] + alpha * pi
+    ri = r[i] - alpha * si
+    ui = precond[i] * ri
     r[i] = ri
-    z[i] = zi
-    wp.atomic_add(cg, RZ_NEW, wp.dot(ri, zi))
-    wp.atomic_add(cg, RR, wp.dot(ri, ri))
+    u[i] = ui
+    wp.atomic_add(scalars, slot(it + 1) + GAMMA, wp.dot(ri, ui))
+    wp.atomic_add(scalars, slot(it + 1) + RR, wp.dot(ri, ri))
+    if i == 0:
+        scalars[ALPHA + (it & 1)] = alpha
+        counters[CG_ITER_MATVEC] = it
+        if pap <= wp.float64(0.0):
+            counters[CG_BREAKDOWN] = 1
 
 
 @wp.kernel
-def cg_direction(z: wp.array(dtype=wp.vec3d), cg: wp.array(dtype=wp.float64), p: wp.array(dtype=wp.vec3d)):
-    """p = z + beta p with beta = r.z (new) / r.z (old)."""
+def dot_into(a: wp.array(dtype=wp.vec3d), b: wp.array(dtype=wp.vec3d), out: wp.array(dtype=wp.float64), index: int):
     i = wp.tid()
-    beta = wp.float64(0.0)
-    if cg[RZ] > wp.float64(0.0):
-        beta = cg[RZ_NEW] / cg[RZ]
-    p[i] = z[i] + beta * p[i]
+    wp.atomic_add(out, index, wp.dot(a[i], b[i]))
 
 
-@wp.kernel
-def cg_finish_iteration(cg: wp.array(dtype=wp.float64), cg_int: wp.array(dtype=int)):
-    """Advance the scalars; continue while ||r||^2 > tol^2 ||r0||^2, p.Ap > 0 and under the budget."""
-    it = cg_int[CG_ITER] + 1
-    cg_int[CG_ITER] = it
-    cg_int[CG_TOTAL] = cg_int[CG_TOTAL] + 1
-    keep = cg[RR] > cg[TOL2] * cg[RR0] and cg[PAP] > wp.float64(0.0) and it < cg_int[CG_MAX]
-    cg_int[CG_CONTINUE] = wp.where(keep, 1, 0)
-    cg[RZ] = cg[RZ_NEW]
-    cg[PAP] = wp.float64(0.0)
-    cg[RZ_NEW] = wp.float64(0.0)
-    cg[RR] = wp.float64(0.0)
+class BlockCG:
+    """The device buffers and launch sequence of one preconditioned CG solve, ``A x = -grad``.
+
+    ``counters[CG_TOTAL]`` sums the iterations over solves until the caller zeroes it. All decisions
+    are made on the device, so :meth:`launch` can be captured in a graph.
+    """
+
+    def __init__(self, n_blocks: int, max_iterations: int, tolerance: float, device) -> None:
+        self.device = device
+        self.r, self.u, self.w, self.p, self.s = (wp.zeros(n_blocks, dtype=wp.vec3d, device=device) for _ in range(5))
+        scalars = np.zeros(N_CG_SCALARS)
+        scalars[TOL2] = tolerance**2
+        self.scalars = wp.array(scalars, dtype=wp.float64, device=device)
+        counters = np.zeros(N_CG_INTS, dtype=np.int32)
+        counters[CG_MAX] = max_iterations
+        self.counters = wp.array(counters, dtype=int, device=device)
+
+    def _matvec(self, A) -> None:
+        inputs = [A.offsets, A.columns, A.values, self.u, self.scalars, self.counters, self.w]
+        if wp.get_device(self.device).is_cuda:
+            wp.launch_tiled(cg_matvec_lanes, dim=[A.nrow], inputs=inputs, block_dim=MATVEC_LANES, device=self.device)
+        else:  # a tiled launch measured slower on the CPU (6.5 -> 7.1 ms per frame, default hand)
+            wp.launch(cg_matvec, A.nrow, inputs, device=self.device)
+
+    def _iteration(self, A, precond: wp.array, x: wp.array) -> None:
+        n = A.nrow
+        wp.launch(cg_update, n, [precond, self.scalars, self.counters, self.w, x, self.r, self.u, self.p, self.s], device=self.device)
+        self._matvec(A)
+
+    def launch(self, A, precond: wp.array, grad: wp.array, x: wp.array) -> None:
+        """Launch the solve for ``x`` with block-Jacobi preconditioner ``precond`` (inverse diagonal blocks)."""
+        self.scalars[0:TOL2].zero_()
+        wp.launch(cg_begin, A.nrow, [grad, precond, self.scalars, self.counters, x, self.r, self.u, self.p, self.s], device=self.device)
+        self._matvec(A)
+        wp.capture_while(self.counters[CG_CONTINUE : CG_CONTINUE + 1], lambda: self._iteration(A, precond, x))
 
 
 def refill_plan(rows: np.ndarray, cols: np.ndarray, bsr_offsets: np.ndarray, bsr_columns: np.ndarray):

@@ -161,7 +161,7 @@ class Simulator:
             wp.capture_launch(self._graph)
             nt = solver.nt.numpy()
             ls = solver.ls.numpy()
-            cg_int = solver.cg_int.numpy()
+            cg_int = solver.cg.counters.numpy()
             inverted = int(solver.inverted.numpy()[0])
             contact = solver.contact_stats.numpy()
             history = solver.energy_history.numpy()[: int(nt[newton.N_ITER]) + 1].copy()

@@ -260,19 +260,10 @@ class NewtonSolver:
         self.diag_index = wp.array(diag_index, dtype=int, device=d)
         self.grad = wp.zeros(self.n_blocks, dtype=wp.vec3d, device=d)
         self.step = wp.zeros_like(self.grad)
-        self.r = wp.zeros_like(self.grad)
-        self.z = wp.zeros_like(self.grad)
-        self.p = wp.zeros_like(self.grad)
-        self.Ap = wp.zeros_like(self.grad)
         self.precond = wp.zeros(self.n_blocks, dtype=wp.mat33d, device=d)
+        self.cg = linalg.BlockCG(self.n_blocks, settings.max_cg, settings.cg_tol, d)
 
         # Device-side scalars.
-        cg = np.zeros(linalg.N_CG_SCALARS)
-        cg[linalg.TOL2] = settings.cg_tol**2
-        self.cg = wp.array(cg, dtype=wp.float64, device=d)
-        cg_int = np.zeros(linalg.N_CG_INTS, dtype=np.int32)
-        cg_int[linalg.CG_MAX] = settings.max_cg
-        self.cg_int = wp.array(cg_int, dtype=int, device=d)
         ls = np.zeros(newton.N_LS_SCALARS)
         ls[newton.TOL] = settings.newton_tol
         self.ls = wp.array(ls, dtype=wp.float64, device=d)
@@ -361,13 +352,6 @@ class NewtonSolver:
             )  # fmt: skip
 
     # --- linear solve -------------------------------------------------------------------------
-    def _cg_iteration(self) -> None:
-        d, nb, A = self.device, self.n_blocks, self.matrix
-        linalg.launch_matvec_dot(A, self.p, self.Ap, self.cg, d)
-        wp.launch(linalg.cg_update, nb, [self.p, self.Ap, self.precond, self.cg, self.step, self.r, self.z], device=d)
-        wp.launch(linalg.cg_direction, nb, [self.z, self.cg, self.p], device=d)
-        wp.launch(linalg.cg_finish_iteration, 1, [self.cg, self.cg_int], device=d)
-
     def _sample_contacts(self, add_blocks: int) -> None:
         # Their triangles change from frame to frame: gradient and blocks go straight into the matrix.
         if self.n_skin:
@@ -400,14 +384,6 @@ class NewtonSolver:
         wp.launch(newton.hessian_due, 1, [self.ls, self.nt, self.contact_stats, self.settings.hessian_period], device=self.device)
         wp.capture_if(self.nt[newton.HESSIAN_DUE : newton.HESSIAN_DUE + 1], self._fresh_system, self._lagged_system)
 
-    def _linear_solve(self) -> None:
-        """Preconditioned CG for ``step``: matrix times step = -grad."""
-        d, nb = self.device, self.n_blocks
-        self.cg[0 : linalg.TOL2].zero_()
-        wp.launch(linalg.cg_begin, nb, [self.grad, self.precond, self.cg, self.step, self.r, self.z, self.p], device=d)
-        wp.launch(linalg.cg_start, 1, [self.cg, self.cg_int], device=d)
-        wp.capture_while(self.cg_int[linalg.CG_CONTINUE : linalg.CG_CONTINUE + 1], self._cg_iteration)
-
     # --- line search --------------------------------------------------------------------------
     def _line_search_trial(self) -> None:
         d = self.device
@@ -423,7 +399,7 @@ class NewtonSolver:
     def _newton_iteration(self) -> None:
         d = self.device
         self._linear_system()
-        self._linear_solve()
+        self.cg.launch(self.matrix, self.precond, self.grad, self.step)
         wp.launch(newton.line_search_begin, 1, [self.ls, self.nt], device=d)
         self._bound_step(self.x, self.com, self.rot)
         wp.launch(linalg.dot_into, self.n_blocks, [self.grad, self.step, self.ls, newton.SLOPE], device=d)
@@ -518,7 +494,7 @@ class NewtonSolver:
             [self.x_prev, self.com_prev, self.rot_prev, self.step, self.ls[newton.ALPHA : newton.ALPHA + 1], self.n_nodes, self.x, self.com, self.rot],
             device=d,
         )
-        self.cg_int[linalg.CG_TOTAL : linalg.CG_TOTAL + 1].zero_()
+        self.cg.counters[linalg.CG_TOTAL : linalg.CG_TOTAL + 1].zero_()
         self.ls[newton.E0 : newton.E_TRIAL + 1].zero_()
         self._energy(self.x, self.com, self.rot, newton.E0)
         self._energy(self.x_prev, self.com_prev, self.rot_prev, newton.E_TRIAL)

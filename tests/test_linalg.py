@@ -36,30 +36,15 @@ def bsr(n_blocks, rows, cols, blocks):
 
 
 def block_cg(A, diag_index, rhs: np.ndarray, tol: float, max_iter: int):
-    """Run the kernels as the solver does: x with A x = rhs, and the iteration count."""
     n = len(rhs)
-    vec = lambda: wp.zeros(n, dtype=wp.vec3d, device=DEV)  # noqa: E731
-    x, r, z, p, Ap = vec(), vec(), vec(), vec(), vec()
     precond = wp.zeros(n, dtype=wp.mat33d, device=DEV)
-    cg = np.zeros(linalg.N_CG_SCALARS)
-    cg[linalg.TOL2] = tol**2
-    cg = wp.array(cg, dtype=wp.float64, device=DEV)
-    cg_int = np.zeros(linalg.N_CG_INTS, dtype=np.int32)
-    cg_int[linalg.CG_MAX] = max_iter
-    cg_int = wp.array(cg_int, dtype=int, device=DEV)
-    grad = wp.array(-rhs, dtype=wp.vec3d, device=DEV)
     wp.launch(linalg.invert_blocks, n, [A.values, diag_index, precond], device=DEV)
-    wp.launch(linalg.cg_begin, n, [grad, precond, cg, x, r, z, p], device=DEV)
-    wp.launch(linalg.cg_start, 1, [cg, cg_int], device=DEV)
-
-    def iteration():
-        linalg.launch_matvec_dot(A, p, Ap, cg, DEV)
-        wp.launch(linalg.cg_update, n, [p, Ap, precond, cg, x, r, z], device=DEV)
-        wp.launch(linalg.cg_direction, n, [z, cg, p], device=DEV)
-        wp.launch(linalg.cg_finish_iteration, 1, [cg, cg_int], device=DEV)
-
-    wp.capture_while(cg_int[linalg.CG_CONTINUE : linalg.CG_CONTINUE + 1], iteration)
-    return x.numpy(), int(cg_int.numpy()[linalg.CG_ITER])
+    cg = linalg.BlockCG(n, max_iter, tol, DEV)
+    x = wp.zeros(n, dtype=wp.vec3d, device=DEV)
+    cg.launch(A, precond, wp.array(-rhs, dtype=wp.vec3d, device=DEV), x)
+    counters = cg.counters.numpy()
+    assert counters[linalg.CG_TOTAL] == counters[linalg.CG_ITER]
+    return x.numpy(), int(counters[linalg.CG_ITER])
 
 
 def reference_pcg(dense: np.ndarray, rhs: np.ndarray, iterations: int) -> np.ndarray:
@@ -132,17 +117,29 @@ def test_refill_gathers_every_source_block_into_its_place():
         linalg.refill_plan(np.array([0]), np.array([24]), A.offsets.numpy()[:26], A.columns.numpy()[:nnz])
 
 
-@pytest.mark.parametrize("kernel", ["bsr_matvec_dot", "bsr_matvec_dot_lanes"])
-def test_matvec_kernels_multiply_and_accumulate_the_dot(system, kernel):
+@pytest.mark.parametrize("kernel", ["cg_matvec", "cg_matvec_lanes"])
+def test_matvec_kernels_multiply_gather_the_dot_and_close_the_iteration(system, kernel):
     dense, A, _ = system
-    p_np = np.random.default_rng(5).normal(size=len(dense))
-    p = wp.array(p_np.reshape(-1, 3), dtype=wp.vec3d, device=DEV)
-    Ap = wp.zeros_like(p)
-    cg = wp.array(np.full(linalg.N_CG_SCALARS, 0.25), dtype=wp.float64, device=DEV)  # PAP accumulates onto 0.25
-    inputs = [A.offsets, A.columns, A.values, p, Ap, cg]
-    if kernel == "bsr_matvec_dot_lanes":  # on the CPU a tiled launch has one thread per block
-        wp.launch_tiled(linalg.bsr_matvec_dot_lanes, dim=[A.nrow], inputs=inputs, block_dim=linalg.MATVEC_LANES, device=DEV)
+    u_np = np.random.default_rng(5).normal(size=len(dense))
+    u = wp.array(u_np.reshape(-1, 3), dtype=wp.vec3d, device=DEV)
+    w = wp.zeros_like(u)
+    it = 4
+    scalars = np.full(linalg.N_CG_SCALARS, 0.25)  # u.w adds onto 0.25
+    scalars[linalg.slot(it + 1) + linalg.RR] = 2.0
+    scalars[linalg.TOL2], scalars[linalg.RR_START] = 1.0, 1.0  # r.r = 2 > 1: go on
+    scalars = wp.array(scalars, dtype=wp.float64, device=DEV)
+    counters = np.zeros(linalg.N_CG_INTS, dtype=np.int32)
+    counters[linalg.CG_ITER_MATVEC], counters[linalg.CG_MAX], counters[linalg.CG_TOTAL] = it, 30, 7
+    counters = wp.array(counters, dtype=int, device=DEV)
+    inputs = [A.offsets, A.columns, A.values, u, scalars, counters, w]
+    if kernel == "cg_matvec_lanes":  # on the CPU a tiled launch has one thread per block
+        wp.launch_tiled(linalg.cg_matvec_lanes, dim=[A.nrow], inputs=inputs, block_dim=linalg.MATVEC_LANES, device=DEV)
     else:
-        wp.launch(linalg.bsr_matvec_dot, A.nrow, inputs, device=DEV)
-    np.testing.assert_allclose(Ap.numpy().ravel(), dense @ p_np, rtol=1e-12, atol=1e-12)
-    assert cg.numpy()[linalg.PAP] == pytest.approx(0.25 + p_np @ dense @ p_np, rel=1e-12)
+        wp.launch(linalg.cg_matvec, A.nrow, inputs, device=DEV)
+    np.testing.assert_allclose(w.numpy().ravel(), dense @ u_np, rtol=1e-12, atol=1e-12)
+    out = scalars.numpy()
+    assert out[linalg.slot(it + 1) + linalg.DELTA] == pytest.approx(0.25 + u_np @ dense @ u_np, rel=1e-12)
+    assert out[linalg.GAMMA_PREV] == 0.25, "the retired sums' r.u"
+    np.testing.assert_array_equal(out[linalg.slot(it) : linalg.slot(it) + 3], 0.0)
+    c = counters.numpy()
+    assert (c[linalg.CG_ITER], c[linalg.CG_TOTAL], c[linalg.CG_CONTINUE]) == (it + 1, 8, 1)
