@@ -32,6 +32,20 @@ def slot(it: int) -> int:
     return (it & 1) * 3
 
 
+GATHER_LANES = 8
+"""Threads per block of :func:`gather_blocks_lanes` on CUDA: most blocks have ~5 sources, the bones'
+diagonal blocks up to ~90."""
+
+
+@wp.func
+def sum_of_sources(dest_offsets: wp.array(dtype=int), source_order: wp.array(dtype=int), source_values: wp.array(dtype=wp.mat33d), k: int, first: int, stride: int):
+    """Sources ``first, first + stride, ...`` of block ``k``, summed."""
+    acc = wp.mat33d()
+    for j in range(dest_offsets[k] + first, dest_offsets[k + 1], stride):
+        acc += source_values[source_order[j]]
+    return acc
+
+
 @wp.kernel
 def gather_blocks(
     dest_offsets: wp.array(dtype=int),
@@ -41,10 +55,31 @@ def gather_blocks(
 ):
     """Refill a BSR matrix of fixed pattern: block k is the sum of the sources listed for it."""
     k = wp.tid()
-    acc = wp.mat33d()
-    for j in range(dest_offsets[k], dest_offsets[k + 1]):
-        acc += source_values[source_order[j]]
-    values_out[k] = acc
+    values_out[k] = sum_of_sources(dest_offsets, source_order, source_values, k, 0, 1)
+
+
+@wp.kernel
+def gather_blocks_lanes(
+    dest_offsets: wp.array(dtype=int),
+    source_order: wp.array(dtype=int),
+    source_values: wp.array(dtype=wp.mat33d),
+    values_out: wp.array(dtype=wp.mat33d),
+):
+    """:func:`gather_blocks` with a block of threads per matrix block (``wp.launch_tiled``)."""
+    k, lane = wp.tid()
+    total = wp.tile_sum(wp.tile(sum_of_sources(dest_offsets, source_order, source_values, k, lane, wp.block_dim()), preserve_type=True))[0]
+    if lane == 0:
+        values_out[k] = total
+
+
+def launch_rows(kernel, kernel_lanes, rows: int, inputs: list, lanes: int, device) -> None:
+    """Launch ``kernel`` with a thread per row on the CPU, or ``kernel_lanes`` with ``lanes`` threads
+    per row on CUDA (on the CPU a tiled launch has one thread per block, and measured slower: 6.5 ->
+    7.1 ms per frame for the mat-vec, default hand)."""
+    if wp.get_device(device).is_cuda:
+        wp.launch_tiled(kernel_lanes, dim=[rows], inputs=inputs, block_dim=lanes, device=device)
+    else:
+        wp.launch(kernel, rows, inputs, device=device)
 
 
 MATVEC_LANES = 32
@@ -229,10 +264,7 @@ class BlockCG:
 
     def _matvec(self, A) -> None:
         inputs = [A.offsets, A.columns, A.values, self.u, self.scalars, self.counters, self.w]
-        if wp.get_device(self.device).is_cuda:
-            wp.launch_tiled(cg_matvec_lanes, dim=[A.nrow], inputs=inputs, block_dim=MATVEC_LANES, device=self.device)
-        else:  # a tiled launch measured slower on the CPU (6.5 -> 7.1 ms per frame, default hand)
-            wp.launch(cg_matvec, A.nrow, inputs, device=self.device)
+        launch_rows(cg_matvec, cg_matvec_lanes, A.nrow, inputs, MATVEC_LANES, self.device)
 
     def _iteration(self, A, precond: wp.array, x: wp.array) -> None:
         n = A.nrow

@@ -371,7 +371,9 @@ class NewtonSolver:
         """Gradient, matrix and block-Jacobi preconditioner at the current state."""
         d, A = self.device, self.matrix
         self._gradients(tet_hessians=True)
-        wp.launch(linalg.gather_blocks, self.nnz, [self.dest_offsets, self.source_order, self.hess_values, A.values], device=d)
+        linalg.launch_rows(
+            linalg.gather_blocks, linalg.gather_blocks_lanes, self.nnz, [self.dest_offsets, self.source_order, self.hess_values, A.values], linalg.GATHER_LANES, d
+        )
         self._sample_contacts(add_blocks=1)
         wp.launch(linalg.invert_blocks, self.n_blocks, [A.values, self.diag_index, self.precond], device=d)
 

@@ -91,7 +91,8 @@ def test_cg_iterates_are_the_textbook_iterates(system):
     np.testing.assert_allclose(x.ravel(), reference_pcg(dense, rhs, 7), rtol=1e-10, atol=1e-12)
 
 
-def test_refill_gathers_every_source_block_into_its_place():
+@pytest.mark.parametrize("kernel", ["gather_blocks", "gather_blocks_lanes"])
+def test_refill_gathers_every_source_block_into_its_place(kernel):
     dense, rows, cols, blocks = block_spd_system(25, seed=3)
     A = bsr(25, rows, cols, blocks)
     # The same matrix given as many overlapping source blocks: each pattern entry split into three parts.
@@ -104,12 +105,11 @@ def test_refill_gathers_every_source_block_into_its_place():
     nnz = A.nnz
     dest, order, diag = linalg.refill_plan(src_rows, src_cols, A.offsets.numpy()[:26], A.columns.numpy()[:nnz])
     out = wp.zeros(nnz, dtype=wp.mat33d, device=DEV)
-    wp.launch(
-        linalg.gather_blocks,
-        nnz,
-        [wp.array(dest, dtype=int, device=DEV), wp.array(order, dtype=int, device=DEV), wp.array(src_blocks, dtype=wp.mat33d, device=DEV), out],
-        device=DEV,
-    )
+    inputs = [wp.array(dest, dtype=int, device=DEV), wp.array(order, dtype=int, device=DEV), wp.array(src_blocks, dtype=wp.mat33d, device=DEV), out]
+    if kernel == "gather_blocks_lanes":  # on the CPU a tiled launch has one thread per block
+        wp.launch_tiled(linalg.gather_blocks_lanes, dim=[nnz], inputs=inputs, block_dim=linalg.GATHER_LANES, device=DEV)
+    else:
+        wp.launch(linalg.gather_blocks, nnz, inputs, device=DEV)
     np.testing.assert_allclose(out.numpy(), A.values.numpy()[:nnz], atol=1e-12)
     diag_blocks = out.numpy()[diag]
     np.testing.assert_allclose(diag_blocks, [dense[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] for i in range(25)], atol=1e-12)
