@@ -224,13 +224,16 @@ def contact_step_bound(
     x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
     step: wp.array(dtype=wp.vec3d), n_nodes: int, alpha_out: wp.array(dtype=wp.float64),
 ):  # fmt: skip
-    """Lower ``alpha_out[0]`` so that no skin node goes deeper than ``allowance`` into an object along
-    ``alpha step`` (continuous collision: a fast hand cannot pass through a small object in one step).
+    """Lower ``alpha_out[0]`` so that no skin node goes into an object along ``alpha step`` by more than
+    ``allowance`` past its surface, or past where the node is if it is already inside (continuous
+    collision: a fast hand cannot pass through a small object in one step).
 
     The analytic shapes are convex, so their signed distance lies above its tangent plane:
     ``sdf(p + w) >= sdf(p) + n . w``, with ``w = dx - dc - dtheta x (x - c)`` the node's motion
     relative to the object (first order in the rotation); for a mesh only ``sdf(p + w) >= sdf(p) - |w|``
-    holds. Nodes already deeper than the allowance are left to the penalty."""
+    holds. Every node has at least ``allowance`` of room: bounding a node inside by its depth would
+    let a node that a squeeze has pressed to that depth hold every step at ~0, the whole hand frozen
+    with its tracking energy rising (a pinched mesh cube, 2.5 mm deep, froze 0.4 s that way)."""
     i, o = wp.tid()
     b = object_body[o]
     R = body_rot[b]
@@ -238,9 +241,7 @@ def contact_step_bound(
     d = x[node] - body_com[b]
     p = wp.transpose(R) * d - shape_offset[o]
     phi = shape_sdf(shape_kind[o], shape_size[o], shape_mesh[o], p)
-    room = phi + allowance[o]
-    if room <= wp.float64(0.0):
-        return
+    room = wp.max(phi, wp.float64(0.0)) + allowance[o]
     t_dof = n_nodes + 2 * b
     w = step[node] - step[t_dof] - wp.cross(step[t_dof + 1], d)
     approach = wp.length(w)  # a mesh may be concave: only the distance's 1-Lipschitz bound holds

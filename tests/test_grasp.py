@@ -78,16 +78,19 @@ def test_a_6cm_cube_is_grasped_by_the_whole_hand_and_lifted(hand):
 
 
 def test_the_step_bound_stops_a_fast_node_at_the_allowance():
-    """A node flying at a box face: alpha lets it reach exactly ``allowance`` deep (convex bound)."""
+    """A node flying at a box face: alpha lets it reach exactly ``allowance`` deep (convex bound). A
+    node already inside may go ``allowance`` deeper than it is: one pressed to the allowance must not
+    hold the step at ~0 (that froze a pinch)."""
     import warp as wp
 
     from kernels import object_contact
 
     dev = "cpu"
     half, allowance = 0.005, 0.002
-    # 15 mm off the +z face flying at it; 25 mm above, falling onto the top; moving away; sliding over it.
-    x = np.array([[0.0, 0.0, 0.02], [0.0, 0.03, 0.0], [0.02, 0.0, 0.0], [0.0, 0.006, 0.0]])
-    step = np.array([[0.0, 0.0, -0.05], [0.0, -0.05, 0.0], [0.05, 0.0, 0.0], [0.05, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    # 15 mm off the +z face flying at it; 25 mm above, falling onto the top; moving away; sliding over
+    # it; inside, just short of the allowance deep, pressed 1 mm deeper; 1 mm deep, pushed 5 mm.
+    x = np.array([[0.0, 0.0, 0.02], [0.0, 0.03, 0.0], [0.02, 0.0, 0.0], [0.0, 0.006, 0.0], [0.0, 0.0, half - allowance + 1e-9], [0.0, 0.0, half - 0.001]])
+    step = np.array([[0.0, 0.0, -0.05], [0.0, -0.05, 0.0], [0.05, 0.0, 0.0], [0.05, 0.0, 0.0], [0.0, 0.0, -0.001], [0.0, 0.0, -0.005], [0.0] * 3, [0.0] * 3])
     alpha = wp.array([1.0], dtype=wp.float64, device=dev)
 
     def run(nodes):
@@ -101,7 +104,7 @@ def test_the_step_bound_stops_a_fast_node_at_the_allowance():
                 wp.zeros(1, dtype=wp.uint64, device=dev),
                 wp.zeros(1, dtype=wp.vec3d, device=dev), wp.array([allowance], dtype=wp.float64, device=dev),
                 wp.array(x, dtype=wp.vec3d, device=dev), wp.zeros(1, dtype=wp.vec3d, device=dev),
-                wp.array(np.eye(3)[None], dtype=wp.mat33d, device=dev), wp.array(step, dtype=wp.vec3d, device=dev), 4, alpha,
+                wp.array(np.eye(3)[None], dtype=wp.mat33d, device=dev), wp.array(step, dtype=wp.vec3d, device=dev), 6, alpha,
             ],  # fmt: skip
             device=dev,
         )
@@ -112,6 +115,8 @@ def test_the_step_bound_stops_a_fast_node_at_the_allowance():
     assert run([1]) == pytest.approx((0.025 + allowance) / 0.05, rel=1e-9)  # far, but the step is long
     assert run([3]) == 1.0  # tangential
     assert run([0, 1, 2, 3]) == pytest.approx((0.015 + allowance) / 0.05, rel=1e-9)  # the smallest bound
+    assert run([4]) == 1.0  # 1 mm deeper is within the allowance of where it is
+    assert run([5]) == pytest.approx(allowance / 0.005, rel=1e-9)
 
 
 @pytest.mark.parametrize("offset", [0.0, 1e-9, 2e-3])
