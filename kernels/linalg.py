@@ -32,9 +32,21 @@ def slot(it: int) -> int:
     return (it & 1) * 3
 
 
-GATHER_LANES = 8
-"""Threads per block of :func:`gather_blocks_lanes` on CUDA: most blocks have ~5 sources, the bones'
-diagonal blocks up to ~90."""
+UPDATE_ROWS = 32
+"""Rows per thread block of :func:`cg_update_lanes` on CUDA, whose r.u and r.r are summed in the block
+before one atomic add (H200, default hand: 1.47 -> 1.28 ms per frame; 64 and 128 rows 1.30-1.31)."""
+
+
+def lanes_for(longest: int, per_lane: int, fewest: int, most: int) -> int:
+    """Threads per row of a tiled row kernel on CUDA: the power of two that leaves each thread about
+    ``per_lane`` of the longest row's entries, within ``[fewest, most]``. Measured on an H200: the
+    hand's mat-vec (rows of up to 68 blocks) is fastest with 32 threads a row (1.30 against 1.35 ms
+    per frame with 128), a pinch's (the cube's rows couple to every skin node, ~700 blocks) with 128
+    (median 1.25 against 1.60 ms)."""
+    lanes = fewest
+    while lanes < most and lanes * per_lane < longest:
+        lanes *= 2
+    return lanes
 
 
 @wp.func
@@ -80,12 +92,6 @@ def launch_rows(kernel, kernel_lanes, rows: int, inputs: list, lanes: int, devic
         wp.launch_tiled(kernel_lanes, dim=[rows], inputs=inputs, block_dim=lanes, device=device)
     else:
         wp.launch(kernel, rows, inputs, device=device)
-
-
-MATVEC_LANES = 32
-"""Threads per block row of :func:`bsr_matvec_dot_lanes` on CUDA: a row's blocks are shared among them,
-so that the rows of the bones (up to ~70 blocks) do not keep the launch waiting on one thread's chain
-of loads (H100, default hand: 2.9 -> 1.7 ms per frame)."""
 
 
 @wp.func
@@ -192,8 +198,9 @@ def cg_begin(
         counters[CG_BREAKDOWN] = 0
 
 
-@wp.kernel
-def cg_update(
+@wp.func
+def update_row(
+    i: int,
     precond: wp.array(dtype=wp.mat33d),
     scalars: wp.array(dtype=wp.float64),
     counters: wp.array(dtype=int),
@@ -204,10 +211,9 @@ def cg_update(
     p: wp.array(dtype=wp.vec3d),
     s: wp.array(dtype=wp.vec3d),
 ):
-    """One CG step: beta = gamma / gamma_prev, p.Ap = delta - beta gamma / alpha_prev, alpha =
-    gamma / p.Ap; p = u + beta p, s = A p = w + beta s, x += alpha p, r -= alpha s, u = M^-1 r; the
-    new r.u and r.r into the next iteration's sums."""
-    i = wp.tid()
+    """Row ``i`` of one CG step: beta = gamma / gamma_prev, p.Ap = delta - beta gamma / alpha_prev,
+    alpha = gamma / p.Ap; p = u + beta p, s = A p = w + beta s, x += alpha p, r -= alpha s,
+    u = M^-1 r. Returns the row's (r.u, r.r) for the next iteration's sums."""
     it = counters[CG_ITER]
     sums = slot(it)
     gamma = scalars[sums + GAMMA]
@@ -230,13 +236,60 @@ def cg_update(
     ui = precond[i] * ri
     r[i] = ri
     u[i] = ui
-    wp.atomic_add(scalars, slot(it + 1) + GAMMA, wp.dot(ri, ui))
-    wp.atomic_add(scalars, slot(it + 1) + RR, wp.dot(ri, ri))
     if i == 0:
         scalars[ALPHA + (it & 1)] = alpha
         counters[CG_ITER_MATVEC] = it
         if pap <= wp.float64(0.0):
             counters[CG_BREAKDOWN] = 1
+    return wp.vec2d(wp.dot(ri, ui), wp.dot(ri, ri))
+
+
+@wp.kernel
+def cg_update(
+    precond: wp.array(dtype=wp.mat33d),
+    scalars: wp.array(dtype=wp.float64),
+    counters: wp.array(dtype=int),
+    w: wp.array(dtype=wp.vec3d),
+    x: wp.array(dtype=wp.vec3d),
+    r: wp.array(dtype=wp.vec3d),
+    u: wp.array(dtype=wp.vec3d),
+    p: wp.array(dtype=wp.vec3d),
+    s: wp.array(dtype=wp.vec3d),
+):
+    """One CG step (:func:`update_row`), a thread per row; the new r.u and r.r into the next
+    iteration's sums."""
+    i = wp.tid()
+    sums = update_row(i, precond, scalars, counters, w, x, r, u, p, s)
+    nxt = slot(counters[CG_ITER] + 1)
+    wp.atomic_add(scalars, nxt + GAMMA, sums[0])
+    wp.atomic_add(scalars, nxt + RR, sums[1])
+
+
+@wp.kernel
+def cg_update_lanes(
+    n: int,
+    precond: wp.array(dtype=wp.mat33d),
+    scalars: wp.array(dtype=wp.float64),
+    counters: wp.array(dtype=int),
+    w: wp.array(dtype=wp.vec3d),
+    x: wp.array(dtype=wp.vec3d),
+    r: wp.array(dtype=wp.vec3d),
+    u: wp.array(dtype=wp.vec3d),
+    p: wp.array(dtype=wp.vec3d),
+    s: wp.array(dtype=wp.vec3d),
+):
+    """:func:`cg_update` for rows ``block * block_dim + lane`` < n, the sums added once per block
+    (``wp.launch_tiled``)."""
+    block, lane = wp.tid()
+    i = block * wp.block_dim() + lane
+    sums = wp.vec2d()
+    if i < n:
+        sums = update_row(i, precond, scalars, counters, w, x, r, u, p, s)
+    total = wp.tile_sum(wp.tile(sums, preserve_type=True))[0]
+    if lane == 0:
+        nxt = slot(counters[CG_ITER] + 1)
+        wp.atomic_add(scalars, nxt + GAMMA, total[0])
+        wp.atomic_add(scalars, nxt + RR, total[1])
 
 
 @wp.kernel
@@ -252,8 +305,9 @@ class BlockCG:
     are made on the device, so :meth:`launch` can be captured in a graph.
     """
 
-    def __init__(self, n_blocks: int, max_iterations: int, tolerance: float, device) -> None:
+    def __init__(self, n_blocks: int, max_iterations: int, tolerance: float, device, matvec_lanes: int = 32) -> None:
         self.device = device
+        self.matvec_lanes = matvec_lanes
         self.r, self.u, self.w, self.p, self.s = (wp.zeros(n_blocks, dtype=wp.vec3d, device=device) for _ in range(5))
         scalars = np.zeros(N_CG_SCALARS)
         scalars[TOL2] = tolerance**2
@@ -264,11 +318,15 @@ class BlockCG:
 
     def _matvec(self, A) -> None:
         inputs = [A.offsets, A.columns, A.values, self.u, self.scalars, self.counters, self.w]
-        launch_rows(cg_matvec, cg_matvec_lanes, A.nrow, inputs, MATVEC_LANES, self.device)
+        launch_rows(cg_matvec, cg_matvec_lanes, A.nrow, inputs, self.matvec_lanes, self.device)
 
     def _iteration(self, A, precond: wp.array, x: wp.array) -> None:
         n = A.nrow
-        wp.launch(cg_update, n, [precond, self.scalars, self.counters, self.w, x, self.r, self.u, self.p, self.s], device=self.device)
+        vectors = [precond, self.scalars, self.counters, self.w, x, self.r, self.u, self.p, self.s]
+        if wp.get_device(self.device).is_cuda:
+            wp.launch_tiled(cg_update_lanes, dim=[(n + UPDATE_ROWS - 1) // UPDATE_ROWS], inputs=[n, *vectors], block_dim=UPDATE_ROWS, device=self.device)
+        else:
+            wp.launch(cg_update, n, vectors, device=self.device)
         self._matvec(A)
 
     def launch(self, A, precond: wp.array, grad: wp.array, x: wp.array) -> None:

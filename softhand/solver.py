@@ -261,7 +261,10 @@ class NewtonSolver:
         self.grad = wp.zeros(self.n_blocks, dtype=wp.vec3d, device=d)
         self.step = wp.zeros_like(self.grad)
         self.precond = wp.zeros(self.n_blocks, dtype=wp.mat33d, device=d)
-        self.cg = linalg.BlockCG(self.n_blocks, settings.max_cg, settings.cg_tol, d)
+        # CUDA threads per row: the rows of objects in contact scenes are ten times the hand's longest.
+        longest_row = int(np.diff(self.matrix.offsets.numpy()[: self.n_blocks + 1]).max())
+        self.gather_lanes = linalg.lanes_for(int(np.diff(dest_offsets).max()), 12, 8, 128)
+        self.cg = linalg.BlockCG(self.n_blocks, settings.max_cg, settings.cg_tol, d, linalg.lanes_for(longest_row, 6, 32, 256))
 
         # Device-side scalars.
         ls = np.zeros(newton.N_LS_SCALARS)
@@ -372,7 +375,7 @@ class NewtonSolver:
         d, A = self.device, self.matrix
         self._gradients(tet_hessians=True)
         linalg.launch_rows(
-            linalg.gather_blocks, linalg.gather_blocks_lanes, self.nnz, [self.dest_offsets, self.source_order, self.hess_values, A.values], linalg.GATHER_LANES, d
+            linalg.gather_blocks, linalg.gather_blocks_lanes, self.nnz, [self.dest_offsets, self.source_order, self.hess_values, A.values], self.gather_lanes, d
         )
         self._sample_contacts(add_blocks=1)
         wp.launch(linalg.invert_blocks, self.n_blocks, [A.values, self.diag_index, self.precond], device=d)

@@ -107,7 +107,7 @@ def test_refill_gathers_every_source_block_into_its_place(kernel):
     out = wp.zeros(nnz, dtype=wp.mat33d, device=DEV)
     inputs = [wp.array(dest, dtype=int, device=DEV), wp.array(order, dtype=int, device=DEV), wp.array(src_blocks, dtype=wp.mat33d, device=DEV), out]
     if kernel == "gather_blocks_lanes":  # on the CPU a tiled launch has one thread per block
-        wp.launch_tiled(linalg.gather_blocks_lanes, dim=[nnz], inputs=inputs, block_dim=linalg.GATHER_LANES, device=DEV)
+        wp.launch_tiled(linalg.gather_blocks_lanes, dim=[nnz], inputs=inputs, block_dim=8, device=DEV)
     else:
         wp.launch(linalg.gather_blocks, nnz, inputs, device=DEV)
     np.testing.assert_allclose(out.numpy(), A.values.numpy()[:nnz], atol=1e-12)
@@ -133,7 +133,7 @@ def test_matvec_kernels_multiply_gather_the_dot_and_close_the_iteration(system, 
     counters = wp.array(counters, dtype=int, device=DEV)
     inputs = [A.offsets, A.columns, A.values, u, scalars, counters, w]
     if kernel == "cg_matvec_lanes":  # on the CPU a tiled launch has one thread per block
-        wp.launch_tiled(linalg.cg_matvec_lanes, dim=[A.nrow], inputs=inputs, block_dim=linalg.MATVEC_LANES, device=DEV)
+        wp.launch_tiled(linalg.cg_matvec_lanes, dim=[A.nrow], inputs=inputs, block_dim=32, device=DEV)
     else:
         wp.launch(linalg.cg_matvec, A.nrow, inputs, device=DEV)
     np.testing.assert_allclose(w.numpy().ravel(), dense @ u_np, rtol=1e-12, atol=1e-12)
@@ -143,3 +143,43 @@ def test_matvec_kernels_multiply_gather_the_dot_and_close_the_iteration(system, 
     np.testing.assert_array_equal(out[linalg.slot(it) : linalg.slot(it) + 3], 0.0)
     c = counters.numpy()
     assert (c[linalg.CG_ITER], c[linalg.CG_TOTAL], c[linalg.CG_CONTINUE]) == (it + 1, 8, 1)
+
+
+@pytest.mark.parametrize("kernel", ["cg_update", "cg_update_lanes"])
+def test_update_kernels_take_the_textbook_step(kernel):
+    rng = np.random.default_rng(6)
+    n = 13
+    w, x, r, u, p, s = (rng.normal(size=(n, 3)) for _ in range(6))
+    precond = rng.normal(size=(n, 3, 3))
+    it, gamma, delta, gamma_prev, alpha_prev = 3, 2.0, 5.0, 4.0, 0.5
+    scalars = np.zeros(linalg.N_CG_SCALARS)
+    scalars[linalg.slot(it) + linalg.GAMMA], scalars[linalg.slot(it) + linalg.DELTA] = gamma, delta
+    scalars[linalg.GAMMA_PREV], scalars[linalg.ALPHA + (it + 1) % 2] = gamma_prev, alpha_prev
+    counters = np.zeros(linalg.N_CG_INTS, dtype=np.int32)
+    counters[linalg.CG_ITER] = it
+    dev = {k: wp.array(v, dtype=wp.vec3d, device=DEV) for k, v in dict(w=w, x=x, r=r, u=u, p=p, s=s).items()}
+    sc, co = wp.array(scalars, dtype=wp.float64, device=DEV), wp.array(counters, dtype=int, device=DEV)
+    vectors = [wp.array(precond, dtype=wp.mat33d, device=DEV), sc, co, *dev.values()]
+    if kernel == "cg_update_lanes":  # on the CPU a tiled launch has one thread per block
+        wp.launch_tiled(linalg.cg_update_lanes, dim=[n], inputs=[n, *vectors], block_dim=32, device=DEV)
+    else:
+        wp.launch(linalg.cg_update, n, vectors, device=DEV)
+    beta = gamma / gamma_prev
+    alpha = gamma / (delta - beta * gamma / alpha_prev)
+    p_new, s_new = u + beta * p, w + beta * s
+    r_new = r - alpha * s_new
+    u_new = np.einsum("nij,nj->ni", precond, r_new)
+    for name, want in dict(p=p_new, s=s_new, x=x + alpha * p_new, r=r_new, u=u_new).items():
+        np.testing.assert_allclose(dev[name].numpy(), want, rtol=1e-12, atol=1e-12, err_msg=name)
+    out = sc.numpy()
+    assert out[linalg.slot(it + 1) + linalg.GAMMA] == pytest.approx(np.sum(r_new * u_new), rel=1e-12)
+    assert out[linalg.slot(it + 1) + linalg.RR] == pytest.approx(np.sum(r_new * r_new), rel=1e-12)
+    assert out[linalg.ALPHA + it % 2] == pytest.approx(alpha, rel=1e-14)
+    assert co.numpy()[linalg.CG_ITER_MATVEC] == it
+
+
+def test_lanes_leave_each_thread_a_few_entries_of_the_longest_row():
+    assert linalg.lanes_for(68, 6, 32, 256) == 32  # the hand's mat-vec
+    assert linalg.lanes_for(700, 6, 32, 256) == 128  # a scene with an object
+    assert linalg.lanes_for(94, 12, 8, 128) == 8
+    assert linalg.lanes_for(10**6, 6, 32, 256) == 256
