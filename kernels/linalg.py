@@ -34,15 +34,15 @@ def slot(it: int) -> int:
 
 UPDATE_ROWS = 32
 """Rows per thread block of :func:`cg_update_lanes` on CUDA, whose r.u and r.r are summed in the block
-before one atomic add (H200, default hand: 1.47 -> 1.28 ms per frame; 64 and 128 rows 1.30-1.31)."""
+before one atomic add (H200, default hand: 1.47 -> 1.27-1.30 ms per frame; 64 and 128 rows 1.30-1.31)."""
 
 
 def lanes_for(longest: int, per_lane: int, fewest: int, most: int) -> int:
     """Threads per row of a tiled row kernel on CUDA: the power of two that leaves each thread about
-    ``per_lane`` of the longest row's entries, within ``[fewest, most]``. Measured on an H200: the
-    hand's mat-vec (rows of up to 68 blocks) is fastest with 32 threads a row (1.30 against 1.35 ms
-    per frame with 128), a pinch's (the cube's rows couple to every skin node, ~700 blocks) with 128
-    (median 1.25 against 1.60 ms)."""
+    ``per_lane`` of the longest row's entries, within ``[fewest, most]``. Measured on an H200 (fist
+    cycle / pinch median, ms per frame, 32, 64, 128 and 256 threads a row): the hand alone, rows of up
+    to 68 blocks, 1.30 / 1.31 / 1.33 / 1.42, so it gets 32; the pinch, whose cube rows couple to every
+    skin node, 1.60 / 1.34 / 1.25 / 1.20, so it gets 256."""
     lanes = fewest
     while lanes < most and lanes * per_lane < longest:
         lanes *= 2

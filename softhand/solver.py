@@ -251,9 +251,8 @@ class NewtonSolver:
         )
         self.matrix.nnz_sync()
         nnz = self.matrix.nnz
-        dest_offsets, source_order, diag_index = linalg.refill_plan(
-            rows, cols, self.matrix.offsets.numpy()[: self.n_blocks + 1], self.matrix.columns.numpy()[:nnz]
-        )
+        row_offsets = self.matrix.offsets.numpy()[: self.n_blocks + 1]
+        dest_offsets, source_order, diag_index = linalg.refill_plan(rows, cols, row_offsets, self.matrix.columns.numpy()[:nnz])
         self.nnz = nnz
         self.dest_offsets = wp.array(dest_offsets, dtype=int, device=d)
         self.source_order = wp.array(source_order, dtype=int, device=d)
@@ -262,9 +261,9 @@ class NewtonSolver:
         self.step = wp.zeros_like(self.grad)
         self.precond = wp.zeros(self.n_blocks, dtype=wp.mat33d, device=d)
         # CUDA threads per row: the rows of objects in contact scenes are ten times the hand's longest.
-        longest_row = int(np.diff(self.matrix.offsets.numpy()[: self.n_blocks + 1]).max())
         self.gather_lanes = linalg.lanes_for(int(np.diff(dest_offsets).max()), 12, 8, 128)
-        self.cg = linalg.BlockCG(self.n_blocks, settings.max_cg, settings.cg_tol, d, linalg.lanes_for(longest_row, 6, 32, 256))
+        matvec_lanes = linalg.lanes_for(int(np.diff(row_offsets).max()), 6, 32, 256)
+        self.cg = linalg.BlockCG(self.n_blocks, settings.max_cg, settings.cg_tol, d, matvec_lanes)
 
         # Device-side scalars.
         ls = np.zeros(newton.N_LS_SCALARS)
