@@ -60,6 +60,20 @@ def deformation_gradient(x: wp.array(dtype=wp.vec3d), idx: wp.vec4i, dm_inv: wp.
     return wp.matrix_from_cols(x[idx[1]] - x0, x[idx[2]] - x0, x[idx[3]] - x0) * dm_inv
 
 
+@wp.func
+def tet_energy_at(
+    t: int,
+    x_in: wp.array(dtype=wp.vec3d),
+    tets: wp.array(dtype=wp.vec4i),
+    dm_inv: wp.array(dtype=wp.mat33d),
+    rest_volume: wp.array(dtype=wp.float64),
+    mu: wp.float64,
+    lam: wp.float64,
+) -> wp.float64:
+    """Tet ``t``'s elastic energy (J)."""
+    return rest_volume[t] * snh_energy_density(deformation_gradient(x_in, tets[t], dm_inv[t]), mu, lam)
+
+
 @wp.kernel
 def tet_energy(
     x_in: wp.array(dtype=wp.vec3d),
@@ -71,9 +85,7 @@ def tet_energy(
     energy_out: wp.array(dtype=wp.float64),
 ):
     """Add every tet's elastic energy (J) to ``energy_out[0]``."""
-    t = wp.tid()
-    F = deformation_gradient(x_in, tets[t], dm_inv[t])
-    wp.atomic_add(energy_out, 0, rest_volume[t] * snh_energy_density(F, mu, lam))
+    wp.atomic_add(energy_out, 0, tet_energy_at(wp.tid(), x_in, tets, dm_inv, rest_volume, mu, lam))
 
 
 @wp.kernel

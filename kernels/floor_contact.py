@@ -50,6 +50,31 @@ def floor_lag(
     position_out[i] = p
 
 
+@wp.func
+def floor_energy_at(
+    i: int,
+    sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d),
+    stiffness: wp.array(dtype=wp.float64),
+    friction: wp.array(dtype=wp.float64),
+    normal_force: wp.array(dtype=wp.float64),
+    start_position: wp.array(dtype=wp.vec3d),
+    body_com: wp.array(dtype=wp.vec3d),
+    body_rot: wp.array(dtype=wp.mat33d),
+    floor: wp.float64,
+    eps: wp.float64,
+) -> wp.float64:
+    """Sample ``i``'s contact and friction energy (J)."""
+    b = sample_body[i]
+    p = body_com[b] + body_rot[b] * sample_local[i]
+    depth = wp.max(floor - p[1], wp.float64(0.0))
+    e = wp.float64(0.5) * stiffness[i] * depth * depth
+    lam = normal_force[i]
+    if lam > wp.float64(0.0):
+        e += friction[i] * lam * friction_f0(wp.length(_tangential(p - start_position[i])), eps)
+    return e
+
+
 @wp.kernel
 def floor_energy(
     sample_body: wp.array(dtype=int),
@@ -64,14 +89,7 @@ def floor_energy(
     eps: wp.float64,
     energy_out: wp.array(dtype=wp.float64),
 ):
-    i = wp.tid()
-    b = sample_body[i]
-    p = body_com[b] + body_rot[b] * sample_local[i]
-    depth = wp.max(floor - p[1], wp.float64(0.0))
-    e = wp.float64(0.5) * stiffness[i] * depth * depth
-    lam = normal_force[i]
-    if lam > wp.float64(0.0):
-        e += friction[i] * lam * friction_f0(wp.length(_tangential(p - start_position[i])), eps)
+    e = floor_energy_at(wp.tid(), sample_body, sample_local, stiffness, friction, normal_force, start_position, body_com, body_rot, floor, eps)
     wp.atomic_add(energy_out, 0, e)
 
 

@@ -91,6 +91,29 @@ def carried_step(
         step_out[n_nodes + 2 * b + 1] = dt * omega[b]
 
 
+@wp.func
+def step_state(
+    i: int,
+    x: wp.array(dtype=wp.vec3d),
+    com: wp.array(dtype=wp.vec3d),
+    rot: wp.array(dtype=wp.mat33d),
+    step: wp.array(dtype=wp.vec3d),
+    alpha: wp.float64,
+    n_nodes: int,
+    x_out: wp.array(dtype=wp.vec3d),
+    com_out: wp.array(dtype=wp.vec3d),
+    rot_out: wp.array(dtype=wp.mat33d),
+):
+    """Node ``i`` (or body ``i - n_nodes``) of the state ``y + alpha step``: nodes and centres of mass
+    add, rotations turn by exp(alpha d)."""
+    if i < n_nodes:
+        x_out[i] = x[i] + alpha * step[i]
+    else:
+        b = i - n_nodes
+        com_out[b] = com[b] + alpha * step[n_nodes + 2 * b]
+        rot_out[b] = rotation_exp(alpha * step[n_nodes + 2 * b + 1]) * rot[b]
+
+
 @wp.kernel
 def apply_step(
     x: wp.array(dtype=wp.vec3d),
@@ -103,15 +126,8 @@ def apply_step(
     com_out: wp.array(dtype=wp.vec3d),
     rot_out: wp.array(dtype=wp.mat33d),
 ):
-    """Trial state ``y + alpha step``: nodes and centres of mass add, rotations turn by exp(alpha d)."""
-    i = wp.tid()
-    a = alpha[0]
-    if i < n_nodes:
-        x_out[i] = x[i] + a * step[i]
-    else:
-        b = i - n_nodes
-        com_out[b] = com[b] + a * step[n_nodes + 2 * b]
-        rot_out[b] = rotation_exp(a * step[n_nodes + 2 * b + 1]) * rot[b]
+    """The state ``y + alpha[0] step`` (:func:`step_state`), a thread per node and per body."""
+    step_state(wp.tid(), x, com, rot, step, alpha[0], n_nodes, x_out, com_out, rot_out)
 
 
 @wp.kernel

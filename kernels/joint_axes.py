@@ -41,6 +41,24 @@ def _penalty_curvature(c: wp.float64, c0: wp.float64, k: wp.float64, one_sided: 
     return k
 
 
+@wp.func
+def axis_energy_at(
+    t: int,
+    body_a: wp.array(dtype=int),
+    axis_a: wp.array(dtype=wp.vec3d),
+    body_b: wp.array(dtype=int),
+    axis_b: wp.array(dtype=wp.vec3d),
+    target: wp.array(dtype=wp.float64),
+    stiffness: wp.array(dtype=wp.float64),
+    one_sided: wp.array(dtype=int),
+    body_rot: wp.array(dtype=wp.mat33d),
+) -> wp.float64:
+    """Term ``t``'s energy (J)."""
+    c = wp.dot(body_rot[body_a[t]] * axis_a[t], body_rot[body_b[t]] * axis_b[t])
+    e = _excess(c, target[t], one_sided[t])
+    return wp.float64(0.5) * stiffness[t] * e * e
+
+
 @wp.kernel
 def axis_energy(
     body_a: wp.array(dtype=int),
@@ -53,10 +71,7 @@ def axis_energy(
     body_rot: wp.array(dtype=wp.mat33d),
     energy_out: wp.array(dtype=wp.float64),
 ):
-    t = wp.tid()
-    c = wp.dot(body_rot[body_a[t]] * axis_a[t], body_rot[body_b[t]] * axis_b[t])
-    e = _excess(c, target[t], one_sided[t])
-    wp.atomic_add(energy_out, 0, wp.float64(0.5) * stiffness[t] * e * e)
+    wp.atomic_add(energy_out, 0, axis_energy_at(wp.tid(), body_a, axis_a, body_b, axis_b, target, stiffness, one_sided, body_rot))
 
 
 @wp.kernel

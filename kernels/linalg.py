@@ -13,8 +13,13 @@ iteration ``it`` are at ``slot(it)``, two sets used in turn, so that an iteratio
 it gathers the next; ``ALPHA`` (two, in turn), ``GAMMA_PREV``, ``RR_START`` = r0.r0 and ``TOL2`` (the
 relative tolerance squared). Counters (``counters`` array): ``CG_ITER`` (read by the update),
 ``CG_ITER_MATVEC`` (its copy, read by the mat-vec, so that neither kernel's bookkeeping thread writes a
-counter that its own kernel reads), ``CG_CONTINUE`` (loop flag), ``CG_MAX``, ``CG_TOTAL`` (iterations
-summed over a frame), ``CG_BREAKDOWN`` (p.Ap <= 0 was met).
+counter that its own kernel reads), ``CG_CONTINUE`` (loop flag, set by the mat-vec), ``CG_MAX``,
+``CG_TOTAL`` (iterations summed over a frame), ``CG_BREAKDOWN`` (p.Ap <= 0 was met), ``CG_ACTIVE``
+(the update's copy of ``CG_CONTINUE`` for the mat-vec that follows it).
+
+A loop body holds ``unroll`` iterations: once CG has stopped, the rest of the body's launches return at
+once. On CUDA each pass of a ``wp.capture_while`` loop costs a kernel of its own (it sets the graph's
+condition) besides the body's.
 """
 
 import numpy as np
@@ -22,8 +27,8 @@ import warp as wp
 
 GAMMA, DELTA, RR = 0, 1, 2
 ALPHA, GAMMA_PREV, RR_START, TOL2 = 6, 8, 9, 10
-CG_ITER, CG_ITER_MATVEC, CG_CONTINUE, CG_MAX, CG_TOTAL, CG_BREAKDOWN = 0, 1, 2, 3, 4, 5
-N_CG_SCALARS, N_CG_INTS = 11, 6
+CG_ITER, CG_ITER_MATVEC, CG_CONTINUE, CG_MAX, CG_TOTAL, CG_BREAKDOWN, CG_ACTIVE = 0, 1, 2, 3, 4, 5, 6
+N_CG_SCALARS, N_CG_INTS = 11, 7
 
 
 @wp.func
@@ -136,8 +141,11 @@ def cg_matvec(
     counters: wp.array(dtype=int),
     w_out: wp.array(dtype=wp.vec3d),
 ):
-    """w = A u for a BSR matrix, one row of blocks per thread (:func:`matvec_finish`)."""
+    """w = A u for a BSR matrix, one row of blocks per thread (:func:`matvec_finish`); nothing once
+    CG has stopped (``CG_ACTIVE``)."""
     i = wp.tid()
+    if counters[CG_ACTIVE] == 0:
+        return
     matvec_finish(row_times(offsets, columns, values, u, i, 0, 1), i, u, scalars, counters, w_out)
 
 
@@ -153,6 +161,8 @@ def cg_matvec_lanes(
 ):
     """:func:`cg_matvec` with a block of threads per row (``wp.launch_tiled``, one block per row)."""
     i, lane = wp.tid()
+    if counters[CG_ACTIVE] == 0:
+        return
     row = wp.tile_sum(wp.tile(row_times(offsets, columns, values, u, i, lane, wp.block_dim()), preserve_type=True))[0]
     if lane == 0:
         matvec_finish(row, i, u, scalars, counters, w_out)
@@ -196,6 +206,33 @@ def cg_begin(
     if i == 0:
         counters[CG_ITER_MATVEC] = -1
         counters[CG_BREAKDOWN] = 0
+        counters[CG_ACTIVE] = 1
+
+
+@wp.func
+def update_active(i: int, counters: wp.array(dtype=int)) -> bool:
+    """Whether CG goes on (``CG_CONTINUE``, which the last mat-vec set); row 0 passes it on to the
+    mat-vec that follows in ``CG_ACTIVE``."""
+    go = counters[CG_CONTINUE] != 0
+    if i == 0:
+        counters[CG_ACTIVE] = wp.where(go, 1, 0)
+    return go
+
+
+@wp.func
+def step_coefficients(it: int, gamma: wp.float64, delta: wp.float64, gamma_prev: wp.float64, alpha_prev: wp.float64) -> wp.vec3d:
+    """(alpha, beta, p.Ap) of iteration ``it`` from r.u (gamma), u.w (delta) and the last iteration's
+    r.u and alpha: beta = gamma / gamma_prev, p.Ap = delta - beta gamma / alpha_prev, alpha = gamma / p.Ap
+    (0 if p.Ap <= 0)."""
+    pap = delta
+    beta = wp.float64(0.0)
+    if it > 0 and gamma_prev > wp.float64(0.0) and alpha_prev > wp.float64(0.0):
+        beta = gamma / gamma_prev
+        pap = pap - beta * gamma / alpha_prev
+    alpha = wp.float64(0.0)
+    if pap > wp.float64(0.0):
+        alpha = gamma / pap
+    return wp.vec3d(alpha, beta, pap)
 
 
 @wp.func
@@ -211,22 +248,14 @@ def update_row(
     p: wp.array(dtype=wp.vec3d),
     s: wp.array(dtype=wp.vec3d),
 ):
-    """Row ``i`` of one CG step: beta = gamma / gamma_prev, p.Ap = delta - beta gamma / alpha_prev,
-    alpha = gamma / p.Ap; p = u + beta p, s = A p = w + beta s, x += alpha p, r -= alpha s,
-    u = M^-1 r. Returns the row's (r.u, r.r) for the next iteration's sums."""
+    """Row ``i`` of one CG step (:func:`step_coefficients`): p = u + beta p, s = A p = w + beta s,
+    x += alpha p, r -= alpha s, u = M^-1 r. Returns the row's (r.u, r.r) for the next iteration's sums."""
     it = counters[CG_ITER]
     sums = slot(it)
-    gamma = scalars[sums + GAMMA]
-    pap = scalars[sums + DELTA]
-    gamma_prev = scalars[GAMMA_PREV]
-    alpha_prev = scalars[ALPHA + ((it + 1) & 1)]
-    beta = wp.float64(0.0)
-    if it > 0 and gamma_prev > wp.float64(0.0) and alpha_prev > wp.float64(0.0):
-        beta = gamma / gamma_prev
-        pap = pap - beta * gamma / alpha_prev
-    alpha = wp.float64(0.0)
-    if pap > wp.float64(0.0):
-        alpha = gamma / pap
+    coefficients = step_coefficients(it, scalars[sums + GAMMA], scalars[sums + DELTA], scalars[GAMMA_PREV], scalars[ALPHA + ((it + 1) & 1)])
+    alpha = coefficients[0]
+    beta = coefficients[1]
+    pap = coefficients[2]
     pi = u[i] + beta * p[i]
     si = w[i] + beta * s[i]
     p[i] = pi
@@ -259,6 +288,8 @@ def cg_update(
     """One CG step (:func:`update_row`), a thread per row; the new r.u and r.r into the next
     iteration's sums."""
     i = wp.tid()
+    if not update_active(i, counters):
+        return
     sums = update_row(i, precond, scalars, counters, w, x, r, u, p, s)
     nxt = slot(counters[CG_ITER] + 1)
     wp.atomic_add(scalars, nxt + GAMMA, sums[0])
@@ -282,6 +313,8 @@ def cg_update_lanes(
     (``wp.launch_tiled``)."""
     block, lane = wp.tid()
     i = block * wp.block_dim() + lane
+    if not update_active(i, counters):
+        return
     sums = wp.vec2d()
     if i < n:
         sums = update_row(i, precond, scalars, counters, w, x, r, u, p, s)
@@ -292,22 +325,18 @@ def cg_update_lanes(
         wp.atomic_add(scalars, nxt + RR, total[1])
 
 
-@wp.kernel
-def dot_into(a: wp.array(dtype=wp.vec3d), b: wp.array(dtype=wp.vec3d), out: wp.array(dtype=wp.float64), index: int):
-    i = wp.tid()
-    wp.atomic_add(out, index, wp.dot(a[i], b[i]))
-
-
 class BlockCG:
     """The device buffers and launch sequence of one preconditioned CG solve, ``A x = -grad``.
 
     ``counters[CG_TOTAL]`` sums the iterations over solves until the caller zeroes it. All decisions
-    are made on the device, so :meth:`launch` can be captured in a graph.
+    are made on the device, so :meth:`launch` can be captured in a graph. ``matvec_lanes`` is the CUDA
+    mat-vec's threads per row (:func:`lanes_for`), ``unroll`` the iterations per loop pass.
     """
 
-    def __init__(self, n_blocks: int, max_iterations: int, tolerance: float, device, matvec_lanes: int = 32) -> None:
+    def __init__(self, n_blocks: int, max_iterations: int, tolerance: float, device, matvec_lanes: int = 32, unroll: int = 1) -> None:
         self.device = device
         self.matvec_lanes = matvec_lanes
+        self.unroll = unroll
         self.r, self.u, self.w, self.p, self.s = (wp.zeros(n_blocks, dtype=wp.vec3d, device=device) for _ in range(5))
         scalars = np.zeros(N_CG_SCALARS)
         scalars[TOL2] = tolerance**2
@@ -329,12 +358,16 @@ class BlockCG:
             wp.launch(cg_update, n, vectors, device=self.device)
         self._matvec(A)
 
+    def _loop_body(self, A, precond: wp.array, x: wp.array) -> None:
+        for _ in range(self.unroll):
+            self._iteration(A, precond, x)
+
     def launch(self, A, precond: wp.array, grad: wp.array, x: wp.array) -> None:
         """Launch the solve for ``x`` with block-Jacobi preconditioner ``precond`` (inverse diagonal blocks)."""
         self.scalars[0:TOL2].zero_()
         wp.launch(cg_begin, A.nrow, [grad, precond, self.scalars, self.counters, x, self.r, self.u, self.p, self.s], device=self.device)
         self._matvec(A)
-        wp.capture_while(self.counters[CG_CONTINUE : CG_CONTINUE + 1], lambda: self._iteration(A, precond, x))
+        wp.capture_while(self.counters[CG_CONTINUE : CG_CONTINUE + 1], lambda: self._loop_body(A, precond, x))
 
 
 def refill_plan(rows: np.ndarray, cols: np.ndarray, bsr_offsets: np.ndarray, bsr_columns: np.ndarray):

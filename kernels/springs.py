@@ -150,6 +150,25 @@ def spring_pattern(
             ri += 1
 
 
+@wp.func
+def spring_energy_at(
+    s: int,
+    kind_a: wp.array(dtype=int),
+    index_a: wp.array(dtype=int),
+    local_a: wp.array(dtype=wp.vec3d),
+    kind_b: wp.array(dtype=int),
+    index_b: wp.array(dtype=int),
+    local_b: wp.array(dtype=wp.vec3d),
+    stiffness: wp.array(dtype=wp.float64),
+    x: wp.array(dtype=wp.vec3d),
+    body_com: wp.array(dtype=wp.vec3d),
+    body_rot: wp.array(dtype=wp.mat33d),
+) -> wp.float64:
+    """Spring ``s``'s energy (J)."""
+    d = spring_stretch(kind_a[s], index_a[s], local_a[s], kind_b[s], index_b[s], local_b[s], x, body_com, body_rot)
+    return wp.float64(0.5) * stiffness[s] * wp.dot(d, d)
+
+
 @wp.kernel
 def spring_energy(
     kind_a: wp.array(dtype=int),
@@ -164,9 +183,8 @@ def spring_energy(
     body_rot: wp.array(dtype=wp.mat33d),
     energy_out: wp.array(dtype=wp.float64),
 ):
-    s = wp.tid()
-    d = spring_stretch(kind_a[s], index_a[s], local_a[s], kind_b[s], index_b[s], local_b[s], x, body_com, body_rot)
-    wp.atomic_add(energy_out, 0, wp.float64(0.5) * stiffness[s] * wp.dot(d, d))
+    e = spring_energy_at(wp.tid(), kind_a, index_a, local_a, kind_b, index_b, local_b, stiffness, x, body_com, body_rot)
+    wp.atomic_add(energy_out, 0, e)
 
 
 @wp.kernel

@@ -14,7 +14,7 @@ import numpy as np
 import warp as wp
 import warp.sparse as wsp
 
-from kernels import elasticity, floor_contact, integrator, joint_axes, linalg, newton, object_contact, sample_contact, springs
+from kernels import elasticity, floor_contact, hand_energy, integrator, joint_axes, linalg, newton, object_contact, sample_contact, springs
 
 from .sim_model import HandModel
 
@@ -22,6 +22,9 @@ SAMPLE_MARGIN = 0.03
 """m: an object sample looks for a skin triangle this close at the start of a frame (its contact and
 friction act only once it is below the triangle; the step bound acts from this far: 2.7 m/s of
 relative speed per 1/90 s frame)."""
+CG_UNROLL = 3
+"""CG iterations per pass of its device-side loop (kernels.linalg.BlockCG). H100, default hand, fist
+cycle, 1 / 2 / 3 / 4 per pass: 1.22 / 1.12-1.13 / 1.08 / 1.08 ms per frame."""
 ALLOWANCE_FRACTION = 0.5
 """How deep into an object (as a fraction of its half thickness) a skin node may go in one Newton step
 or in the frame's first move (kernels.object_contact.contact_step_bound)."""
@@ -263,7 +266,7 @@ class NewtonSolver:
         # CUDA threads per row: the rows of objects in contact scenes are ten times the hand's longest.
         self.gather_lanes = linalg.lanes_for(int(np.diff(dest_offsets).max()), 12, 8, 128)
         matvec_lanes = linalg.lanes_for(int(np.diff(row_offsets).max()), 6, 32, 256)
-        self.cg = linalg.BlockCG(self.n_blocks, settings.max_cg, settings.cg_tol, d, matvec_lanes)
+        self.cg = linalg.BlockCG(self.n_blocks, settings.max_cg, settings.cg_tol, d, matvec_lanes, CG_UNROLL)
 
         # Device-side scalars.
         ls = np.zeros(newton.N_LS_SCALARS)
@@ -281,17 +284,16 @@ class NewtonSolver:
         """Total energy of the state (x, com, rot) into ``ls[slot]`` (which the caller zeroed)."""
         m, d = self.model, self.device
         out = self.ls[slot : slot + 1]
-        wp.launch(elasticity.tet_energy, len(m.tets), [x, self.tets, self.dm_inv, self.rest_volume, m.mu, m.lam, out], device=d)
         sp = self.springs
-        wp.launch(
-            springs.spring_energy,
-            self.n_springs,
-            [sp["kind_a"], sp["index_a"], sp["local_a"], sp["kind_b"], sp["index_b"], sp["local_b"], sp["stiffness"], x, com, rot, out],
-            device=d,
-        )
-        wp.launch(joint_axes.axis_energy, self.n_axes, [*self.axes, rot, out], device=d)
-        if self.n_floor:
-            wp.launch(floor_contact.floor_energy, self.n_floor, [*self.floor, com, rot, self.floor_height, self.friction_eps, out], device=d)
+        hand_energy.launch_hand_energy(
+            (len(m.tets), self.n_springs, self.n_axes, self.n_floor),
+            [
+                x, com, rot, self.tets, self.dm_inv, self.rest_volume, m.mu, m.lam,
+                sp["kind_a"], sp["index_a"], sp["local_a"], sp["kind_b"], sp["index_b"], sp["local_b"], sp["stiffness"],
+                *self.axes, *self.floor, self.floor_height, self.friction_eps, out,
+            ],
+            d,
+        )  # fmt: skip
         if self.n_skin:
             wp.launch(
                 sample_contact.sample_energy,
@@ -385,16 +387,15 @@ class NewtonSolver:
         self._sample_contacts(add_blocks=0)
 
     def _linear_system(self) -> None:
-        wp.launch(newton.hessian_due, 1, [self.ls, self.nt, self.contact_stats, self.settings.hessian_period], device=self.device)
         wp.capture_if(self.nt[newton.HESSIAN_DUE : newton.HESSIAN_DUE + 1], self._fresh_system, self._lagged_system)
 
     # --- line search --------------------------------------------------------------------------
     def _line_search_trial(self) -> None:
         d = self.device
         wp.launch(
-            integrator.apply_step,
+            newton.trial_state,
             self.n_nodes + self.n_bodies,
-            [self.x, self.com, self.rot, self.step, self.ls[newton.ALPHA : newton.ALPHA + 1], self.n_nodes, self.x_trial, self.com_trial, self.rot_trial],
+            [self.ls, self.nt, self.grad, self.x, self.com, self.rot, self.step, self.n_nodes, self.x_trial, self.com_trial, self.rot_trial],
             device=d,
         )
         self._energy(self.x_trial, self.com_trial, self.rot_trial, newton.E_TRIAL)
@@ -404,18 +405,17 @@ class NewtonSolver:
         d = self.device
         self._linear_system()
         self.cg.launch(self.matrix, self.precond, self.grad, self.step)
-        wp.launch(newton.line_search_begin, 1, [self.ls, self.nt], device=d)
         self._bound_step(self.x, self.com, self.rot)
-        wp.launch(linalg.dot_into, self.n_blocks, [self.grad, self.step, self.ls, newton.SLOPE], device=d)
+        # The first trial is taken outside the loop: on CUDA each loop pass costs a launch of its own.
+        self._line_search_trial()
         wp.capture_while(self.nt[newton.LS_CONTINUE : newton.LS_CONTINUE + 1], self._line_search_trial)
-        wp.launch(newton.step_norm, self.n_blocks, [self.step, self.n_nodes, self.ls], device=d)
         wp.launch(
-            newton.copy_if_accepted,
+            newton.accept_trial,
             self.n_nodes + self.n_bodies,
-            [self.nt, self.n_nodes, self.x_trial, self.com_trial, self.rot_trial, self.x, self.com, self.rot],
+            [self.ls, self.nt, self.step, self.n_nodes, self.x_trial, self.com_trial, self.rot_trial, self.x, self.com, self.rot],
             device=d,
         )
-        wp.launch(newton.newton_decide, 1, [self.ls, self.nt, self.energy_history], device=d)
+        wp.launch(newton.newton_decide, 1, [self.ls, self.nt, self.energy_history, self.contact_stats, self.settings.hessian_period], device=d)
 
     def assume_contact(self) -> None:
         """Count the frame before the first (and a reset) as one with contacts when there are objects,
@@ -508,7 +508,6 @@ class NewtonSolver:
             [self.ls, self.n_nodes, self.x_prev, self.com_prev, self.rot_prev, self.x, self.com, self.rot],
             device=d,
         )
-        wp.launch(newton.take_lower_energy, 1, [self.ls], device=d)
         wp.launch(newton.newton_begin, 1, [self.ls, self.nt, self.energy_history], device=d)
         wp.capture_while(self.nt[newton.N_CONTINUE : newton.N_CONTINUE + 1], self._newton_iteration)
         wp.launch(integrator.finish_nodes, self.n_nodes, [self.x, self.x_prev, dt, self.v], device=d)

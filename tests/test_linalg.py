@@ -35,11 +35,11 @@ def bsr(n_blocks, rows, cols, blocks):
     return A
 
 
-def block_cg(A, diag_index, rhs: np.ndarray, tol: float, max_iter: int):
+def block_cg(A, diag_index, rhs: np.ndarray, tol: float, max_iter: int, unroll: int = 1):
     n = len(rhs)
     precond = wp.zeros(n, dtype=wp.mat33d, device=DEV)
     wp.launch(linalg.invert_blocks, n, [A.values, diag_index, precond], device=DEV)
-    cg = linalg.BlockCG(n, max_iter, tol, DEV)
+    cg = linalg.BlockCG(n, max_iter, tol, DEV, unroll=unroll)
     x = wp.zeros(n, dtype=wp.vec3d, device=DEV)
     cg.launch(A, precond, wp.array(-rhs, dtype=wp.vec3d, device=DEV), x)
     counters = cg.counters.numpy()
@@ -83,12 +83,23 @@ def test_cg_solves_an_spd_block_system(system):
     assert iterations <= len(dense), "CG converges in at most n steps (in exact arithmetic)"
 
 
-def test_cg_iterates_are_the_textbook_iterates(system):
+@pytest.mark.parametrize("unroll", [1, 3])
+def test_cg_iterates_are_the_textbook_iterates(system, unroll):
     dense, A, diag = system
     rhs = np.random.default_rng(2).normal(size=len(dense))
-    x, iterations = block_cg(A, diag, rhs.reshape(-1, 3), tol=1e-30, max_iter=7)
-    assert iterations == 7, "the budget stops it"
+    x, iterations = block_cg(A, diag, rhs.reshape(-1, 3), tol=1e-30, max_iter=7, unroll=unroll)
+    assert iterations == 7, "the budget stops it, also inside a loop pass"
     np.testing.assert_allclose(x.ravel(), reference_pcg(dense, rhs, 7), rtol=1e-10, atol=1e-12)
+
+
+def test_unrolled_passes_stop_where_the_tolerance_is_met(system):
+    dense, A, diag = system
+    rhs = np.random.default_rng(7).normal(size=len(dense)).reshape(-1, 3)
+    x1, it1 = block_cg(A, diag, rhs, tol=1e-6, max_iter=500)
+    x4, it4 = block_cg(A, diag, rhs, tol=1e-6, max_iter=500, unroll=4)
+    assert it1 % 4 != 0, "the last pass has launches left over"
+    assert it4 == it1
+    np.testing.assert_array_equal(x4, x1)
 
 
 @pytest.mark.parametrize("kernel", ["gather_blocks", "gather_blocks_lanes"])
@@ -130,6 +141,7 @@ def test_matvec_kernels_multiply_gather_the_dot_and_close_the_iteration(system, 
     scalars = wp.array(scalars, dtype=wp.float64, device=DEV)
     counters = np.zeros(linalg.N_CG_INTS, dtype=np.int32)
     counters[linalg.CG_ITER_MATVEC], counters[linalg.CG_MAX], counters[linalg.CG_TOTAL] = it, 30, 7
+    counters[linalg.CG_ACTIVE] = 1
     counters = wp.array(counters, dtype=int, device=DEV)
     inputs = [A.offsets, A.columns, A.values, u, scalars, counters, w]
     if kernel == "cg_matvec_lanes":  # on the CPU a tiled launch has one thread per block
@@ -156,7 +168,7 @@ def test_update_kernels_take_the_textbook_step(kernel):
     scalars[linalg.slot(it) + linalg.GAMMA], scalars[linalg.slot(it) + linalg.DELTA] = gamma, delta
     scalars[linalg.GAMMA_PREV], scalars[linalg.ALPHA + (it + 1) % 2] = gamma_prev, alpha_prev
     counters = np.zeros(linalg.N_CG_INTS, dtype=np.int32)
-    counters[linalg.CG_ITER] = it
+    counters[linalg.CG_ITER], counters[linalg.CG_CONTINUE] = it, 1
     dev = {k: wp.array(v, dtype=wp.vec3d, device=DEV) for k, v in dict(w=w, x=x, r=r, u=u, p=p, s=s).items()}
     sc, co = wp.array(scalars, dtype=wp.float64, device=DEV), wp.array(counters, dtype=int, device=DEV)
     vectors = [wp.array(precond, dtype=wp.mat33d, device=DEV), sc, co, *dev.values()]
@@ -176,6 +188,40 @@ def test_update_kernels_take_the_textbook_step(kernel):
     assert out[linalg.slot(it + 1) + linalg.RR] == pytest.approx(np.sum(r_new * r_new), rel=1e-12)
     assert out[linalg.ALPHA + it % 2] == pytest.approx(alpha, rel=1e-14)
     assert co.numpy()[linalg.CG_ITER_MATVEC] == it
+    assert co.numpy()[linalg.CG_ACTIVE] == 1, "the mat-vec that follows runs"
+
+
+@pytest.mark.parametrize("kernel", ["cg_update", "cg_update_lanes", "cg_matvec", "cg_matvec_lanes"])
+def test_iteration_kernels_do_nothing_once_cg_has_stopped(system, kernel):
+    dense, A, _ = system
+    n = A.nrow
+    rng = np.random.default_rng(8)
+    vectors = {name: wp.array(rng.normal(size=(n, 3)), dtype=wp.vec3d, device=DEV) for name in "wxrups"}
+    before = {name: v.numpy() for name, v in vectors.items()}
+    scalars = wp.array(rng.normal(size=linalg.N_CG_SCALARS), dtype=wp.float64, device=DEV)
+    scalars_before = scalars.numpy()
+    counters = np.zeros(linalg.N_CG_INTS, dtype=np.int32)
+    counters[linalg.CG_ITER], counters[linalg.CG_ITER_MATVEC], counters[linalg.CG_MAX] = 5, 4, 30
+    counters[linalg.CG_ACTIVE] = 1 if kernel.startswith("cg_update") else 0  # what the update would have passed on
+    counters = wp.array(counters, dtype=int, device=DEV)
+    v = vectors
+    if kernel.startswith("cg_update"):
+        inputs = [wp.array(rng.normal(size=(n, 3, 3)), dtype=wp.mat33d, device=DEV), scalars, counters, v["w"], v["x"], v["r"], v["u"], v["p"], v["s"]]
+        if kernel == "cg_update_lanes":
+            wp.launch_tiled(linalg.cg_update_lanes, dim=[n], inputs=[n, *inputs], block_dim=32, device=DEV)
+        else:
+            wp.launch(linalg.cg_update, n, inputs, device=DEV)
+    else:
+        inputs = [A.offsets, A.columns, A.values, v["u"], scalars, counters, v["w"]]
+        if kernel == "cg_matvec_lanes":
+            wp.launch_tiled(linalg.cg_matvec_lanes, dim=[n], inputs=inputs, block_dim=32, device=DEV)
+        else:
+            wp.launch(linalg.cg_matvec, n, inputs, device=DEV)
+    for name, vec in vectors.items():
+        np.testing.assert_array_equal(vec.numpy(), before[name], err_msg=name)
+    np.testing.assert_array_equal(scalars.numpy(), scalars_before)
+    c = counters.numpy()
+    assert (c[linalg.CG_ITER], c[linalg.CG_ITER_MATVEC], c[linalg.CG_ACTIVE]) == (5, 4, 0)
 
 
 def test_lanes_leave_each_thread_a_few_entries_of_the_longest_row():
