@@ -22,6 +22,8 @@ once. On CUDA each pass of a ``wp.capture_while`` loop costs a kernel of its own
 condition) besides the body's.
 """
 
+import functools
+
 import numpy as np
 import warp as wp
 
@@ -38,7 +40,7 @@ def slot(it: int) -> int:
 
 
 UPDATE_ROWS = 32
-"""Rows per thread block of :func:`cg_update_lanes` on CUDA, whose r.u and r.r are summed in the block
+"""Rows per thread block of :func:`cg_update_lanes` and :func:`cg_begin` on CUDA, whose r.u and r.r are summed in the block
 before one atomic add (H200, default hand: 1.47 -> 1.27-1.30 ms per frame; 64 and 128 rows 1.30-1.31)."""
 
 
@@ -109,26 +111,31 @@ def row_times(offsets: wp.array(dtype=int), columns: wp.array(dtype=int), values
 
 
 @wp.func
-def matvec_finish(row: wp.vec3d, i: int, u: wp.array(dtype=wp.vec3d), scalars: wp.array(dtype=wp.float64), counters: wp.array(dtype=int), w_out: wp.array(dtype=wp.vec3d)):
-    """Store row ``i`` of w = A u, add its u.w to the sums; row 0 then closes the iteration: counts it,
-    retires the sums it read, and decides whether CG goes on (||r|| > tol ||r0||, no breakdown, under
-    the budget)."""
+def close_iteration(scalars: wp.array(dtype=wp.float64), counters: wp.array(dtype=int)):
+    """The mat-vec's bookkeeping (one thread): count the iteration, retire the sums it read, and decide
+    whether CG goes on (||r|| > tol ||r0||, no breakdown, under the budget)."""
     it = counters[CG_ITER_MATVEC]
+    done = it + 1
+    counters[CG_ITER] = done
+    if done == 0:
+        scalars[RR_START] = scalars[slot(0) + RR]
+    else:
+        counters[CG_TOTAL] = counters[CG_TOTAL] + 1
+    old = slot(it)
+    scalars[GAMMA_PREV] = scalars[old + GAMMA]
+    for k in range(3):
+        scalars[old + k] = wp.float64(0.0)
+    keep = counters[CG_BREAKDOWN] == 0 and scalars[slot(done) + RR] > scalars[TOL2] * scalars[RR_START] and done < counters[CG_MAX]
+    counters[CG_CONTINUE] = wp.where(keep, 1, 0)
+
+
+@wp.func
+def matvec_finish(row: wp.vec3d, i: int, u: wp.array(dtype=wp.vec3d), scalars: wp.array(dtype=wp.float64), counters: wp.array(dtype=int), w_out: wp.array(dtype=wp.vec3d)):
+    """Store row ``i`` of w = A u, add its u.w to the sums; row 0 then closes the iteration."""
     w_out[i] = row
-    wp.atomic_add(scalars, slot(it + 1) + DELTA, wp.dot(u[i], row))
+    wp.atomic_add(scalars, slot(counters[CG_ITER_MATVEC] + 1) + DELTA, wp.dot(u[i], row))
     if i == 0:
-        done = it + 1
-        counters[CG_ITER] = done
-        if done == 0:
-            scalars[RR_START] = scalars[slot(0) + RR]
-        else:
-            counters[CG_TOTAL] = counters[CG_TOTAL] + 1
-        old = slot(it)
-        scalars[GAMMA_PREV] = scalars[old + GAMMA]
-        for k in range(3):
-            scalars[old + k] = wp.float64(0.0)
-        keep = counters[CG_BREAKDOWN] == 0 and scalars[slot(done) + RR] > scalars[TOL2] * scalars[RR_START] and done < counters[CG_MAX]
-        counters[CG_CONTINUE] = wp.where(keep, 1, 0)
+        close_iteration(scalars, counters)
 
 
 @wp.kernel
@@ -149,23 +156,52 @@ def cg_matvec(
     matvec_finish(row_times(offsets, columns, values, u, i, 0, 1), i, u, scalars, counters, w_out)
 
 
-@wp.kernel
-def cg_matvec_lanes(
-    offsets: wp.array(dtype=int),
-    columns: wp.array(dtype=int),
-    values: wp.array(dtype=wp.mat33d),
-    u: wp.array(dtype=wp.vec3d),
-    scalars: wp.array(dtype=wp.float64),
-    counters: wp.array(dtype=int),
-    w_out: wp.array(dtype=wp.vec3d),
-):
-    """:func:`cg_matvec` with a block of threads per row (``wp.launch_tiled``, one block per row)."""
-    i, lane = wp.tid()
-    if counters[CG_ACTIVE] == 0:
-        return
-    row = wp.tile_sum(wp.tile(row_times(offsets, columns, values, u, i, lane, wp.block_dim()), preserve_type=True))[0]
-    if lane == 0:
-        matvec_finish(row, i, u, scalars, counters, w_out)
+MATVEC_BLOCK = 128
+"""Threads per CUDA block of the mat-vec (:func:`matvec_rows_kernel`): 4 rows of 32 threads for the hand
+alone. H100, one mat-vec of the default hand in a graph: 5.5 us with a row per block of 32 threads and
+an atomic add of u.w per row, 4.3 us with no atomic add at all, 4.6 with 2 or 4 rows a block; 4 rows
+of 16 threads 5.1, 8 of 8 6.4."""
+
+
+@functools.cache
+def matvec_rows_kernel(rows: int, lanes: int):
+    """:func:`cg_matvec` with ``lanes`` threads per row and ``rows`` rows per block
+    (``wp.launch_tiled`` with ``block_dim = rows * lanes`` over ``ceil(n / rows)`` blocks): each row's
+    threads sum their part of the row in a tile, and the block adds its rows' u.w in one atomic add.
+    On the CPU (a thread per block) only ``rows = lanes = 1`` compiles."""
+
+    @wp.kernel(module="unique")
+    def cg_matvec_rows(
+        n: int,
+        offsets: wp.array(dtype=int),
+        columns: wp.array(dtype=int),
+        values: wp.array(dtype=wp.mat33d),
+        u: wp.array(dtype=wp.vec3d),
+        scalars: wp.array(dtype=wp.float64),
+        counters: wp.array(dtype=int),
+        w_out: wp.array(dtype=wp.vec3d),
+    ):
+        block, thread = wp.tid()
+        if counters[CG_ACTIVE] == 0:
+            return
+        r = thread // lanes
+        lane = thread - r * lanes
+        i = block * rows + r
+        part = wp.vec3d()
+        if i < n:
+            part = row_times(offsets, columns, values, u, i, lane, lanes)
+        row = wp.tile_extract(wp.tile_sum(wp.tile_reshape(wp.tile(part, preserve_type=True), shape=(rows, lanes)), axis=1), r)
+        uw = wp.float64(0.0)
+        if lane == 0 and i < n:
+            w_out[i] = row
+            uw = wp.dot(u[i], row)
+        total = wp.tile_sum(wp.tile(uw, preserve_type=True))[0]
+        if thread == 0:
+            wp.atomic_add(scalars, slot(counters[CG_ITER_MATVEC] + 1) + DELTA, total)
+            if block == 0:
+                close_iteration(scalars, counters)
+
+    return cg_matvec_rows
 
 
 @wp.kernel
@@ -181,6 +217,7 @@ def invert_blocks(values: wp.array(dtype=wp.mat33d), diag_index: wp.array(dtype=
 
 @wp.kernel
 def cg_begin(
+    n: int,
     grad: wp.array(dtype=wp.vec3d),
     precond: wp.array(dtype=wp.mat33d),
     scalars: wp.array(dtype=wp.float64),
@@ -191,18 +228,25 @@ def cg_begin(
     p_out: wp.array(dtype=wp.vec3d),
     s_out: wp.array(dtype=wp.vec3d),
 ):
-    """Start solving H x = -grad from x = 0: r = -grad, u = M^-1 r, p = s = 0; r.u and r.r into the
-    sums of iteration 0 (which the caller zeroed). The mat-vec that follows gives w = A u and u.w."""
-    i = wp.tid()
-    r = -grad[i]
-    u = precond[i] * r
-    x_out[i] = wp.vec3d()
-    r_out[i] = r
-    u_out[i] = u
-    p_out[i] = wp.vec3d()
-    s_out[i] = wp.vec3d()
-    wp.atomic_add(scalars, slot(0) + GAMMA, wp.dot(r, u))
-    wp.atomic_add(scalars, slot(0) + RR, wp.dot(r, r))
+    """Start solving H x = -grad from x = 0 (``wp.launch_tiled``, rows ``block * block_dim + lane`` < n):
+    r = -grad, u = M^-1 r, p = s = 0; r.u and r.r into the sums of iteration 0 (which the caller
+    zeroed), once per block. The mat-vec that follows gives w = A u and u.w."""
+    block, lane = wp.tid()
+    i = block * wp.block_dim() + lane
+    sums = wp.vec2d()
+    if i < n:
+        r = -grad[i]
+        u = precond[i] * r
+        x_out[i] = wp.vec3d()
+        r_out[i] = r
+        u_out[i] = u
+        p_out[i] = wp.vec3d()
+        s_out[i] = wp.vec3d()
+        sums = wp.vec2d(wp.dot(r, u), wp.dot(r, r))
+    total = wp.tile_sum(wp.tile(sums, preserve_type=True))[0]
+    if lane == 0:
+        wp.atomic_add(scalars, slot(0) + GAMMA, total[0])
+        wp.atomic_add(scalars, slot(0) + RR, total[1])
     if i == 0:
         counters[CG_ITER_MATVEC] = -1
         counters[CG_BREAKDOWN] = 0
@@ -347,7 +391,13 @@ class BlockCG:
 
     def _matvec(self, A) -> None:
         inputs = [A.offsets, A.columns, A.values, self.u, self.scalars, self.counters, self.w]
-        launch_rows(cg_matvec, cg_matvec_lanes, A.nrow, inputs, self.matvec_lanes, self.device)
+        if wp.get_device(self.device).is_cuda:
+            lanes = self.matvec_lanes
+            rows = max(1, MATVEC_BLOCK // lanes)
+            kernel = matvec_rows_kernel(rows, lanes)
+            wp.launch_tiled(kernel, dim=[(A.nrow + rows - 1) // rows], inputs=[A.nrow, *inputs], block_dim=rows * lanes, device=self.device)
+        else:
+            wp.launch(cg_matvec, A.nrow, inputs, device=self.device)
 
     def _iteration(self, A, precond: wp.array, x: wp.array) -> None:
         n = A.nrow
@@ -365,7 +415,10 @@ class BlockCG:
     def launch(self, A, precond: wp.array, grad: wp.array, x: wp.array) -> None:
         """Launch the solve for ``x`` with block-Jacobi preconditioner ``precond`` (inverse diagonal blocks)."""
         self.scalars[0:TOL2].zero_()
-        wp.launch(cg_begin, A.nrow, [grad, precond, self.scalars, self.counters, x, self.r, self.u, self.p, self.s], device=self.device)
+        n = A.nrow
+        rows = UPDATE_ROWS if wp.get_device(self.device).is_cuda else 1
+        inputs = [n, grad, precond, self.scalars, self.counters, x, self.r, self.u, self.p, self.s]
+        wp.launch_tiled(cg_begin, dim=[(n + rows - 1) // rows], inputs=inputs, block_dim=rows, device=self.device)
         self._matvec(A)
         wp.capture_while(self.counters[CG_CONTINUE : CG_CONTINUE + 1], lambda: self._loop_body(A, precond, x))
 

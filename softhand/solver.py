@@ -22,6 +22,11 @@ SAMPLE_MARGIN = 0.03
 """m: an object sample looks for a skin triangle this close at the start of a frame (its contact and
 friction act only once it is below the triangle; the step bound acts from this far: 2.7 m/s of
 relative speed per 1/90 s frame)."""
+ELEMENT_BLOCK = 32
+"""Threads per CUDA block of the per-element kernels (tets, springs, axes, contacts): they are few
+(thousands) and long, and Warp's default of 256 leaves most of the GPU idle. H100, default hand, in a
+graph: the tets' gradient and projected Hessian 52 us with 256 threads a block, 36 with 128, 24 with
+64, 19.5 with 32; the springs' 22, 11 and 9 us with 256, 64 and 32."""
 CG_UNROLL = 3
 """CG iterations per pass of its device-side loop (kernels.linalg.BlockCG). H100, default hand, fist
 cycle, 1 / 2 / 3 / 4 per pass: 1.22 / 1.12-1.13 / 1.08 / 1.08 ms per frame."""
@@ -226,6 +231,7 @@ class NewtonSolver:
                 wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),  # offset at the frame's start
             ]
         self.body_damping = wp.array(model.body_damping, dtype=wp.float64, device=d)
+        self.element_block = ELEMENT_BLOCK if wp.get_device(d).is_cuda else 256  # 256: Warp's default
 
         # Linear system with a fixed sparsity pattern.
         self.n_springs = len(s["stiffness"])
@@ -303,12 +309,14 @@ class NewtonSolver:
                     self.contact_stiffness, self.friction_eps, x, com, rot, out,
                 ],  # fmt: skip
                 device=d,
+                block_dim=self.element_block,
             )
             wp.launch(
                 object_contact.contact_energy,
                 (self.n_skin, self.n_objects),
                 [*self.contact, self.contact_stiffness, self.friction_eps, *self.contact_lag, x, com, rot, out],
                 device=d,
+                block_dim=self.element_block,
             )
 
     def _gradients(self, tet_hessians: bool) -> None:
@@ -318,9 +326,9 @@ class NewtonSolver:
         self.grad.zero_()
         tet_inputs = [self.x, self.tets, self.dm_inv, self.rest_volume, m.mu, m.lam]
         if tet_hessians:
-            wp.launch(elasticity.tet_gradient_hessian, len(m.tets), [*tet_inputs, 1, self.grad, self.hess_tets], device=d)
+            wp.launch(elasticity.tet_gradient_hessian, len(m.tets), [*tet_inputs, 1, self.grad, self.hess_tets], device=d, block_dim=self.element_block)
         else:
-            wp.launch(elasticity.tet_gradient, len(m.tets), [*tet_inputs, self.grad], device=d)
+            wp.launch(elasticity.tet_gradient, len(m.tets), [*tet_inputs, self.grad], device=d, block_dim=self.element_block)
         sp = self.springs
         wp.launch(
             springs.spring_gradient_hessian,
@@ -330,12 +338,14 @@ class NewtonSolver:
                 self.x, self.com, self.rot, sp["hess_offset"], self.n_nodes, 1, self.grad, self.hess_springs,
             ],
             device=d,
+            block_dim=self.element_block,
         )  # fmt: skip
         wp.launch(
             joint_axes.axis_gradient_hessian,
             self.n_axes,
             [*self.axes, self.rot, self.n_nodes, 1, self.grad, self.hess_axes],
             device=d,
+            block_dim=self.element_block,
         )
         if self.n_floor:
             wp.launch(
@@ -343,6 +353,7 @@ class NewtonSolver:
                 self.n_floor,
                 [*self.floor, self.com, self.rot, self.floor_height, self.friction_eps, self.n_nodes, 1, self.grad, self.hess_floor],
                 device=d,
+                block_dim=self.element_block,
             )
         if self.n_skin:
             wp.launch(
@@ -353,6 +364,7 @@ class NewtonSolver:
                     self.x, self.com, self.rot, self.n_nodes, self.grad, self.hess_contact,
                 ],
                 device=d,
+                block_dim=self.element_block,
             )  # fmt: skip
 
     # --- linear solve -------------------------------------------------------------------------
@@ -369,6 +381,7 @@ class NewtonSolver:
                     A.columns, A.values,
                 ],
                 device=self.device,
+                block_dim=self.element_block,
             )  # fmt: skip
 
     def _fresh_system(self) -> None:
@@ -433,6 +446,7 @@ class NewtonSolver:
                 (self.n_skin, self.n_objects),
                 [*self.contact[:6], self.contact_allowance, x, com, rot, self.step, self.n_nodes, alpha],
                 device=self.device,
+                block_dim=self.element_block,
             )
             wp.launch(
                 sample_contact.sample_step_bound,
@@ -442,6 +456,7 @@ class NewtonSolver:
                     self.contact_allowance, x, com, rot, self.step, self.n_nodes, alpha,
                 ],
                 device=self.device,
+                block_dim=self.element_block,
             )  # fmt: skip
 
     def _lag_contacts(self) -> None:
@@ -454,6 +469,7 @@ class NewtonSolver:
                 self.n_floor,
                 [self.floor[0], self.floor[1], self.floor[2], self.com_prev, self.rot_prev, self.floor_height, self.floor[4], self.floor[5]],
                 device=d,
+                block_dim=self.element_block,
             )
         if self.n_skin:
             wp.launch(
@@ -464,12 +480,14 @@ class NewtonSolver:
                     SAMPLE_MARGIN, self.x_prev, self.com_prev, self.rot_prev, self.contact_stiffness, *self.sample_lag,
                 ],
                 device=d,
+                block_dim=self.element_block,
             )  # fmt: skip
             wp.launch(
                 object_contact.contact_lag,
                 (self.n_skin, self.n_objects),
                 [*self.contact[:6], self.contact_stiffness, self.x_prev, self.com_prev, self.rot_prev, *self.contact_lag],
                 device=d,
+                block_dim=self.element_block,
             )
 
     # --- one frame ----------------------------------------------------------------------------

@@ -128,7 +128,7 @@ def test_refill_gathers_every_source_block_into_its_place(kernel):
         linalg.refill_plan(np.array([0]), np.array([24]), A.offsets.numpy()[:26], A.columns.numpy()[:nnz])
 
 
-@pytest.mark.parametrize("kernel", ["cg_matvec", "cg_matvec_lanes"])
+@pytest.mark.parametrize("kernel", ["cg_matvec", "cg_matvec_rows"])
 def test_matvec_kernels_multiply_gather_the_dot_and_close_the_iteration(system, kernel):
     dense, A, _ = system
     u_np = np.random.default_rng(5).normal(size=len(dense))
@@ -144,8 +144,8 @@ def test_matvec_kernels_multiply_gather_the_dot_and_close_the_iteration(system, 
     counters[linalg.CG_ACTIVE] = 1
     counters = wp.array(counters, dtype=int, device=DEV)
     inputs = [A.offsets, A.columns, A.values, u, scalars, counters, w]
-    if kernel == "cg_matvec_lanes":  # on the CPU a tiled launch has one thread per block
-        wp.launch_tiled(linalg.cg_matvec_lanes, dim=[A.nrow], inputs=inputs, block_dim=32, device=DEV)
+    if kernel == "cg_matvec_rows":  # on the CPU a tiled launch has one thread per block
+        wp.launch_tiled(linalg.matvec_rows_kernel(1, 1), dim=[A.nrow], inputs=[A.nrow, *inputs], block_dim=1, device=DEV)
     else:
         wp.launch(linalg.cg_matvec, A.nrow, inputs, device=DEV)
     np.testing.assert_allclose(w.numpy().ravel(), dense @ u_np, rtol=1e-12, atol=1e-12)
@@ -191,7 +191,7 @@ def test_update_kernels_take_the_textbook_step(kernel):
     assert co.numpy()[linalg.CG_ACTIVE] == 1, "the mat-vec that follows runs"
 
 
-@pytest.mark.parametrize("kernel", ["cg_update", "cg_update_lanes", "cg_matvec", "cg_matvec_lanes"])
+@pytest.mark.parametrize("kernel", ["cg_update", "cg_update_lanes", "cg_matvec", "cg_matvec_rows"])
 def test_iteration_kernels_do_nothing_once_cg_has_stopped(system, kernel):
     dense, A, _ = system
     n = A.nrow
@@ -213,8 +213,8 @@ def test_iteration_kernels_do_nothing_once_cg_has_stopped(system, kernel):
             wp.launch(linalg.cg_update, n, inputs, device=DEV)
     else:
         inputs = [A.offsets, A.columns, A.values, v["u"], scalars, counters, v["w"]]
-        if kernel == "cg_matvec_lanes":
-            wp.launch_tiled(linalg.cg_matvec_lanes, dim=[n], inputs=inputs, block_dim=32, device=DEV)
+        if kernel == "cg_matvec_rows":
+            wp.launch_tiled(linalg.matvec_rows_kernel(1, 1), dim=[n], inputs=[n, *inputs], block_dim=1, device=DEV)
         else:
             wp.launch(linalg.cg_matvec, n, inputs, device=DEV)
     for name, vec in vectors.items():
