@@ -76,19 +76,27 @@ def carried_step(
     v: wp.array(dtype=wp.vec3d),
     vel: wp.array(dtype=wp.vec3d),
     omega: wp.array(dtype=wp.vec3d),
+    v_last: wp.array(dtype=wp.vec3d),
+    vel_last: wp.array(dtype=wp.vec3d),
+    omega_last: wp.array(dtype=wp.vec3d),
     dt: wp.float64,
+    extrapolation: wp.float64,
+    contact_stats: wp.array(dtype=wp.float64),
     n_nodes: int,
     step_out: wp.array(dtype=wp.vec3d),
 ):
     """The step from the last state to where the velocities carry it in ``dt`` (the Newton start, once
-    :func:`apply_step` applies it): ``h v`` per node, ``h v`` and ``h w`` per body."""
+    :func:`apply_step` applies it): ``h (v + c (v - v_last))`` per node and, with v and w, per body,
+    where ``c`` is ``extrapolation`` (1 keeps the last frame's acceleration) unless the last frame had
+    contacts (``contact_stats[1]``), and 0 (the velocity only) if it had."""
     i = wp.tid()
+    c = wp.where(contact_stats[1] == wp.float64(0.0), extrapolation, wp.float64(0.0))
     if i < n_nodes:
-        step_out[i] = dt * v[i]
+        step_out[i] = dt * (v[i] + c * (v[i] - v_last[i]))
     else:
         b = i - n_nodes
-        step_out[n_nodes + 2 * b] = dt * vel[b]
-        step_out[n_nodes + 2 * b + 1] = dt * omega[b]
+        step_out[n_nodes + 2 * b] = dt * (vel[b] + c * (vel[b] - vel_last[b]))
+        step_out[n_nodes + 2 * b + 1] = dt * (omega[b] + c * (omega[b] - omega_last[b]))
 
 
 @wp.func
@@ -131,10 +139,13 @@ def apply_step(
 
 
 @wp.kernel
-def finish_nodes(x: wp.array(dtype=wp.vec3d), x_prev: wp.array(dtype=wp.vec3d), dt: wp.float64, v_out: wp.array(dtype=wp.vec3d)):
-    """v = (x - x_n)/h, then x_n = x."""
+def finish_nodes(
+    x: wp.array(dtype=wp.vec3d), x_prev: wp.array(dtype=wp.vec3d), dt: wp.float64, v: wp.array(dtype=wp.vec3d), v_last_out: wp.array(dtype=wp.vec3d)
+):
+    """The last frame's v into ``v_last_out``, v = (x - x_n)/h, then x_n = x."""
     i = wp.tid()
-    v_out[i] = (x[i] - x_prev[i]) / dt
+    v_last_out[i] = v[i]
+    v[i] = (x[i] - x_prev[i]) / dt
     x_prev[i] = x[i]
 
 
@@ -145,12 +156,17 @@ def finish_bodies(
     com_prev: wp.array(dtype=wp.vec3d),
     rot_prev: wp.array(dtype=wp.mat33d),
     dt: wp.float64,
-    vel_out: wp.array(dtype=wp.vec3d),
-    omega_out: wp.array(dtype=wp.vec3d),
+    vel: wp.array(dtype=wp.vec3d),
+    omega: wp.array(dtype=wp.vec3d),
+    vel_last_out: wp.array(dtype=wp.vec3d),
+    omega_last_out: wp.array(dtype=wp.vec3d),
 ):
-    """v = (c - c_n)/h, w = log(R R_n^T)/h, then the current state becomes the previous one."""
+    """The last frame's velocities into the ``_last_out`` arrays, v = (c - c_n)/h, w = log(R R_n^T)/h,
+    then the current state becomes the previous one."""
     b = wp.tid()
-    vel_out[b] = (com[b] - com_prev[b]) / dt
-    omega_out[b] = rotation_log(rot[b] * wp.transpose(rot_prev[b])) / dt
+    vel_last_out[b] = vel[b]
+    omega_last_out[b] = omega[b]
+    vel[b] = (com[b] - com_prev[b]) / dt
+    omega[b] = rotation_log(rot[b] * wp.transpose(rot_prev[b])) / dt
     com_prev[b] = com[b]
     rot_prev[b] = rot[b]

@@ -138,9 +138,11 @@ class Simulator:
             (solver.x, x, wp.vec3d), (solver.x_prev, x, wp.vec3d), (solver.com, com, wp.vec3d),
             (solver.com_prev, com, wp.vec3d), (solver.rot, rot, wp.mat33d), (solver.rot_prev, rot, wp.mat33d),
             (solver.vel, np.zeros((16, 3)), wp.vec3d), (solver.omega, np.zeros((16, 3)), wp.vec3d),
+            (solver.vel_last, np.zeros((16, 3)), wp.vec3d), (solver.omega_last, np.zeros((16, 3)), wp.vec3d),
         ):  # fmt: skip
             wp.copy(dest, wp.array(values, dtype=dtype, device=d), count=len(values))
         solver.v.zero_()
+        solver.v_last.zero_()
         solver.assume_contact()
         self.frame = 0
         self.stats = {}

@@ -27,6 +27,12 @@ ELEMENT_BLOCK = 32
 (thousands) and long, and Warp's default of 256 leaves most of the GPU idle. H100, default hand, in a
 graph: the tets' gradient and projected Hessian 52 us with 256 threads a block, 36 with 128, 24 with
 64, 19.5 with 32; the springs' 22, 11 and 9 us with 256, 64 and 32."""
+START_EXTRAPOLATION = 1.0
+"""Newton starts where the last frame's acceleration carries the state (``kernels.integrator.carried_step``
+with this ``c``; 0 would keep its velocity only). Default hand, fist cycle (CPU): the first Newton
+step's median 0.53 mm with c = 0 and 0.087 mm with c = 1, so 75 of 90 frames converge (step < 0.1 mm)
+in one Newton iteration instead of none, and CG iterations per frame fall from 58 to 34; c = 0.5
+still needs two in most frames."""
 CG_UNROLL = 3
 """CG iterations per pass of its device-side loop (kernels.linalg.BlockCG). H100, default hand, fist
 cycle, 1 / 2 / 3 / 4 per pass: 1.22 / 1.12-1.13 / 1.08 / 1.08 ms per frame."""
@@ -145,6 +151,10 @@ class NewtonSolver:
         self.rot_prev = wp.array(bodies.rest_rot, dtype=wp.mat33d, device=d)
         self.vel = vec(bodies.velocity)
         self.omega = vec(bodies.angular_velocity)
+        # The frame before's velocities, for the Newton start (START_EXTRAPOLATION).
+        self.v_last = wp.zeros_like(self.v)
+        self.vel_last = wp.zeros_like(self.vel)
+        self.omega_last = wp.zeros_like(self.omega)
         self.x_trial = wp.zeros_like(self.x)
         self.com_trial = wp.zeros_like(self.com)
         self.rot_trial = wp.zeros_like(self.rot)
@@ -505,9 +515,17 @@ class NewtonSolver:
             device=d,
         )
         self._lag_contacts()
-        # Newton starts where the velocities carry the state, or short of it where that would pass a
-        # skin node through an object or an object's sample into the skin.
-        wp.launch(integrator.carried_step, self.n_nodes + self.n_bodies, [self.v, self.vel, self.omega, dt, self.n_nodes, self.step], device=d)
+        # Newton starts where the velocities and accelerations carry the state, or short of it where
+        # that would pass a skin node through an object or an object's sample into the skin.
+        wp.launch(
+            integrator.carried_step,
+            self.n_nodes + self.n_bodies,
+            [
+                self.v, self.vel, self.omega, self.v_last, self.vel_last, self.omega_last, dt, START_EXTRAPOLATION,
+                self.contact_stats, self.n_nodes, self.step,
+            ],  # fmt: skip
+            device=d,
+        )
         wp.launch(newton.line_search_begin, 1, [self.ls, self.nt], device=d)
         self._bound_step(self.x_prev, self.com_prev, self.rot_prev)
         wp.launch(
@@ -528,8 +546,13 @@ class NewtonSolver:
         )
         wp.launch(newton.newton_begin, 1, [self.ls, self.nt, self.energy_history], device=d)
         wp.capture_while(self.nt[newton.N_CONTINUE : newton.N_CONTINUE + 1], self._newton_iteration)
-        wp.launch(integrator.finish_nodes, self.n_nodes, [self.x, self.x_prev, dt, self.v], device=d)
-        wp.launch(integrator.finish_bodies, self.n_bodies, [self.com, self.rot, self.com_prev, self.rot_prev, dt, self.vel, self.omega], device=d)
+        wp.launch(integrator.finish_nodes, self.n_nodes, [self.x, self.x_prev, dt, self.v, self.v_last], device=d)
+        wp.launch(
+            integrator.finish_bodies,
+            self.n_bodies,
+            [self.com, self.rot, self.com_prev, self.rot_prev, dt, self.vel, self.omega, self.vel_last, self.omega_last],
+            device=d,
+        )
         self.inverted.zero_()
         wp.launch(elasticity.count_inverted, len(m.tets), [self.x, self.tets, self.inverted], device=d)
         self.contact_stats.zero_()

@@ -2,8 +2,11 @@
 
 import numpy as np
 import pytest
+import warp as wp
 
 import softhand as sh
+from kernels import integrator
+from softhand.bench import fist_pose as fist_cycle_pose
 from softhand.kinematics import joint_angles
 
 FIST_DEG = {
@@ -165,3 +168,25 @@ def test_reset_places_the_hand_at_a_root_pose(hand):
     np.testing.assert_allclose(sim.bone_transforms(), hand.bone_transforms(q), atol=1e-12)
     run(sim, 10)
     assert bone_error(sim, q).max() < 2e-3
+
+
+def test_newton_starts_at_the_last_frames_acceleration_without_contacts():
+    n_nodes, n_bodies, h = 2, 1, 0.01
+    rng = np.random.default_rng(3)
+    v, vel, omega, v_last, vel_last, omega_last = (rng.normal(size=(k, 3)) for k in (n_nodes, n_bodies, n_bodies) * 2)
+    for contacts, c in ((0.0, 1.0), (2.0, 0.0)):
+        step = wp.zeros(n_nodes + 2 * n_bodies, dtype=wp.vec3d, device="cpu")
+        arrays = [wp.array(a, dtype=wp.vec3d, device="cpu") for a in (v, vel, omega, v_last, vel_last, omega_last)]
+        stats = wp.array([0.0, contacts, 0.0], dtype=wp.float64, device="cpu")
+        wp.launch(integrator.carried_step, n_nodes + n_bodies, [*arrays, h, 1.0, stats, n_nodes, step], device="cpu")
+        want = np.concatenate([h * (v + c * (v - v_last)), h * (vel + c * (vel - vel_last)), h * (omega + c * (omega - omega_last))])
+        np.testing.assert_allclose(step.numpy(), want, rtol=1e-14)
+
+
+def test_smooth_motion_converges_in_one_newton_iteration_in_most_frames(hand):
+    """The constant-acceleration start (softhand.solver.START_EXTRAPOLATION): measured 75 of 90
+    frames of benchmarks/step.py's fist cycle in one iteration, none with the constant-velocity start."""
+    sim = sh.Simulator(hand)
+    stats = run(sim, 60, lambda f: fist_cycle_pose(hand, 0.5 - 0.5 * np.cos(2.0 * np.pi * f / 90.0)))
+    one = sum(s["newton_iterations"] == 1 and s["converged"] for s in stats[5:])
+    assert one >= 35, f"{one} of 55 frames in one Newton iteration"
