@@ -1,10 +1,13 @@
-"""The same kernels on the CPU and on CUDA: the renderer, batch retargeting and a pinch with contact.
+"""The same kernels on the CPU and on CUDA: the renderer, batch retargeting, a fist cycle and a pinch.
 
     python benchmarks/cuda_check.py [--device cuda]
 
 Runs each piece on ``cpu`` and on ``--device`` and prints how far apart the results are, with the time
-each took (after a first, compiling run; the pinch's time includes fitting its grip). Needs only Warp
-and numpy (no USD, no trimesh).
+each took (after a first, compiling run; the pinch's time includes fitting its grip). The fist cycle
+has no contact, so its two results differ only by the order of CUDA's atomic sums (1.2e-10 m
+measured on an H100 and an H200); it checks the CUDA-only kernels of the solve (the mat-vec over
+rows in blocks, the CG update and start summed per block). Needs only Warp and numpy (no USD, no
+trimesh).
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import numpy as np
 import warp as wp
 
 import softhand as sh
-from softhand.bench import grasp_task
+from softhand.bench import fist_pose, grasp_task
 from softhand.render import Floor, Scene, frame_camera, render_scene
 from softhand.tracking_synthetic import SyntheticHand
 
@@ -50,6 +53,14 @@ def retarget(hand: sh.Hand, device: str) -> np.ndarray:
     return rt.retarget_batch(tracked)
 
 
+def fist(hand: sh.Hand, device: str) -> np.ndarray:
+    sim = sh.Simulator(hand, device=device)
+    for f in range(30):
+        sim.set_target(fist_pose(hand, 0.5 - 0.5 * np.cos(2.0 * np.pi * f / 30)))
+        sim.step()
+    return sim.vertices().ravel()
+
+
 def pinch(hand: sh.Hand, device: str) -> np.ndarray:
     plan, sim = grasp_task(hand, "pinch", device)
     sim.reset(plan.target(0.0))
@@ -65,7 +76,7 @@ def main() -> None:
     args = parser.parse_args()
     wp.config.log_level = wp.LOG_WARNING
     hand = sh.load_hand()
-    for name, fn in (("render 640x480", render), ("retarget 64 hands", retarget), ("pinch 126 frames", pinch)):
+    for name, fn in (("render 640x480", render), ("retarget 64 hands", retarget), ("fist 30 frames", fist), ("pinch 126 frames", pinch)):
         a, ta = timed(fn, hand, "cpu")
         b, tb = timed(fn, hand, args.device)
         diff = np.abs(a.astype(np.float64) - b.astype(np.float64))
