@@ -27,12 +27,6 @@ ELEMENT_BLOCK = 32
 (thousands) and long, and Warp's default of 256 leaves most of the GPU idle. H100, default hand, in a
 graph: the tets' gradient and projected Hessian 52 us with 256 threads a block, 36 with 128, 24 with
 64, 19.5 with 32; the springs' 22, 11 and 9 us with 256, 64 and 32."""
-START_EXTRAPOLATION = 1.0
-"""Newton starts where the last frame's acceleration carries the state (``kernels.integrator.carried_step``
-with this ``c``; 0 would keep its velocity only). Default hand, fist cycle (CPU): the first Newton
-step's median 0.53 mm with c = 0 and 0.087 mm with c = 1, so 75 of 90 frames converge (step < 0.1 mm)
-in one Newton iteration instead of none, and CG iterations per frame fall from 58 to 34; c = 0.5
-still needs two in most frames."""
 CG_UNROLL = 3
 """CG iterations per pass of its device-side loop (kernels.linalg.BlockCG). H100, default hand, fist
 cycle, 1 / 2 / 3 / 4 per pass: 1.22 / 1.12-1.13 / 1.08 / 1.08 ms per frame."""
@@ -60,6 +54,13 @@ class SolverSettings:
             builds it once per frame in free motion: on the default hand the fist cycle takes the
             same Newton and CG iterations to the same residual in 7.1-7.3 instead of 10.2 ms per frame
             (2-core CPU).
+        start_extrapolation: Newton starts at ``x + h (v + c (v - v_last))`` with this ``c`` in [0, 1]
+            (``kernels.integrator.carried_step``): 1 keeps the last frame's acceleration, 0 only its
+            velocity; after a frame with contacts it is 0 whatever this says. Default hand, fist cycle
+            (CPU): with 1 the first Newton step's median is 0.087 mm against 0.53 with 0, so 75 of 90
+            frames converge (step < 0.1 mm) in one Newton iteration instead of none, and CG iterations
+            per frame fall from 58 to 34 (0.5 still needs two iterations in most frames). On the Leap
+            replays (tracked targets move in steps) 1 took 5% more iterations than 0.
     """
 
     max_newton: int = 8
@@ -68,6 +69,7 @@ class SolverSettings:
     cg_tol: float = 1e-2
     max_line_search: int = 10
     hessian_period: int = 8
+    start_extrapolation: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("max_newton", "max_cg", "max_line_search", "hessian_period"):
@@ -78,6 +80,9 @@ class SolverSettings:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not np.isfinite(value) or value <= 0.0:
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
+        c = self.start_extrapolation
+        if isinstance(c, bool) or not isinstance(c, (int, float, np.number)) or not 0.0 <= c <= 1.0:
+            raise ValueError(f"start_extrapolation must be a number in [0, 1], got {c!r}")
 
 
 def _hessian_pattern(model: HandModel, spring_arrays: dict, spring_blocks: int, device) -> tuple[np.ndarray, np.ndarray]:
@@ -151,7 +156,7 @@ class NewtonSolver:
         self.rot_prev = wp.array(bodies.rest_rot, dtype=wp.mat33d, device=d)
         self.vel = vec(bodies.velocity)
         self.omega = vec(bodies.angular_velocity)
-        # The frame before's velocities, for the Newton start (START_EXTRAPOLATION).
+        # The frame before's velocities, for the Newton start (SolverSettings.start_extrapolation).
         self.v_last = wp.zeros_like(self.v)
         self.vel_last = wp.zeros_like(self.vel)
         self.omega_last = wp.zeros_like(self.omega)
@@ -521,7 +526,7 @@ class NewtonSolver:
             integrator.carried_step,
             self.n_nodes + self.n_bodies,
             [
-                self.v, self.vel, self.omega, self.v_last, self.vel_last, self.omega_last, dt, START_EXTRAPOLATION,
+                self.v, self.vel, self.omega, self.v_last, self.vel_last, self.omega_last, dt, float(self.settings.start_extrapolation),
                 self.contact_stats, self.n_nodes, self.step,
             ],  # fmt: skip
             device=d,

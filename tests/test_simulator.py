@@ -155,6 +155,9 @@ def test_bad_settings_raise():
             sh.SolverSettings(hessian_period=bad)
     with pytest.raises(ValueError, match="cg_tol"):
         sh.SolverSettings(cg_tol="0.01")
+    for bad in (-0.1, 1.5, float("nan"), True):
+        with pytest.raises(ValueError, match="start_extrapolation"):
+            sh.SolverSettings(start_extrapolation=bad)
 
 
 def test_reset_places_the_hand_at_a_root_pose(hand):
@@ -183,10 +186,11 @@ def test_newton_starts_at_the_last_frames_acceleration_without_contacts():
         np.testing.assert_allclose(step.numpy(), want, rtol=1e-14)
 
 
-def test_smooth_motion_converges_in_one_newton_iteration_in_most_frames(hand):
-    """The constant-acceleration start (softhand.solver.START_EXTRAPOLATION): measured 75 of 90
-    frames of benchmarks/step.py's fist cycle in one iteration, none with the constant-velocity start."""
-    sim = sh.Simulator(hand)
+@pytest.mark.parametrize("extrapolation, at_least, at_most", [(1.0, 35, 55), (0.0, 0, 0)])
+def test_smooth_motion_converges_in_one_newton_iteration_in_most_frames(hand, extrapolation, at_least, at_most):
+    """The constant-acceleration start (SolverSettings.start_extrapolation): measured 75 of 90 frames
+    of benchmarks/step.py's fist cycle in one iteration, none with the constant-velocity start."""
+    sim = sh.Simulator(hand, settings=sh.SolverSettings(start_extrapolation=extrapolation))
     stats = run(sim, 60, lambda f: fist_cycle_pose(hand, 0.5 - 0.5 * np.cos(2.0 * np.pi * f / 90.0)))
     one = sum(s["newton_iterations"] == 1 and s["converged"] for s in stats[5:])
-    assert one >= 35, f"{one} of 55 frames in one Newton iteration"
+    assert at_least <= one <= at_most, f"{one} of 55 frames in one Newton iteration"
