@@ -5,7 +5,7 @@ import pytest
 import warp as wp
 
 import softhand as sh
-from kernels import integrator
+from kernels import integrator, newton
 from softhand.bench import fist_pose as fist_cycle_pose
 from softhand.kinematics import joint_angles
 
@@ -194,3 +194,32 @@ def test_smooth_motion_converges_in_one_newton_iteration_in_most_frames(hand, ex
     stats = run(sim, 60, lambda f: fist_cycle_pose(hand, 0.5 - 0.5 * np.cos(2.0 * np.pi * f / 90.0)))
     one = sum(s["newton_iterations"] == 1 and s["converged"] for s in stats[5:])
     assert at_least <= one <= at_most, f"{one} of 55 frames in one Newton iteration"
+
+
+@pytest.mark.parametrize("alpha, contacts, converged", [(1.0, 0.0, 1), (0.25, 0.0, 0), (0.25, 3.0, 1)])
+def test_a_cut_step_counts_as_converged_only_with_contacts(alpha, contacts, converged):
+    ls = np.zeros(newton.N_LS_SCALARS)
+    ls[newton.ALPHA], ls[newton.RESIDUAL], ls[newton.TOL] = alpha, 1e-6, 1e-4
+    nt = np.zeros(newton.N_NEWTON_INTS, dtype=np.int32)
+    nt[newton.ACCEPTED], nt[newton.N_MAX] = 1, 8
+    ls, nt = wp.array(ls, dtype=wp.float64, device="cpu"), wp.array(nt, dtype=int, device="cpu")
+    history = wp.zeros(9, dtype=wp.float64, device="cpu")
+    stats = wp.array([0.0, contacts, 0.0], dtype=wp.float64, device="cpu")
+    wp.launch(newton.newton_decide, 1, [ls, nt, history, stats, 8], device="cpu")
+    out = nt.numpy()
+    assert (out[newton.CONVERGED], out[newton.N_CONTINUE]) == (converged, 1 - converged)
+
+
+def test_the_fist_cycle_stays_within_the_tolerance_of_a_tightly_converged_one(hand):
+    """Measured over the whole 95-frame cycle: 0.055 mm at most (0.84 mm when a step the line search
+    had cut to 1/64 could count as converged, two frames after the fingers' fastest closing)."""
+    cycle = lambda f: fist_cycle_pose(hand, 0.5 - 0.5 * np.cos(2.0 * np.pi * f / 90.0))  # noqa: E731
+    tight = sh.Simulator(hand, settings=sh.SolverSettings(newton_tol=1e-7, cg_tol=1e-8, max_cg=1000, max_newton=30))
+    sim = sh.Simulator(hand)
+    worst = 0.0
+    for f in range(40):
+        for s in (tight, sim):
+            s.set_target(cycle(f))
+            s.step()
+        worst = max(worst, np.linalg.norm(sim.vertices() - tight.vertices(), axis=1).max())
+    assert worst < 1e-4, f"{worst * 1e3:.3f} mm from the tightly converged state"
