@@ -57,10 +57,10 @@ class SolverSettings:
         start_extrapolation: Newton starts at ``x + h (v + c (v - v_last))`` with this ``c`` in [0, 1]
             (``kernels.integrator.carried_step``): 1 keeps the last frame's acceleration, 0 only its
             velocity; after a frame with contacts it is 0 whatever this says. Default hand, fist cycle
-            (CPU): with 1 the first Newton step's median is 0.087 mm against 0.53 with 0, so 75 of 90
-            frames converge (step < 0.1 mm) in one Newton iteration instead of none, and CG iterations
-            per frame fall from 58 to 34 (0.5 still needs two iterations in most frames). On the Leap
-            replays (tracked targets move in steps) 1 took 5% more iterations than 0.
+            (CPU): with 1 the first Newton step's median is 0.087 mm against 0.53 with 0, so 78 of 90
+            frames converge (a full step < 0.1 mm) in one Newton iteration instead of none, and CG
+            iterations per frame fall from 58 to 32 (0.5 still needs two iterations in most frames).
+            On the Leap replays (tracked targets move in steps) 1 took 5% more iterations than 0.
     """
 
     max_newton: int = 8

@@ -188,8 +188,9 @@ def test_newton_starts_at_the_last_frames_acceleration_without_contacts():
 
 @pytest.mark.parametrize("extrapolation, at_least, at_most", [(1.0, 35, 55), (0.0, 0, 0)])
 def test_smooth_motion_converges_in_one_newton_iteration_in_most_frames(hand, extrapolation, at_least, at_most):
-    """The constant-acceleration start (SolverSettings.start_extrapolation): measured 75 of 90 frames
-    of benchmarks/step.py's fist cycle in one iteration, none with the constant-velocity start."""
+    """The constant-acceleration start (SolverSettings.start_extrapolation): measured 78 of 90 frames
+    of benchmarks/step.py's fist cycle in one iteration (51 of these 55), none with the
+    constant-velocity start."""
     sim = sh.Simulator(hand, settings=sh.SolverSettings(start_extrapolation=extrapolation))
     stats = run(sim, 60, lambda f: fist_cycle_pose(hand, 0.5 - 0.5 * np.cos(2.0 * np.pi * f / 90.0)))
     one = sum(s["newton_iterations"] == 1 and s["converged"] for s in stats[5:])
