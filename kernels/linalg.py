@@ -402,6 +402,8 @@ class BlockCG:
     def _iteration(self, A, precond: wp.array, x: wp.array) -> None:
         n = A.nrow
         vectors = [precond, self.scalars, self.counters, self.w, x, self.r, self.u, self.p, self.s]
+        # The CPU keeps the plain kernel: the tiled one with a thread per block, as cg_begin runs there,
+        # measured 6.0-6.2 against 5.9 ms per frame (default hand, three alternating runs).
         if wp.get_device(self.device).is_cuda:
             wp.launch_tiled(cg_update_lanes, dim=[(n + UPDATE_ROWS - 1) // UPDATE_ROWS], inputs=[n, *vectors], block_dim=UPDATE_ROWS, device=self.device)
         else:
