@@ -35,7 +35,7 @@ def main() -> None:
     for res in args.resolutions:
         r = time_fist_cycle(sh.load_hand(resolution=res), args.device, args.frames, args.warmup)
         print(
-            f"| {res} | {r['tets']} | {r['median_ms']:.1f} | {r['p95_ms']:.1f} | {r['newton']:.1f} | {r['matrix_builds']:.1f} | {r['cg']:.0f} | "
+            f"| {res} | {r['tets']} | {r['median_ms']:.2f} | {r['p95_ms']:.2f} | {r['newton']:.1f} | {r['matrix_builds']:.1f} | {r['cg']:.0f} | "
             f"{r['residual']:.1e} | {r['inverted']} |",
             flush=True,
         )
