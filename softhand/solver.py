@@ -111,7 +111,7 @@ def _hessian_pattern(model: HandModel, spring_arrays: dict, spring_blocks: int, 
     floor_cols = np.stack([ft, ft + 1, ft, ft + 1], axis=1).ravel()
     # Skin node / object pairs: (node, object translation, object rotation) squared, row-major.
     nodes = np.repeat(model.skin_nodes, len(model.object_shape_kind)) if len(model.object_shape_kind) else np.zeros(0, int)
-    bodies = np.tile(16 + np.arange(len(model.object_shape_kind)), len(model.skin_nodes))
+    bodies = np.tile(newton.N_BONES + np.arange(len(model.object_shape_kind)), len(model.skin_nodes))
     slots = np.stack([nodes, model.n_nodes + 2 * bodies, model.n_nodes + 2 * bodies + 1], axis=1)
     pair_rows = np.repeat(slots, 3, axis=1).ravel()
     pair_cols = np.tile(slots, (1, 3)).ravel()
@@ -217,7 +217,7 @@ class NewtonSolver:
             ]
             self.contact = [
                 wp.array(model.skin_nodes, dtype=int, device=d),
-                wp.array(16 + np.arange(n_obj), dtype=int, device=d),
+                wp.array(newton.N_BONES + np.arange(n_obj), dtype=int, device=d),
                 wp.array(model.object_shape_kind, dtype=int, device=d),
                 vec(model.object_shape_size),
                 wp.array([0 if m is None else m.id for m in self.object_meshes], dtype=wp.uint64, device=d),
@@ -252,15 +252,15 @@ class NewtonSolver:
         self.n_springs = len(s["stiffness"])
         self.n_axes = len(a.stiffness)
         n_pairs = len(model.skin_nodes) * len(model.object_shape_kind)
-        n_values = len(model.tets) * 16 + spring_blocks + self.n_axes * 4 + self.n_floor * 4 + n_pairs * 9
-        self.hess_values = wp.zeros(n_values, dtype=wp.mat33d, device=d)
-        t_end = len(model.tets) * 16
+        t_end = len(model.tets) * elasticity.TET_HESSIAN_BLOCKS
         s_end = t_end + spring_blocks
-        a_end = s_end + self.n_axes * 4
+        a_end = s_end + self.n_axes * joint_axes.AXIS_HESSIAN_BLOCKS
+        f_end = a_end + self.n_floor * floor_contact.FLOOR_HESSIAN_BLOCKS
+        n_values = f_end + n_pairs * object_contact.PAIR_HESSIAN_BLOCKS
+        self.hess_values = wp.zeros(n_values, dtype=wp.mat33d, device=d)
         self.hess_tets = self.hess_values[0:t_end]
         self.hess_springs = self.hess_values[t_end:s_end]
         self.hess_axes = self.hess_values[s_end:a_end]
-        f_end = a_end + self.n_floor * 4
         self.hess_floor = self.hess_values[a_end:f_end] if self.n_floor else None
         self.hess_contact = self.hess_values[f_end:n_values] if n_pairs else None
         rows, cols = _hessian_pattern(model, self.springs, spring_blocks, d)
