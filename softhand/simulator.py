@@ -8,6 +8,7 @@ tracking springs that pull every bone toward the pose given to :meth:`Simulator.
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -20,6 +21,10 @@ from .kinematics import check_pose, exp_so3
 from .objects import RIGID_OBJECT_TYPES
 from .sim_model import Material, build_hand_model
 from .solver import NewtonSolver, SolverSettings
+
+START_PENETRATION_WARNING = 1e-3
+"""m: a contact deeper than this after the first frame (or the first after :meth:`Simulator.reset`)
+means the scene started overlapped, and :meth:`Simulator.step` warns."""
 
 
 def _vector3(name: str, value) -> np.ndarray:
@@ -149,7 +154,9 @@ class Simulator:
         self.set_target(q)
 
     def step(self) -> None:
-        """Advance one frame of ``dt`` seconds."""
+        """Advance one frame of ``dt`` seconds. After the first frame (and the first after :meth:`reset`)
+        a ``RuntimeWarning`` says if a contact is deeper than :data:`START_PENETRATION_WARNING`: the
+        scene started with an object inside the hand or the floor."""
         solver = self._solver
         start = time.perf_counter()
         with wp.ScopedDevice(self.device):
@@ -182,6 +189,13 @@ class Simulator:
             "inverted_tets": inverted,
             "seconds": time.perf_counter() - start,
         }
+        if self.frame == 1 and contact[0] > START_PENETRATION_WARNING:
+            warnings.warn(
+                f"after the first frame a contact is {contact[0] * 1e3:.1f} mm deep: an object started inside the hand "
+                "or the floor; place the objects clear of the hand, or reset(q) the hand to a root pose clear of them",
+                RuntimeWarning,
+                stacklevel=2,
+            )
 
     # --- reading the state ----------------------------------------------------------------------
     def vertices(self) -> np.ndarray:

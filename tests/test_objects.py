@@ -1,5 +1,7 @@
 """Rigid objects in the solve and their floor contact: finite differences and analytic friction cases."""
 
+import warnings
+
 import numpy as np
 import pytest
 import warp as wp
@@ -161,6 +163,20 @@ def test_objects_validate_their_arguments():
     hand = sh.load_hand(resolution="coarse")
     with pytest.raises(ValueError, match="objects"):
         sh.Simulator(hand, objects=["cube"])
+
+
+def test_a_scene_that_starts_overlapped_warns_after_its_first_frame():
+    hand = sh.load_hand(resolution="coarse")
+    inside = sh.Simulator(hand, objects=[sh.Box(half_extents=(0.005,) * 3, mass=0.005, position=(0.0, 0.005, -0.12))])
+    with pytest.warns(RuntimeWarning, match="started inside the hand or the floor"):
+        inside.step()
+    assert inside.stats["max_penetration"] > 2e-3
+    clear = sh.Simulator(hand, objects=[sh.Box(half_extents=(0.005,) * 3, mass=0.005, position=(0.3, 0.005, 0.0))])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        inside.step()  # only the first frame is checked
+        clear.step()
+    assert clear.stats["max_penetration"] < 1e-3
 
 
 def test_sphere_capsule_and_mesh_rest_on_the_floor():
@@ -337,8 +353,9 @@ def test_a_mesh_object_has_the_signed_distance_and_normal_of_its_shape():
 
 
 def test_the_skin_presses_on_a_mesh_object_between_its_vertices(hand):
-    """A palm pressed onto the middle of a broad mesh plate, whose only vertices are its 8 corners:
-    only the skin nodes' distance queries against the mesh can hold the skin out of it."""
+    """The hand pressed onto a broad mesh plate under its palm, whose only vertices are its 8 corners:
+    only the skin nodes' distance queries against the mesh can hold the skin out of it. The hand starts
+    clear of the plate (its lowest skin over it, at the thumb's base, 2 mm above)."""
     import trimesh
 
     half = np.array([0.05, 0.005, 0.06])
@@ -349,14 +366,18 @@ def test_the_skin_presses_on_a_mesh_object_between_its_vertices(hand):
     assert len(plate.surface_samples()) == 8
     sim = sh.Simulator(hand, objects=[plate])
     q = hand.zero_pose()
-    q[1] = 2.0 * half[1] + 0.002 - rest[palm, 1].min()  # the palm 2 mm above the plate
+    over = (np.abs(rest[:, 0] - centre[0]) < half[0]) & (np.abs(rest[:, 2] - centre[2]) < half[2])
+    q[1] = 2.0 * half[1] + 0.002 - rest[over, 1].min()  # the skin over the plate 2 mm above it
     sim.reset(q)
     pressed = q.copy()
-    pressed[1] -= 0.006  # the target pushes the palm 4 mm into the plate
+    pressed[1] -= 0.010  # the target pushes the hand 8 mm into the plate
     sim.set_target(pressed)
     for _ in range(45):
         sim.step()
     assert sim.stats["contacts"] > 8  # skin nodes, not only the plate's corners on the floor
-    assert sim.stats["max_penetration"] < 2.5e-3  # of the 4 mm the target asks for
-    assert sim.vertices()[palm, 1].min() > 2.0 * half[1] - 2.5e-3
+    assert sim.stats["max_penetration"] < 2.5e-3  # of the 8 mm the target asks for (measured 0.9 mm)
+    plate_pose = sim.object_transforms()[0]
+    local = (sim.vertices() - plate_pose[:3, 3]) @ plate_pose[:3, :3]
+    inner = (np.abs(local[:, 0]) < half[0] - 0.005) & (np.abs(local[:, 2]) < half[2] - 0.005)  # 5 mm in from the sides
+    assert inner.sum() > 100 and local[inner, 1].min() > half[1] - 2.5e-3
     assert sim.object_transforms()[0, 1, 3] > half[1] - 1.5e-3  # pressed into the floor, the penalty's way
