@@ -75,6 +75,10 @@ def test_a_6cm_cube_is_grasped_by_the_whole_hand_and_lifted(hand):
     assert result.lift > 0.045
     assert result.hold_slip < 1e-3
     assert abs(result.final_height - half) < 5e-4
+    held = [s for t, s in zip(result.times, result.frame_stats) if plan.hold_at + 0.1 <= t <= plan.open_at]
+    assert max(s["max_penetration"] for s in held) <= 5e-4  # measured 0.30 mm
+    assert max(s["max_penetration"] for s in result.frame_stats) < 3e-3  # measured 1.5 mm, as the fingers close
+    assert all(s["inverted_tets"] == 0 for s in result.frame_stats)
 
 
 def test_the_step_bound_stops_a_fast_node_at_the_allowance():

@@ -183,6 +183,20 @@ def test_left_jacobian_is_accurate_at_every_angle():
         assert np.abs(lhs - rhs).max() < 1e-11
 
 
+def test_left_jacobian_matches_its_taylor_series_at_small_angles():
+    """J_l(r) = I + a k + b k^2 with a = (1 - cos t) / t^2 and b = (t - sin t) / t^3; below t = 0.01
+    their series to t^6 are exact in float64, on either side of the code's switch at t = 1e-3."""
+    from softhand.kinematics import left_jacobian_so3, skew
+
+    u = np.array([0.36, -0.48, 0.8])
+    for theta in (1e-7, 1e-5, 1e-4, 9.9e-4, 1.1e-3, 0.01):
+        k = skew(theta * u)
+        t2 = theta**2
+        a = 1 / 2 - t2 / 24 + t2**2 / 720 - t2**3 / 40320
+        b = 1 / 6 - t2 / 120 + t2**2 / 5040 - t2**3 / 362880
+        np.testing.assert_allclose(left_jacobian_so3(theta * u), np.eye(3) + a * k + b * (k @ k), rtol=0, atol=2e-16)
+
+
 def test_joint_angles_invert_bone_transforms(hand):
     rng = np.random.default_rng(6)
     from softhand.kinematics import joint_angles

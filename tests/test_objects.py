@@ -267,6 +267,47 @@ def test_skin_object_contact_gradient_matches_finite_differences():
             assert np.linalg.eigvalsh(0.5 * (H + H.T)).min() > -1e-9 * max(1.0, np.abs(H).max())
 
 
+def frictionless_single_object(c, com, rot, o):
+    """The contact case restricted to object ``o``, without friction."""
+    one = {k: v[o : o + 1] for k, v in c.items() if k in ("kind", "size", "offset", "friction")}
+    one.update(skin=c["skin"], body=np.array([0], dtype=np.int32), lam=np.zeros_like(c["lam"][:, o : o + 1]))
+    one.update(normal=c["normal"][:, o : o + 1], material=c["material"][:, o : o + 1])
+    return one, com[o : o + 1], rot[o : o + 1]
+
+
+def test_skin_object_contact_hessian_is_exact_on_flat_faces_and_gauss_newton_on_spheres():
+    """Without friction, a node inside a box has a linear signed distance, so the Gauss–Newton blocks
+    over (node, object translation) are the exact Hessian: they match central differences of the
+    gradient. Inside a sphere they are k n n^T, the curvature term k d (I - n n^T) / |x - c| dropped."""
+    k, h = 2000.0, 1e-7
+    for seed in range(3):
+        c, x, com, rot = contact_case(seed)
+        n = len(x)
+        box, box_com, box_rot = frictionless_single_object(c, com, rot, 0)
+        _, _, hess = contact_terms(box, x, box_com, box_rot, k=k)
+        hess = hess.reshape(n, 3, 3, 3, 3)  # pair (node i), block row, block column, 3x3
+        assert np.abs(hess[:, 0, 0]).max() > 0.5 * k  # some nodes are inside the box
+        for i in range(n):
+            for j in range(3):
+                xp, xm = x.copy(), x.copy()
+                xp[i, j] += h
+                xm[i, j] -= h
+                column = (contact_terms(box, xp, box_com, box_rot, k=k)[1] - contact_terms(box, xm, box_com, box_rot, k=k)[1]) / (2 * h)
+                column = column.reshape(-1, 3)
+                np.testing.assert_allclose(column[i], hess[i, 0, 0][:, j], atol=1e-8 * k)  # node, node
+                np.testing.assert_allclose(column[n], hess[i, 1, 0][:, j], atol=1e-8 * k)  # translation, node
+        ball, ball_com, ball_rot = frictionless_single_object(c, com, rot, 1)
+        _, _, hess = contact_terms(ball, x, ball_com, ball_rot, k=k)
+        hess = hess.reshape(n, 3, 3, 3, 3)
+        offset = x - ball_com[0]
+        distance = np.linalg.norm(offset, axis=1)
+        inside = distance < c["size"][1, 0]
+        assert inside.any() and not inside.all()
+        for i in range(n):
+            expected = k * np.outer(offset[i], offset[i]) / distance[i] ** 2 if inside[i] else np.zeros((3, 3))
+            np.testing.assert_allclose(hess[i, 0, 0], expected, atol=1e-9 * k)
+
+
 def test_a_ball_dropped_on_the_upturned_palm_stays_on_it(hand):
     q = hand.zero_pose()
     q[0:3] = [0.0, 0.1, 0.0]

@@ -220,6 +220,16 @@ def test_read_only_directory_raises_permission_error(recording, tmp_path):
         locked.chmod(0o700)
 
 
+def test_an_unwritable_directory_raises_permission_error_for_any_user(recording, tmp_path, monkeypatch):
+    """The same check where the directory's permissions can't show it (root writes anywhere): the
+    write-access test is made to deny ``tmp_path`` alone."""
+    real_access = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode, **kw: False if str(p) == str(tmp_path) and mode == os.W_OK else real_access(p, mode, **kw))
+    with pytest.raises(PermissionError, match="out.*not writable"):
+        render.render_to_png(recording, tmp_path / "frame.png")
+    assert not any(tmp_path.iterdir())
+
+
 def test_frame_defaults_to_the_last(recording):
     np.testing.assert_array_equal(
         render.render_stage(recording, width=60, height=40), render.render_stage(recording, frame=FRAME, width=60, height=40)

@@ -72,7 +72,7 @@ def test_bad_paths_raise_and_leave_nothing(hand, tmp_path):
     with pytest.raises(ValueError, match="directory"):
         UsdRecorder(tmp_path / "taken.usda", sim)
     # A run that fails midway writes no file.
-    with pytest.raises(RuntimeError):
+    with pytest.raises(RuntimeError, match="simulated failure"):
         with UsdRecorder(tmp_path / "failed.usda", sim) as rec:
             rec.record()
             raise RuntimeError("simulated failure")
