@@ -27,7 +27,7 @@ def _fmt(values: list[float], digits: int) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
     parser.add_argument("--length", type=float, default=0.214)
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--resolutions", nargs="+", default=list(sh.RESOLUTIONS))

@@ -71,7 +71,7 @@ def pinch(hand: sh.Hand, device: str) -> np.ndarray:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
     parser.add_argument("--device", default="cuda")
     args = parser.parse_args()
     wp.config.log_level = wp.LOG_WARNING

@@ -20,7 +20,7 @@ from softhand.bench import GRASP_TASKS, grasp_summary, run_grasp_task
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
     parser.add_argument("--task", default="pinch", choices=sorted(GRASP_TASKS))
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--resolution", default="default", choices=sh.RESOLUTIONS)

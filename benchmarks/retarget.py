@@ -131,7 +131,7 @@ def batch_speed(hand: sh.Hand, sizes: list[int], device: str, frames: int = 30) 
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--hands", type=int, default=6, help="synthetic recordings")
     parser.add_argument("--batch", default="1,16,64,256", help="stream counts of the batch benchmark")

@@ -20,7 +20,7 @@ from softhand.bench import time_fist_cycle
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--resolutions", nargs="+", default=["coarse", "default", "fine"])
     parser.add_argument("--frames", type=int, default=90)

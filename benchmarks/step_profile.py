@@ -25,7 +25,7 @@ from softhand.bench import fist_pose, grasp_task
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
     parser.add_argument("--device", default="cuda")
     parser.add_argument("--resolution", default="default")
     parser.add_argument("--scene", choices=["fist", "pinch", "grasp"], default="fist")
