@@ -6,11 +6,13 @@ import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from .checks import file_path
+
 
 def check_output_path(path: str | os.PathLike, name: str, suffixes: Sequence[str]) -> Path:
     """``path`` as a Path if a file ending in one of ``suffixes`` can be written there; the errors
     name the argument ``name``."""
-    p = Path(path)
+    p = file_path(name, path)
     if p.suffix.lower() not in suffixes:
         raise ValueError(f"{name} must end in {' or '.join(suffixes)}, got {str(p)!r}")
     if p.is_dir():

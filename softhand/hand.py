@@ -19,8 +19,9 @@ import numpy as np
 from . import kinematics
 from .anthropometry import DEFAULT_PROPORTIONS, TIP_ORDER, HandProportions, rest_geometry
 from .attachment import Attachment, attach_skin
-from .files import write_atomically
-from .skeleton import BONE_NAMES, PARENTS, Skeleton, build_skeleton
+from .checks import file_path
+from .files import check_output_path, write_atomically
+from .skeleton import BONE_NAMES, N_ROOT_DOFS, PARENTS, Skeleton, build_skeleton
 
 FORMAT_VERSION = 1
 """Version of the ``.npz`` hand format; ``load_hand`` refuses any other."""
@@ -242,9 +243,7 @@ class Hand:
     # --- files ----------------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
         """Write the hand to ``path`` (``.npz``, format version :data:`FORMAT_VERSION`) atomically."""
-        path = Path(path)
-        if not path.parent.is_dir():
-            raise FileNotFoundError(f"path: directory {str(path.parent)!r} does not exist")
+        path = check_output_path(path, "path", (".npz",))
         arrays = {
             "format_version": np.int64(FORMAT_VERSION),
             "length": np.float64(self.length),
@@ -418,7 +417,7 @@ def load_hand(path: str | os.PathLike | None = None, *, resolution: str = "defau
             return _read(Path(__file__).resolve().parents[1] / "assets" / SHIPPED_ASSETS[resolution])
         with resources.as_file(source) as p:
             return _read(Path(p))
-    p = Path(path)
+    p = file_path("path", path)
     if not p.is_file():
         raise FileNotFoundError(f"path: no hand file at {str(p)!r}")
     return _read(p)
@@ -431,11 +430,15 @@ def _read(path: Path) -> Hand:
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
         raise ValueError(f"path: {str(path)!r} is not a softhand .npz hand file ({e})") from None
     missing = [k for k in _REQUIRED_KEYS if k not in data]
-    if "format_version" in data and int(data["format_version"]) != FORMAT_VERSION:
-        raise ValueError(
-            f"path: {str(path)!r} has hand format version {int(data['format_version'])}, "
-            f"this softhand reads version {FORMAT_VERSION}; rebuild it with softhand build-hand"
-        )
+    if "format_version" in data:
+        version = data["format_version"]
+        if version.shape != () or not np.issubdtype(version.dtype, np.integer):
+            raise ValueError(f"path: {str(path)!r} has no integer format_version")
+        if int(version) != FORMAT_VERSION:
+            raise ValueError(
+                f"path: {str(path)!r} has hand format version {int(version)}, "
+                f"this softhand reads version {FORMAT_VERSION}; rebuild it with softhand build-hand"
+            )
     if missing:
         raise ValueError(f"path: {str(path)!r} is not a softhand hand file (missing {', '.join(missing)})")
     skeleton = Skeleton(
@@ -465,6 +468,14 @@ def _read(path: Path) -> Hand:
     return hand
 
 
+def _indices_within(a: np.ndarray, shape: tuple[int, ...], bound: int) -> bool:
+    return a.shape == shape and np.issubdtype(a.dtype, np.integer) and bool(np.all((a >= 0) & (a < bound)))
+
+
+def _finite_of_shape(a: np.ndarray, shape: tuple[int, ...]) -> bool:
+    return a.shape == shape and np.issubdtype(a.dtype, np.number) and bool(np.all(np.isfinite(a)))
+
+
 def _check_consistent(hand: Hand, path: Path) -> None:
     """Reject files whose arrays do not fit together (truncated or hand-edited files)."""
     n = hand.n_vertices
@@ -475,9 +486,25 @@ def _check_consistent(hand: Hand, path: Path) -> None:
         problems.append("rest_vertices")
     if hand.tets.ndim != 2 or hand.tets.shape[1] != 4 or hand.tets.min(initial=0) < 0 or hand.tets.max(initial=0) >= n:
         problems.append("tets")
-    if hand.surface_faces.ndim != 2 or hand.surface_faces.shape[1] != 3 or hand.surface_faces.max(initial=0) >= n:
+    faces = hand.surface_faces
+    if faces.ndim != 2 or faces.shape[1] != 3 or faces.min(initial=0) < 0 or faces.max(initial=0) >= n:
         problems.append("surface_faces")
-    if hand.skeleton.joint_positions.shape != (16, 3) or hand.skeleton.dof_limits.shape != (hand.n_dofs, 2):
+    sk = hand.skeleton
+    n_joint_dofs = hand.n_dofs - N_ROOT_DOFS
+    if not (np.isfinite(hand.length) and hand.length > 0.0):
+        problems.append("length")
+    if (
+        sk.joint_positions.shape != (16, 3) or sk.dof_limits.shape != (hand.n_dofs, 2)
+        or not _indices_within(sk.dof_bones, (n_joint_dofs,), 16) or not _finite_of_shape(sk.dof_axes, (n_joint_dofs, 3))
+        or not _indices_within(sk.tip_bones, (5,), 16) or not _finite_of_shape(sk.tip_local, (5, 3))
+        or not _finite_of_shape(sk.joint_positions, (16, 3))
+    ):  # fmt: skip
         problems.append("skeleton")
+    at = hand.attachment
+    if not (_indices_within(at.nodes, (len(at.nodes),), n) and _indices_within(at.bones, (len(at.nodes),), 16)
+            and _finite_of_shape(at.local, (len(at.nodes), 3))):  # fmt: skip
+        problems.append("attachment")
+    if not (_finite_of_shape(hand.bone_ends, (16, 3)) and _finite_of_shape(hand.bone_radii, (16,))):
+        problems.append("bones")
     if problems:
         raise ValueError(f"path: {str(path)!r} holds an inconsistent hand ({', '.join(problems)})")

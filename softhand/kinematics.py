@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .checks import float_array
 from .skeleton import N_ROOT_DOFS, PARENTS, Skeleton
 
 
@@ -65,14 +66,9 @@ def log_so3(R: np.ndarray) -> np.ndarray:
     return theta / (2.0 * np.sin(theta)) * w
 
 
-def check_pose(skeleton: Skeleton, q: np.ndarray) -> np.ndarray:
-    """``q`` as a float64 vector of the skeleton's DOF count; ValueError naming ``q`` otherwise."""
-    arr = np.asarray(q, dtype=np.float64)
-    if arr.shape != (skeleton.n_dofs,):
-        raise ValueError(f"q must have shape ({skeleton.n_dofs},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError("q must be finite (it contains NaN or inf)")
-    return arr
+def check_pose(skeleton: Skeleton, q: np.ndarray, name: str = "q") -> np.ndarray:
+    """``q`` as a float64 vector of the skeleton's DOF count; ValueError naming ``name`` otherwise."""
+    return float_array(name, q, (skeleton.n_dofs,))
 
 
 def forward_kinematics(skeleton: Skeleton, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

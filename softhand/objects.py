@@ -12,27 +12,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
-def _vec(name: str, value, positive: bool = False) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64).reshape(-1)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
-    if positive and np.any(arr <= 0.0):
-        raise ValueError(f"{name} must be positive, got {value!r}")
-    return arr
+from .checks import number, vector3
 
 
-def _positive(name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not np.isfinite(v) or v <= 0.0:
-        raise ValueError(f"{name} must be a positive number, got {value!r}")
-    return v
+def _normalise(obj, name: str, value) -> None:
+    """Store a checked field on a frozen object; arrays become read-only, so that an object cannot
+    change after its checks (a simulator copies it when it is built)."""
+    if isinstance(value, np.ndarray):
+        value.setflags(write=False)
+    object.__setattr__(obj, name, value)
 
 
-@dataclass(kw_only=True)
+@dataclass(kw_only=True, frozen=True)
 class RigidObject:
     """Common state of a rigid object; use :class:`Box`, :class:`Sphere`, :class:`Capsule` or
     :class:`MeshObject`.
@@ -55,19 +46,16 @@ class RigidObject:
     friction: float | None = None
 
     def _validate_common(self) -> None:
-        self.position = _vec("position", self.position)
-        self.rotation = _vec("rotation", self.rotation)
-        self.velocity = _vec("velocity", self.velocity)
-        self.angular_velocity = _vec("angular_velocity", self.angular_velocity)
+        _normalise(self, "position", vector3("position", self.position))
+        _normalise(self, "rotation", vector3("rotation", self.rotation))
+        _normalise(self, "velocity", vector3("velocity", self.velocity))
+        _normalise(self, "angular_velocity", vector3("angular_velocity", self.angular_velocity))
         if self.mass is not None:
-            self.mass = _positive("mass", self.mass)
+            _normalise(self, "mass", number("mass", self.mass, positive=True))
         if self.density is not None:
-            self.density = _positive("density", self.density)
+            _normalise(self, "density", number("density", self.density, positive=True))
         if self.friction is not None:
-            f = float(self.friction)
-            if not np.isfinite(f) or f < 0.0:
-                raise ValueError(f"friction must be a non-negative number, got {self.friction!r}")
-            self.friction = f
+            _normalise(self, "friction", number("friction", self.friction, minimum=0.0))
 
     def _mass_from(self, volume: float) -> float:
         if self.mass is not None:
@@ -108,14 +96,14 @@ class RigidObject:
         return None
 
 
-@dataclass
+@dataclass(frozen=True)
 class Box(RigidObject):
     """An axis-aligned (in its frame) box of ``half_extents`` (3,) m; its frame is at its centre."""
 
     half_extents: tuple = (0.005, 0.005, 0.005)
 
     def __post_init__(self) -> None:
-        self.half_extents = _vec("half_extents", self.half_extents, positive=True)
+        _normalise(self, "half_extents", vector3("half_extents", self.half_extents, positive=True))
         self._validate_common()
 
     def volume(self) -> float:
@@ -138,14 +126,14 @@ class Box(RigidObject):
         return g[on_surface] * self.half_extents
 
 
-@dataclass
+@dataclass(frozen=True)
 class Sphere(RigidObject):
     """A sphere of ``radius`` m; its frame is at its centre."""
 
     radius: float = 0.01
 
     def __post_init__(self) -> None:
-        self.radius = _positive("radius", self.radius)
+        _normalise(self, "radius", number("radius", self.radius, positive=True))
         self._validate_common()
 
     def volume(self) -> float:
@@ -166,7 +154,7 @@ class Sphere(RigidObject):
         return trimesh.creation.icosphere(subdivisions=2, radius=self.radius).vertices.copy()
 
 
-@dataclass
+@dataclass(frozen=True)
 class Capsule(RigidObject):
     """A capsule of ``radius`` m whose axis runs along its frame's y from -half_height to +half_height."""
 
@@ -174,8 +162,8 @@ class Capsule(RigidObject):
     half_height: float = 0.02
 
     def __post_init__(self) -> None:
-        self.radius = _positive("radius", self.radius)
-        self.half_height = _positive("half_height", self.half_height)
+        _normalise(self, "radius", number("radius", self.radius, positive=True))
+        _normalise(self, "half_height", number("half_height", self.half_height, positive=True))
         self._validate_common()
 
     def _mesh(self):
@@ -203,7 +191,7 @@ class Capsule(RigidObject):
         return self._mesh().vertices.copy()
 
 
-@dataclass
+@dataclass(frozen=True)
 class MeshObject(RigidObject):
     """A watertight triangle mesh (a file trimesh reads, or a ``trimesh.Trimesh``), in metres."""
 
@@ -222,9 +210,11 @@ class MeshObject(RigidObject):
                 raise ValueError(f"mesh: {str(self.mesh)!r} is not a mesh trimesh can read ({e})") from None
         if not isinstance(source, trimesh.Trimesh):
             raise ValueError(f"mesh must be a path or a trimesh.Trimesh, got {type(self.mesh).__name__}")
+        if not np.all(np.isfinite(source.vertices)):
+            raise ValueError("mesh must have finite vertices (it contains NaN or inf)")
         if not source.is_watertight or source.volume <= 0.0:
             raise ValueError("mesh must be watertight with outward faces (positive volume)")
-        self.mesh = source
+        _normalise(self, "mesh", source)
         self._validate_common()
 
     def volume(self) -> float:

@@ -28,6 +28,7 @@ from kernels import retarget_kernels as rk
 
 from . import kinematics
 from .anthropometry import FINGER_BONE_START, TIP_ORDER
+from .checks import float_array, integer, number
 from .hand import Hand
 from .skeleton import N_ROOT_DOFS, PARENTS
 from .tracking import BASE_ROWS, TIP_ROWS, TrackedHand, palm_frame
@@ -82,16 +83,14 @@ class Retargeter:
             raise ValueError(f"hand must be a softhand.Hand, got {type(hand).__name__}")
         if strategy not in STRATEGIES:
             raise ValueError(f"strategy must be one of {', '.join(map(repr, STRATEGIES))}, got {strategy!r}")
-        w = np.asarray(tip_weights, dtype=np.float64)
-        if w.shape != (5,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
+        w = float_array("tip_weights", tip_weights, (5,))
+        if np.any(w <= 0):
             raise ValueError(f"tip_weights must be 5 positive numbers, got {tip_weights!r}")
         for name, value in (("temporal", temporal), ("spatial", spatial), ("abduction", abduction),
                             ("root_translation", root_translation),
                             ("root_rotation", root_rotation), ("tolerance", tolerance)):  # fmt: skip
-            if not (np.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a non-negative number, got {value!r}")
-        if int(max_iterations) < 1:
-            raise ValueError(f"max_iterations must be at least 1, got {max_iterations!r}")
+            number(name, value, minimum=0.0)
+        integer("max_iterations", max_iterations)
         self.hand = hand
         self.strategy = strategy
         self.device = wp.get_device(device)
@@ -121,7 +120,7 @@ class Retargeter:
         if not isinstance(open_palm, TrackedHand):
             raise ValueError(f"open_palm must be a TrackedHand, got {type(open_palm).__name__}")
         if not open_palm.valid:
-            raise ValueError("open_palm must be a valid tracked hand (it is marked as tracking loss)")
+            raise ValueError("open_palm must be a valid tracked hand (it is marked as tracking loss, or its joints span no palm)")
         tracked = self._same_side(open_palm)
         self._scale = _box_diagonal(self._rest) / _box_diagonal(tracked)
         return self._scale

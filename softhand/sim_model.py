@@ -15,6 +15,7 @@ from kernels import springs
 from kernels.elasticity import snh_lame
 
 from .anthropometry import palm_metacarpals
+from .checks import number
 from .hand import Hand
 from .kinematics import axis_angle_matrix, exp_so3
 from .skeleton import N_ROOT_DOFS, PARENTS
@@ -60,9 +61,7 @@ class Material:
 
     def __post_init__(self) -> None:
         for name in self.__dataclass_fields__:
-            value = getattr(self, name)
-            if not np.isfinite(value) or value < 0.0:
-                raise ValueError(f"{name} must be a finite non-negative number, got {value!r}")
+            object.__setattr__(self, name, number(name, getattr(self, name), minimum=0.0))  # frozen: normalise once
         if not 0.0 <= self.poisson_ratio < 0.5:
             raise ValueError(f"poisson_ratio must be in [0, 0.5), got {self.poisson_ratio!r}")
         if self.youngs_modulus <= 0.0 or self.density <= 0.0:

@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 import warp as wp
 
 from kernels import linalg, newton
 
+from .checks import number, vector3
 from .hand import Hand
 from .kinematics import check_pose, exp_so3
 from .objects import RIGID_OBJECT_TYPES
@@ -25,13 +26,6 @@ from .solver import NewtonSolver, SolverSettings
 START_PENETRATION_WARNING = 1e-3
 """m: a contact deeper than this after the first frame (or the first after :meth:`Simulator.reset`)
 means the scene started overlapped, and :meth:`Simulator.step` warns."""
-
-
-def _vector3(name: str, value) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
-    return arr
 
 
 def _device(name) -> wp.context.Device:
@@ -81,21 +75,21 @@ class Simulator:
     ) -> None:
         if not isinstance(hand, Hand):
             raise ValueError(f"hand must be a softhand.Hand, got {type(hand).__name__}")
+        if isinstance(objects, (*RIGID_OBJECT_TYPES, str)) or not isinstance(objects, Iterable | None):
+            raise ValueError(f"objects must be a list of softhand objects, got {type(objects).__name__}")
         objects = tuple(objects or ())
         for i, o in enumerate(objects):
             if not isinstance(o, RIGID_OBJECT_TYPES):
                 raise ValueError(f"objects[{i}] must be a softhand Box, Sphere, Capsule or MeshObject, got {type(o).__name__}")
-        if not np.isfinite(dt) or dt <= 0.0:
-            raise ValueError(f"dt must be a positive time step in seconds, got {dt!r}")
-        if not np.isfinite(friction) or friction < 0.0:
-            raise ValueError(f"friction must be a non-negative number, got {friction!r}")
-        if not np.isfinite(floor):
-            raise ValueError(f"floor must be a finite height in metres, got {floor!r}")
+        if material is not None and not isinstance(material, Material):
+            raise ValueError(f"material must be a softhand.Material, got {type(material).__name__}")
+        if settings is not None and not isinstance(settings, SolverSettings):
+            raise ValueError(f"settings must be a softhand.SolverSettings, got {type(settings).__name__}")
         self.hand = hand
-        self.dt = float(dt)
-        self.floor = float(floor)
-        self.friction = float(friction)
-        self.gravity = _vector3("gravity", gravity)
+        self.dt = number("dt", dt, positive=True)
+        self.floor = number("floor", floor)
+        self.friction = number("friction", friction, minimum=0.0)
+        self.gravity = vector3("gravity", gravity)
         self.material = material or Material()
         self.settings = settings or SolverSettings()
         self.device = _device(device)

@@ -16,6 +16,7 @@ import warp.sparse as wsp
 
 from kernels import elasticity, floor_contact, hand_energy, integrator, joint_axes, linalg, newton, object_contact, sample_contact, springs
 
+from .checks import integer, number
 from .sim_model import HandModel
 
 SAMPLE_MARGIN = 0.03
@@ -73,16 +74,11 @@ class SolverSettings:
 
     def __post_init__(self) -> None:
         for name in ("max_newton", "max_cg", "max_line_search", "hessian_period"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+            integer(name, getattr(self, name))
         for name in ("newton_tol", "cg_tol"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not np.isfinite(value) or value <= 0.0:
-                raise ValueError(f"{name} must be a positive number, got {value!r}")
-        c = self.start_extrapolation
-        if isinstance(c, bool) or not isinstance(c, (int, float, np.number)) or not 0.0 <= c <= 1.0:
-            raise ValueError(f"start_extrapolation must be a number in [0, 1], got {c!r}")
+            number(name, getattr(self, name), positive=True)
+        if not 0.0 <= number("start_extrapolation", self.start_extrapolation) <= 1.0:
+            raise ValueError(f"start_extrapolation must be a number in [0, 1], got {self.start_extrapolation!r}")
 
 
 def _hessian_pattern(model: HandModel, spring_arrays: dict, spring_blocks: int, device) -> tuple[np.ndarray, np.ndarray]:

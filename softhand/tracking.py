@@ -18,12 +18,12 @@ from __future__ import annotations
 
 import json
 import os
-from pathlib import Path
 from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
 from .anthropometry import DEFAULT_PROPORTIONS, FINGER_BONE_START, TIP_ORDER
+from .checks import file_path, float_array
 
 if TYPE_CHECKING:
     from .hand import Hand
@@ -58,22 +58,20 @@ class TrackedHand:
         joints: (21, 3) wrist then thumb CMC, MCP, IP, tip, then MCP, PIP, DIP, tip of index, middle,
             ring and pinky, metres. NaN anywhere makes the hand invalid.
         side: ``"right"`` or ``"left"``.
-        valid: False for tracking loss (also forced False by non-finite joints).
+        valid: False for tracking loss (also forced False by non-finite joints, and by joints that span
+            no palm: wrist on the knuckles, or the knuckles in one point, as runtimes report unlocated
+            joints at zero).
         radii: optional (21,) joint radii, metres.
     """
 
     def __init__(self, joints: np.ndarray, side: str = "right", valid: bool = True, radii: np.ndarray | None = None):
-        arr = np.array(joints, dtype=np.float64)
-        if arr.shape != (N_JOINTS, 3):
-            raise ValueError(f"joints must have shape ({N_JOINTS}, 3), got {arr.shape}")
+        arr = float_array("joints", joints, (N_JOINTS, 3), finite=False)
         self.side = _check_side(side)
-        self.valid = bool(valid) and bool(np.all(np.isfinite(arr)))
+        self.valid = bool(_flags("valid", valid).all()) and bool(np.all(np.isfinite(arr))) and _spans_a_palm(arr)
         arr.setflags(write=False)
         self.joints = arr
         if radii is not None:
-            radii = np.array(radii, dtype=np.float64)
-            if radii.shape != (N_JOINTS,):
-                raise ValueError(f"radii must have shape ({N_JOINTS},), got {radii.shape}")
+            radii = float_array("radii", radii, (N_JOINTS,), finite=False)
             radii.setflags(write=False)
         self.radii = radii
 
@@ -151,7 +149,7 @@ class TrackedHand:
         """
         _check_side(side)
         name = "transforms_or_positions"
-        arr = np.asarray(transforms_or_positions, dtype=np.float64)
+        arr = float_array(name, transforms_or_positions, finite=False)
         if arr.ndim < 2 or arr.shape[0] not in (25, 26) or arr.shape[1:] not in ((4, 4), (7,), (3,)):
             raise ValueError(f"{name} must have shape (26|25, 4, 4), (26|25, 7) or (26|25, 3), got {arr.shape}")
         n = arr.shape[0]
@@ -170,15 +168,13 @@ class TrackedHand:
         else:
             positions = arr
         rows = _OPENXR26_ROWS if n == 26 else _OPENXR26_ROWS - 1
-        flags = np.asarray(valid, dtype=bool)
+        flags = _flags("valid", valid)
         if flags.shape not in ((), (n,)):
             raise ValueError(f"valid must be a bool or have shape ({n},), got {flags.shape}")
         flags = np.broadcast_to(flags, (n,))
         radii = None
         if radius is not None:
-            r = np.asarray(radius, dtype=np.float64)
-            if r.shape != (n,):
-                raise ValueError(f"radius must have shape ({n},), got {r.shape}")
+            r = float_array("radius", radius, (n,), finite=False)
             radii = r[rows]
         return cls(positions[rows], side, bool(np.all(flags[rows])), radii)
 
@@ -237,7 +233,7 @@ class TrackedHand:
         selfie image: swap it for an unmirrored camera).
         """
         _check_side(side)
-        arr = np.asarray(landmarks, dtype=np.float64)
+        arr = float_array("landmarks", landmarks, finite=False)
         if arr.shape != (N_JOINTS, 3):
             raise ValueError(f"landmarks must have shape ({N_JOINTS}, 3), got {arr.shape}")
         return cls(arr * np.array([1.0, -1.0, -1.0]), side)
@@ -252,6 +248,30 @@ class TrackedHand:
             b = FINGER_BONE_START[digit]
             joints += [origins[b], origins[b + 1], origins[b + 2], tips[k]]
         return cls(np.array(joints), hand.side)
+
+
+def _flags(name: str, value) -> np.ndarray:
+    """``value`` as a bool array: True / False or an array of them (numpy bools too), nothing else
+    (the string ``"False"`` would otherwise be true)."""
+    flags = np.asarray(value)
+    if flags.dtype != np.bool_:
+        raise ValueError(f"{name} must be True, False or an array of bools, got {value!r}")
+    return flags
+
+
+PALM_SPAN = 1e-4
+"""m: the least distance from the wrist to the knuckles' centre, and across the knuckles, of a
+tracked hand that counts as valid (the palm frame is undefined below it)."""
+
+
+def _spans_a_palm(joints: np.ndarray) -> bool:
+    bases = joints[BASE_ROWS]
+    depth = joints[0] - bases.mean(axis=0)
+    across = bases[3] - bases[0]
+    depth_length = float(np.linalg.norm(depth))
+    if not depth_length > PALM_SPAN:
+        return False
+    return bool(np.linalg.norm(across - (across @ depth) / depth_length**2 * depth) > PALM_SPAN)
 
 
 def palm_frame(wrist: np.ndarray, finger_bases: np.ndarray, side: str) -> tuple[np.ndarray, np.ndarray]:
@@ -308,7 +328,7 @@ def read_tracking(path: str | os.PathLike, format: str, side: str | None = None)
         raise ValueError(f"format must be one of {', '.join(map(repr, FORMATS))}, got {format!r}")
     if side is not None:
         _check_side(side)
-    p = Path(path)
+    p = file_path("path", path)
     if not p.is_file():
         raise FileNotFoundError(f"path: no tracking file at {str(p)!r}")
     suffix = p.suffix.lower()
@@ -320,17 +340,27 @@ def read_tracking(path: str | os.PathLike, format: str, side: str | None = None)
             data = np.load(p, allow_pickle=False)
         except (OSError, ValueError) as e:
             raise ValueError(f"path: {str(p)!r} is not a readable .npy file ({e})") from None
+        if not isinstance(data, np.ndarray):  # an .npz renamed .npy loads as an archive
+            raise ValueError(f"path: {str(p)!r} holds no array")
         return _frames_from_array(data, format, side or "right", str(p))
     try:
         data = json.loads(p.read_text())
     except (OSError, ValueError) as e:
         raise ValueError(f"path: {str(p)!r} is not a readable JSON file ({e})") from None
-    if format == "leap":
-        frames = data.get("frames") if isinstance(data, dict) else data
-        if not isinstance(frames, list):
-            raise ValueError(f"path: {str(p)!r} has no list of Leap frames")
-        return [TrackedHand.from_leap(f, side) for f in frames]
-    return _frames_from_json(data, format, side, str(p))
+    try:
+        if format == "leap":
+            frames = data.get("frames") if isinstance(data, dict) else data
+            if not isinstance(frames, list):
+                raise ValueError(f"path: {str(p)!r} has no list of Leap frames")
+            return [TrackedHand.from_leap(f, side) for f in frames]
+        return _frames_from_json(data, format, side, str(p))
+    except (TypeError, AttributeError, KeyError, IndexError) as e:
+        # An entry of the wrong kind somewhere in the file (another format's, or a null).
+        raise ValueError(f"path: {str(p)!r} is not a {format!r} recording ({type(e).__name__}: {e})") from e
+    except ValueError as e:
+        if str(e).startswith("path:"):
+            raise
+        raise ValueError(f"path: {str(p)!r}: {e}") from e
 
 
 def _frames_from_array(data: np.ndarray, format: str, side: str, where: str) -> list[TrackedHand]:

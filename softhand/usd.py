@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .files import check_output_path, write_atomically
+from .kinematics import check_pose
 from .simulator import Simulator
 from .tracking import TrackedHand
 
@@ -160,6 +161,7 @@ class UsdRecorder:
         target_points = None
         if target is not None:
             hand = self.sim.hand
+            target = check_pose(hand.skeleton, target, "target")
             target_points = np.concatenate([hand.bone_transforms(target)[:, :3, 3], hand.fingertips(target)])
         t = float(self.sim.frame)
         x = self.sim.vertices()

@@ -76,6 +76,12 @@ def test_corrupt_files_raise_value_error(hand, tmp_path):
         ("version", {"format_version": np.int64(99)}),
         ("missing", {"tets": None}),
         ("inconsistent", {"tets": data["tets"] + len(data["rest_vertices"])}),
+        ("short_dof_bones", {"dof_bones": data["dof_bones"][:-1]}),  # crashed the retargeter's kernel
+        ("attachment", {"attachment_nodes": data["attachment_nodes"] + len(data["rest_vertices"])}),
+        ("nan_length", {"length": np.float64(np.nan)}),
+        ("nan_tip", {"tip_local": np.full((5, 3), np.nan)}),
+        ("negative_face", {"surface_faces": -data["surface_faces"]}),
+        ("version_array", {"format_version": np.array([1, 1])}),
     ]:
         edited = {k: v for k, v in {**data, **change}.items() if v is not None}
         path = tmp_path / f"{name}.npz"
@@ -89,6 +95,15 @@ def test_corrupt_files_raise_value_error(hand, tmp_path):
 def test_save_to_missing_directory_raises(hand, tmp_path):
     with pytest.raises(FileNotFoundError, match="path"):
         hand.save(tmp_path / "no" / "such" / "dir.npz")
+    (tmp_path / "taken.npz").mkdir()
+    with pytest.raises(ValueError, match="path"):
+        hand.save(tmp_path / "taken.npz")
+    with pytest.raises(ValueError, match="path"):
+        hand.save(tmp_path / "hand.txt")
+    with pytest.raises(ValueError, match="path"):
+        hand.save(None)
+    with pytest.raises(ValueError, match="path"):
+        sh.load_hand(123)
 
 
 def test_cli_info(capsys, tmp_path):

@@ -160,6 +160,15 @@ def test_objects_validate_their_arguments():
         sh.Box(position=(0.0, 1.0))
     with pytest.raises(FileNotFoundError, match="mesh"):
         sh.MeshObject("/no/such/mesh.stl")
+    import trimesh
+
+    broken = trimesh.creation.box(extents=(0.02, 0.02, 0.02))
+    broken.vertices[0] = np.nan
+    with pytest.raises(ValueError, match="mesh"):
+        sh.MeshObject(mesh=broken)
+    for bad in (True, "0.1", None):
+        with pytest.raises(ValueError, match="mass"):
+            sh.Box(mass=bad) if bad is not None else sh.Sphere(0.01, mass=[0.1])
     hand = sh.load_hand(resolution="coarse")
     with pytest.raises(ValueError, match="objects"):
         sh.Simulator(hand, objects=["cube"])

@@ -262,6 +262,9 @@ def test_bad_input_raises(hand):
         sh.Retargeter(hand, temporal=-1.0)
     with pytest.raises(ValueError, match="hand"):
         sh.Retargeter("hand")
+    for name, bad in [("temporal", None), ("abduction", "x"), ("max_iterations", 2.7), ("max_iterations", np.inf)]:
+        with pytest.raises(ValueError, match=name):
+            sh.Retargeter(hand, **{name: bad})
     rt = sh.Retargeter(hand)
     with pytest.raises(ValueError, match="tracked"):
         rt.retarget(np.zeros((21, 3)))
@@ -269,3 +272,24 @@ def test_bad_input_raises(hand):
         rt.retarget_batch([])
     with pytest.raises(ValueError, match="open_palm"):
         rt.calibrate(sh.TrackedHand.invalid())
+    with pytest.raises(ValueError, match="open_palm"):
+        rt.calibrate(sh.TrackedHand(np.zeros((21, 3))))  # runtimes report unlocated joints at zero
+    assert rt.scale == 1.0
+
+
+def test_a_hand_whose_joints_span_no_palm_is_tracking_loss(hand):
+    """All joints at zero (how runtimes report unlocated joints) or the wrist on the knuckles: the
+    palm frame is undefined, so the hand is invalid and the retargeter holds its last good pose."""
+    zeros = sh.TrackedHand(np.zeros((21, 3)))
+    assert not zeros.valid
+    joints = sh.TrackedHand.from_pose(hand, hand.zero_pose()).joints.copy()
+    joints[0] = joints[[5, 9, 13, 17]].mean(axis=0)
+    assert not sh.TrackedHand(joints).valid
+    rt = sh.Retargeter(hand)
+    first = rt.retarget(zeros)  # the first frame: nothing to hold but the retargeter's start
+    assert np.all(np.isfinite(first)) and rt.last_stats["held"]
+    q_true = hand.zero_pose()
+    q_true[7] = 0.3
+    good = rt.retarget(sh.TrackedHand.from_pose(hand, q_true))
+    np.testing.assert_allclose(rt.retarget(zeros), good)
+    assert rt.last_stats["held"]

@@ -129,12 +129,23 @@ def test_bad_arguments_raise(hand):
         sh.Simulator(hand, gravity=(0.0, np.nan, 0.0))
     with pytest.raises(ValueError, match="device"):
         sh.Simulator(hand, device="tpu")
+    for name, bad in [("dt", True), ("dt", "0.01"), ("dt", None), ("friction", [0.5]), ("floor", "0")]:
+        with pytest.raises(ValueError, match=name):
+            sh.Simulator(hand, **{name: bad})
+    with pytest.raises(ValueError, match="objects"):
+        sh.Simulator(hand, objects=sh.Box())  # one object, not a list of them
+    with pytest.raises(ValueError, match="material"):
+        sh.Simulator(hand, material="soft")
+    with pytest.raises(ValueError, match="settings"):
+        sh.Simulator(hand, settings={"max_newton": 4})
     sim = sh.Simulator(hand)
     before = sim.vertices()
     with pytest.raises(ValueError, match="q"):
         sim.set_target(np.full(hand.n_dofs, np.nan))
     with pytest.raises(ValueError, match="q"):
         sim.set_target(np.zeros(3))
+    with pytest.raises(ValueError, match="q"):
+        sim.set_target(["a"] * hand.n_dofs)
     sim.step()
     assert np.all(np.isfinite(sim.vertices())) and np.abs(sim.vertices() - before).max() < 1e-3
 
@@ -146,6 +157,10 @@ def test_bad_settings_raise():
         sh.Material(youngs_modulus=-1.0)
     with pytest.raises(ValueError, match="damping"):
         sh.Material(damping=float("nan"))
+    for bad in (True, None, "50e3"):
+        with pytest.raises(ValueError, match="youngs_modulus"):
+            sh.Material(youngs_modulus=bad)
+    assert type(sh.Material(youngs_modulus=np.float32(4e4)).youngs_modulus) is float
     with pytest.raises(ValueError, match="max_cg"):
         sh.SolverSettings(max_cg=0)
     with pytest.raises(ValueError, match="newton_tol"):

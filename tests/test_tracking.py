@@ -86,6 +86,13 @@ def test_bad_side_radius_and_flags_raise(positions26):
         sh.TrackedHand.from_openxr(positions26, valid=np.ones(3, bool))
     with pytest.raises(ValueError, match="joints"):
         sh.TrackedHand(np.zeros((20, 3)))
+    with pytest.raises(ValueError, match="joints"):
+        sh.TrackedHand([["a", "b", "c"]] * 21)
+    for bad in ("False", None, 0):
+        with pytest.raises(ValueError, match="valid"):
+            sh.TrackedHand(positions26[:21], valid=bad)
+    with pytest.raises(ValueError, match="valid"):
+        sh.TrackedHand.from_openxr(positions26, valid=["no"] * 26)
     with pytest.raises(ValueError, match="digit"):
         sh.TrackedHand.from_openxr(positions26).chain("toe")
 
@@ -199,3 +206,16 @@ def test_read_tracking_bad_input(tmp_path):
         sh.read_tracking(tmp_path / "bad.npy", format="mediapipe")
     with pytest.raises(ValueError, match="path"):
         sh.read_tracking(tmp_path / "bad.npy", format="openxr")
+    with pytest.raises(ValueError, match="path"):
+        sh.read_tracking(None, format="leap")
+    # Another format's file, or entries of the wrong kind: a ValueError naming the path, not a TypeError.
+    (tmp_path / "leapish.json").write_text('{"frames": [{"hands": [{"type": "right"}], "pointables": [{}]}]}')
+    (tmp_path / "poses_list.json").write_text('{"hand": "left", "poses": [[0, 0, 0]]}')
+    (tmp_path / "hands_number.json").write_text('{"frames": [{"hands": 5}]}')
+    for name, format in [("leapish.json", "mediapipe"), ("poses_list.json", "openxr"), ("hands_number.json", "leap")]:
+        with pytest.raises(ValueError, match="path"):
+            sh.read_tracking(tmp_path / name, format=format)
+    np.savez(tmp_path / "archive.npz", a=np.zeros(3))
+    (tmp_path / "archive.npz").rename(tmp_path / "archive.npy")
+    with pytest.raises(ValueError, match="path"):
+        sh.read_tracking(tmp_path / "archive.npy", format="openxr")

@@ -72,6 +72,12 @@ def test_bad_paths_raise_and_leave_nothing(hand, tmp_path):
     with pytest.raises(ValueError, match="directory"):
         UsdRecorder(tmp_path / "taken.usda", sim)
     # A run that fails midway writes no file.
+    with pytest.raises(ValueError, match="path"):
+        UsdRecorder(None, sim)
+    with UsdRecorder(tmp_path / "target.usda", sim) as rec:
+        with pytest.raises(ValueError, match="target"):
+            rec.record(target=np.zeros(3))
+    (tmp_path / "target.usda").unlink()
     with pytest.raises(RuntimeError, match="simulated failure"):
         with UsdRecorder(tmp_path / "failed.usda", sim) as rec:
             rec.record()
