@@ -169,6 +169,11 @@ def test_objects_validate_their_arguments():
     for bad in (True, "0.1", None):
         with pytest.raises(ValueError, match="mass"):
             sh.Box(mass=bad) if bad is not None else sh.Sphere(0.01, mass=[0.1])
+    cube = sh.Box(position=(0.0, 0.005, 0.0))
+    with pytest.raises(AttributeError):  # checked once, so fixed after
+        cube.position = (0.0, np.nan, 0.0)
+    with pytest.raises(ValueError, match="read-only"):
+        cube.position[1] = np.nan
     hand = sh.load_hand(resolution="coarse")
     with pytest.raises(ValueError, match="objects"):
         sh.Simulator(hand, objects=["cube"])
