@@ -11,7 +11,11 @@ from .objects import Box
 from .pinch import PinchLift, PinchLiftResult, plan_pinch_lift, run_pinch_lift
 from .simulator import Simulator
 
-FIST_DEG = {"mcp_flexion": 80.0, "pip_flexion": 95.0, "dip_flexion": 60.0, "cmc_flexion": 30.0, "ip_flexion": 50.0}
+FIST_DEG = {
+    "finger": {"mcp_flexion": 80.0, "pip_flexion": 95.0, "dip_flexion": 60.0},
+    "thumb": {"cmc_flexion": 30.0, "mcp_flexion": 40.0, "ip_flexion": 50.0},
+}
+"""Degrees of each flexion DOF in the fist (index to pinky alike; all within the joint limits)."""
 GRASP_TASKS = {
     # half width (m), mass (kg), fingers against the thumb, squeeze (m)
     "pinch": (0.005, 0.005, ("index",), 0.0035),
@@ -26,9 +30,10 @@ def fist_pose(hand: Hand, s: float) -> np.ndarray:
     """A pose between the flat hand (s = 0) and a fist (s = 1)."""
     q = hand.zero_pose()
     for i, name in enumerate(hand.dof_names):
-        for joint, deg in FIST_DEG.items():
-            if name.endswith(joint):
-                q[i] = np.radians(deg) * s
+        digit, _, joint = name.partition("_")
+        deg = FIST_DEG["thumb" if digit == "thumb" else "finger"].get(joint)
+        if deg is not None:
+            q[i] = np.radians(deg) * s
     return q
 
 

@@ -6,25 +6,8 @@ import warp as wp
 
 import softhand as sh
 from kernels import integrator, newton
-from softhand.bench import fist_pose as fist_cycle_pose
+from softhand.bench import fist_pose
 from softhand.kinematics import joint_angles
-
-FIST_DEG = {
-    "mcp_flexion": 80.0,
-    "pip_flexion": 95.0,
-    "dip_flexion": 60.0,
-}
-
-
-def fist_pose(hand: sh.Hand) -> np.ndarray:
-    q = hand.zero_pose()
-    for i, name in enumerate(hand.dof_names):
-        for joint, deg in FIST_DEG.items():
-            if name.endswith(joint) and not name.startswith("thumb"):
-                q[i] = np.radians(deg)
-    for name, deg in (("thumb_cmc_flexion", 30.0), ("thumb_mcp_flexion", 40.0), ("thumb_ip_flexion", 50.0)):
-        q[hand.dof_names.index(name)] = np.radians(deg)
-    return q
 
 
 def run(sim: sh.Simulator, frames: int, target=None) -> list[dict]:
@@ -55,7 +38,7 @@ def test_rest_pose_settles_and_stays(hand):
 
 def test_energy_never_increases_within_a_solve(hand):
     sim = sh.Simulator(hand)
-    fist = fist_pose(hand)
+    fist = fist_pose(hand, 1.0)
     stats = run(sim, 15, lambda f: fist * min(1.0, f / 10.0))
     for s in stats:
         h = s["energy_history"]
@@ -65,7 +48,7 @@ def test_energy_never_increases_within_a_solve(hand):
 
 def test_fist_is_tracked_within_2mm_without_inverted_tets(hand):
     sim = sh.Simulator(hand)
-    fist = fist_pose(hand)
+    fist = fist_pose(hand, 1.0)
     stats = run(sim, 90, lambda f: fist * min(1.0, f / 30.0))
     err = bone_error(sim, fist)
     assert err.max() < 2e-3, f"bone errors (mm): {np.round(err * 1e3, 2)}"
@@ -100,7 +83,7 @@ def test_a_30cm_jump_of_the_target_recovers_within_a_second(hand):
 
 def test_a_reused_matrix_reaches_plain_newtons_state(hand):
     """The default rebuilds the Hessian once per frame near convergence; plain Newton every iteration."""
-    fist = fist_pose(hand)
+    fist = fist_pose(hand, 1.0)
     lagged, plain = sh.Simulator(hand), sh.Simulator(hand, settings=sh.SolverSettings(hessian_period=1))
     lagged_stats = run(lagged, 15, lambda f: fist * min(1.0, f / 10.0))
     plain_stats = run(plain, 15, lambda f: fist * min(1.0, f / 10.0))
@@ -114,7 +97,7 @@ def test_a_reused_matrix_reaches_plain_newtons_state(hand):
 
 
 def test_cpu_result_is_deterministic(hand):
-    fist = fist_pose(hand)
+    fist = fist_pose(hand, 1.0)
     a, b = sh.Simulator(hand), sh.Simulator(hand)
     run(a, 8, lambda f: fist * f / 8.0)
     run(b, 8, lambda f: fist * f / 8.0)
@@ -177,7 +160,7 @@ def test_bad_settings_raise():
 
 def test_reset_places_the_hand_at_a_root_pose(hand):
     sim = sh.Simulator(hand)
-    run(sim, 3, fist_pose(hand))
+    run(sim, 3, fist_pose(hand, 1.0))
     q = hand.zero_pose()
     q[0:3] = [0.1, 0.25, -0.05]
     q[3:6] = [0.0, 0.7, 0.3]
@@ -201,13 +184,13 @@ def test_newton_starts_at_the_last_frames_acceleration_without_contacts():
         np.testing.assert_allclose(step.numpy(), want, rtol=1e-14)
 
 
-@pytest.mark.parametrize("extrapolation, at_least, at_most", [(1.0, 35, 55), (0.0, 0, 0)])
-def test_smooth_motion_converges_in_one_newton_iteration_in_most_frames(hand, extrapolation, at_least, at_most):
-    """The constant-acceleration start (SolverSettings.start_extrapolation): measured 78 of 90 frames
-    of benchmarks/step.py's fist cycle in one iteration (51 of these 55), none with the
+@pytest.mark.parametrize("extrapolation, at_least, at_most", [(1.0, 15, 55), (0.0, 0, 0)])
+def test_the_extrapolated_start_lets_smooth_motion_converge_in_one_newton_iteration(hand, extrapolation, at_least, at_most):
+    """The constant-acceleration start (SolverSettings.start_extrapolation): measured 34 of 90 frames
+    of benchmarks/step.py's fist cycle in one iteration (24 of these 55), none with the
     constant-velocity start."""
     sim = sh.Simulator(hand, settings=sh.SolverSettings(start_extrapolation=extrapolation))
-    stats = run(sim, 60, lambda f: fist_cycle_pose(hand, 0.5 - 0.5 * np.cos(2.0 * np.pi * f / 90.0)))
+    stats = run(sim, 60, lambda f: fist_pose(hand, 0.5 - 0.5 * np.cos(2.0 * np.pi * f / 90.0)))
     one = sum(s["newton_iterations"] == 1 and s["converged"] for s in stats[5:])
     assert at_least <= one <= at_most, f"{one} of 55 frames in one Newton iteration"
 
@@ -227,9 +210,10 @@ def test_a_cut_step_counts_as_converged_only_with_contacts(alpha, contacts, conv
 
 
 def test_the_fist_cycle_stays_within_the_tolerance_of_a_tightly_converged_one(hand):
-    """Measured over the whole 95-frame cycle: 0.055 mm at most (0.84 mm when a step the line search
-    had cut to 1/64 could count as converged, two frames after the fingers' fastest closing)."""
-    cycle = lambda f: fist_cycle_pose(hand, 0.5 - 0.5 * np.cos(2.0 * np.pi * f / 90.0))  # noqa: E731
+    """Measured over the whole 95-frame cycle: 0.028 mm at most (0.063 mm with the velocity-only start).
+    On the weaker fist of softhand < 2026-12-13 (fingers' PIP and DIP at 50 degrees), a step the line
+    search had cut to 1/64 counting as converged had left the skin 0.84 mm off."""
+    cycle = lambda f: fist_pose(hand, 0.5 - 0.5 * np.cos(2.0 * np.pi * f / 90.0))  # noqa: E731
     tight = sh.Simulator(hand, settings=sh.SolverSettings(newton_tol=1e-7, cg_tol=1e-8, max_cg=1000, max_newton=30))
     sim = sh.Simulator(hand)
     worst = 0.0
