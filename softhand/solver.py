@@ -29,8 +29,9 @@ ELEMENT_BLOCK = 32
 graph: the tets' gradient and projected Hessian 52 us with 256 threads a block, 36 with 128, 24 with
 64, 19.5 with 32; the springs' 22, 11 and 9 us with 256, 64 and 32."""
 CG_UNROLL = 3
-"""CG iterations per pass of its device-side loop (kernels.linalg.BlockCG). H100, default hand, fist
-cycle, 1 / 2 / 3 / 4 per pass: 1.22 / 1.12-1.13 / 1.08 / 1.08 ms per frame."""
+"""CG iterations per pass of its device-side loop (kernels.linalg.BlockCG). H100, default hand, the
+fist cycle as it was before bench.fist_pose's fix, 1 / 2 / 3 / 4 per pass: 1.22 / 1.12-1.13 / 1.08 /
+1.08 ms per frame (on the CPU 1 and 3 measure alike)."""
 ALLOWANCE_FRACTION = 0.5
 """How deep into an object (as a fraction of its half thickness) a skin node may go in one Newton step
 or in the frame's first move (kernels.object_contact.contact_step_bound)."""
@@ -52,15 +53,17 @@ class SolverSettings:
             reuse it with fresh gradients (the line search keeps every step a descent step), unless
             the last step was far from converged or the last frame had contacts
             (``kernels.newton.hessian_due``). 1 is plain Newton; the default, ``max_newton``'s,
-            builds it once per frame in free motion: on the default hand the fist cycle takes the
-            same Newton and CG iterations to the same residual in 7.1-7.3 instead of 10.2 ms per frame
-            (2-core CPU).
+            builds it once per frame in free motion: on the default hand the fist cycle (before
+            bench.fist_pose's fix) takes the same Newton and CG iterations to the same residual in
+            7.1-7.3 instead of 10.2 ms per frame (2-core CPU).
         start_extrapolation: Newton starts at ``x + h (v + c (v - v_last))`` with this ``c`` in [0, 1]
             (``kernels.integrator.carried_step``): 1 keeps the last frame's acceleration, 0 only its
-            velocity; after a frame with contacts it is 0 whatever this says. Default hand, fist cycle
-            (CPU): with 1 the first Newton step's median is 0.087 mm against 0.53 with 0, so 78 of 90
-            frames converge (a full step < 0.1 mm) in one Newton iteration instead of none, and CG
-            iterations per frame fall from 58 to 32 (0.5 still needs two iterations in most frames).
+            velocity; after a frame with contacts it is 0 whatever this says. Default hand,
+            benchmarks/step.py's fist cycle (CPU): with 1, 34 of 90 frames converge (a full step
+            < 0.1 mm) in one Newton iteration instead of none, Newton iterations per frame fall from
+            2.0 to 1.6 and CG iterations from 56 to 41 (on the weaker fist of before bench.fist_pose's
+            fix: the first step's median 0.087 mm against 0.53, 78 of 90 frames, CG 58 -> 32; 0.5
+            still needed two iterations in most frames).
             On the Leap replays (tracked targets move in steps) 1 took 5% more iterations than 0.
     """
 
