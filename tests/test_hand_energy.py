@@ -1,4 +1,4 @@
-"""The one-launch energy of the hand's terms (kernels/hand_energy.py) against the terms' own kernels."""
+"""The hand's total energy (kernels/hand_energy.py), in one launch and as the CPU launches it, against the terms' own kernels."""
 
 import numpy as np
 import pytest
@@ -33,11 +33,21 @@ def test_one_launch_sums_every_term_of_the_hand_and_the_floor(hand):
         wp.launch(kernel, n, [*inputs, out], device=DEV)
         terms.append(out.numpy()[0])
     assert all(t > 0.0 for t in terms), terms
-    total = wp.zeros(1, dtype=wp.float64, device=DEV)
     counts = (len(m.tets), solver.n_springs, solver.n_axes, solver.n_floor)
-    inputs = [x, com, rot, *tet_arrays, *spring_arrays, *solver.axes, *solver.floor, solver.floor_height, solver.friction_eps, total]
-    hand_energy.launch_hand_energy(counts, inputs, DEV)
-    assert total.numpy()[0] == pytest.approx(sum(terms), rel=1e-13)
-    floorless = wp.zeros(1, dtype=wp.float64, device=DEV)
-    hand_energy.launch_hand_energy((*counts[:3], 0), [*inputs[:-1], floorless], DEV)
-    assert floorless.numpy()[0] == pytest.approx(sum(terms[:3]), rel=1e-13)
+    inputs = [x, com, rot, *tet_arrays, *spring_arrays, *solver.axes, *solver.floor, solver.floor_height, solver.friction_eps]
+
+    def one_launch(counts):  # CUDA's path, a thread per block here
+        total = wp.zeros(1, dtype=wp.float64, device=DEV)
+        wp.launch_tiled(hand_energy.hand_energy, dim=[sum(counts)], inputs=[*counts, *inputs, total], block_dim=1, device=DEV)
+        return total.numpy()[0]
+
+    def launched(counts):  # the CPU's path
+        total = wp.zeros(1, dtype=wp.float64, device=DEV)
+        hand_energy.launch_hand_energy(counts, [*inputs, total], DEV)
+        return total.numpy()[0]
+
+    assert one_launch(counts) == pytest.approx(sum(terms), rel=1e-13)
+    assert launched(counts) == pytest.approx(sum(terms), rel=1e-13)
+    floorless = (*counts[:3], 0)
+    assert one_launch(floorless) == pytest.approx(sum(terms[:3]), rel=1e-13)
+    assert launched(floorless) == pytest.approx(sum(terms[:3]), rel=1e-13)
