@@ -1,4 +1,4 @@
-"""Frame time of the soft-hand simulator: median and p95 ms per frame, Newton and CG iterations.
+"""Frame time of the soft-hand simulator: median, p95 and mean ms per frame, Newton and CG iterations.
 
     python benchmarks/step.py [--device cpu|cuda] [--resolutions coarse default fine] [--frames 90]
 
@@ -30,12 +30,12 @@ def main() -> None:
     dev = wp.get_device(args.device)
     name = dev.name if dev.is_cuda else f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
     print(f"# step: device {args.device} ({name}), {args.frames} frames after {args.warmup} warm-up\n")
-    print("| hand | tets | median ms | p95 ms | Newton its | matrix builds | CG its / frame | residual m | inverted |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| hand | tets | median ms | p95 ms | mean ms | Newton its | matrix builds | CG its / frame | residual m | inverted |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for res in args.resolutions:
         r = time_fist_cycle(sh.load_hand(resolution=res), args.device, args.frames, args.warmup)
         print(
-            f"| {res} | {r['tets']} | {r['median_ms']:.2f} | {r['p95_ms']:.2f} | {r['newton']:.1f} | {r['matrix_builds']:.1f} | {r['cg']:.0f} | "
+            f"| {res} | {r['tets']} | {r['median_ms']:.2f} | {r['p95_ms']:.2f} | {r['mean_ms']:.2f} | {r['newton']:.1f} | {r['matrix_builds']:.1f} | {r['cg']:.0f} | "
             f"{r['residual']:.1e} | {r['inverted']} |",
             flush=True,
         )

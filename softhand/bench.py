@@ -38,13 +38,15 @@ def fist_pose(hand: Hand, s: float) -> np.ndarray:
 
 
 def summarise(stats: list[dict]) -> dict:
-    """Median and p95 ms per frame, mean Newton iterations, matrix builds and CG iterations, median
-    residual, frames at the iteration budget."""
+    """Median, p95 and mean ms per frame, mean Newton iterations, matrix builds and CG iterations,
+    median residual, frames at the iteration budget. (Where frames take one or two Newton iterations
+    the median is one class's time; the mean is the throughput.)"""
     ms = np.array([s["seconds"] for s in stats]) * 1e3
     return {
         "frames": len(stats),
         "median_ms": float(np.median(ms)),
         "p95_ms": float(np.percentile(ms, 95)),
+        "mean_ms": float(np.mean(ms)),
         "newton": float(np.mean([s["newton_iterations"] for s in stats])),
         "matrix_builds": float(np.mean([s["matrix_builds"] for s in stats])),
         "cg": float(np.mean([s["linear_iterations"] for s in stats])),

@@ -133,7 +133,7 @@ def _cmd_bench(args: argparse.Namespace) -> None:
     if args.frames < 1:
         raise ValueError(f"--frames must be a positive number of frames, got {args.frames}")
     hand = load_hand(args.hand) if args.hand else load_hand(resolution=args.resolution)
-    print(f"softhand bench: {hand.n_tets} tets, device {args.device} (ms per frame: median / p95)")
+    print(f"softhand bench: {hand.n_tets} tets, device {args.device} (ms per frame: median / p95 / mean)")
     rows = [("fist cycle", time_fist_cycle(hand, args.device, args.frames), "")]
     if not args.no_contact:
         for task in GRASP_TASKS:
@@ -141,7 +141,7 @@ def _cmd_bench(args: argparse.Namespace) -> None:
             g = grasp_summary(plan, result)
             rows.append((task, g, f"  lift {g['lift_mm']:.1f} mm, slip {g['slip_mm']:.2f} mm, penetration {g['penetration_mm']:.2f} mm"))
     for name, r, extra in rows:
-        print(f"  {name:12s} {r['median_ms']:6.1f} / {r['p95_ms']:6.1f}  Newton {r['newton']:.1f}  CG {r['cg']:.0f}{extra}")
+        print(f"  {name:12s} {r['median_ms']:6.1f} / {r['p95_ms']:6.1f} / {r['mean_ms']:6.1f}  Newton {r['newton']:.1f}  CG {r['cg']:.0f}{extra}")
 
 
 def make_parser() -> argparse.ArgumentParser:

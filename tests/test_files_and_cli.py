@@ -191,8 +191,8 @@ def test_cli_bench_prints_the_frame_time(capsys):
     out = capsys.readouterr().out
     assert "2254 tets" in out
     line = next(row for row in out.splitlines() if "fist cycle" in row)
-    median, p95 = (float(v) for v in line.split()[2:5:2])
-    assert 0.0 < median <= p95
+    median, p95, mean = (float(v) for v in line.split()[2:7:2])
+    assert 0.0 < median <= p95 and mean > 0.0
     assert main(["bench", "--frames", "0"]) == 2
     assert "--frames" in capsys.readouterr().err
 
