@@ -40,7 +40,7 @@ def main() -> None:
           f"cube centre at {result.final_height * 1e3:.1f} mm after opening")
     print(f"holding: penetration {g['penetration_mm']:.2f} mm max, normal force {g['grip_force_n']:.2f} N mean")
     print(f"with the fingers on the cube ({plan.close_at}-{plan.open_at} s): median {g['median_ms']:.1f} ms per frame, "
-          f"p95 {g['p95_ms']:.1f} ms, Newton {g['newton']:.1f}, CG {g['cg']:.0f} per frame, "
+          f"p95 {g['p95_ms']:.1f} ms, mean {g['mean_ms']:.1f} ms, Newton {g['newton']:.1f}, CG {g['cg']:.0f} per frame, "
           f"unconverged frames {g['unconverged']} of {g['frames']}")
 
 
