@@ -197,6 +197,16 @@ def test_cli_bench_prints_the_frame_time(capsys):
     assert "--frames" in capsys.readouterr().err
 
 
+def test_bench_summary_is_in_milliseconds_per_frame():
+    from softhand.bench import summarise
+
+    frame = {"newton_iterations": 1, "matrix_builds": 1, "linear_iterations": 20, "residual": 1e-5, "converged": True, "inverted_tets": 0}
+    stats = [{**frame, "seconds": s} for s in (0.005, 0.005, 0.008)] + [{**frame, "seconds": 0.050, "newton_iterations": 8, "converged": False}]
+    r = summarise(stats)
+    assert r["median_ms"] == pytest.approx(6.5) and r["mean_ms"] == pytest.approx(17.0)
+    assert 8.0 < r["p95_ms"] < 50.0 and r["newton"] == pytest.approx(2.75) and r["unconverged"] == 1
+
+
 def test_cli_demo_writes_the_scene_with_its_cube(tmp_path, capsys):
     from pxr import Usd, UsdGeom
 
