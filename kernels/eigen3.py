@@ -9,6 +9,10 @@ as Rayleigh quotients of the final vectors. Several times cheaper than Warp's it
 
 import warp as wp
 
+from . import MODULE_OPTIONS
+
+wp.set_module_options(MODULE_OPTIONS)
+
 
 @wp.func
 def _row(A: wp.mat33d, i: int):

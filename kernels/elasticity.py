@@ -21,7 +21,10 @@ All quantities float64, SI units (Pa, m, J).
 
 import warp as wp
 
+from . import MODULE_OPTIONS
 from .eigen3 import symmetric_eigen3
+
+wp.set_module_options(MODULE_OPTIONS)
 
 TET_HESSIAN_BLOCKS = 16
 """3x3 Hessian blocks written per tet, (a, b) at ``tet * 16 + 4 a + b``."""

@@ -15,10 +15,13 @@ the point-space Hessians here are already positive semi-definite).
 
 import warp as wp
 
+from . import MODULE_OPTIONS
 from .friction import df1 as friction_df1
 from .friction import f0 as friction_f0
 from .friction import f1_over_y as friction_f1_over_y
 from .springs import lever_curvature
+
+wp.set_module_options(MODULE_OPTIONS)
 
 FLOOR_HESSIAN_BLOCKS = 4
 """Blocks per sample: (translation, translation), (translation, rotation), (rotation, translation), (rotation, rotation)."""

@@ -5,6 +5,10 @@ Friction energy of a contact: ``mu lam f0(|u|)`` with ``u`` the tangential slip 
 
 import warp as wp
 
+from . import MODULE_OPTIONS
+
+wp.set_module_options(MODULE_OPTIONS)
+
 
 @wp.func
 def f0(y: wp.float64, eps: wp.float64):

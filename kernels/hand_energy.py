@@ -12,10 +12,13 @@ graph: 0.048 against 0.109 ms per evaluation), which sum in the same order.
 
 import warp as wp
 
+from . import MODULE_OPTIONS
 from .elasticity import tet_energy, tet_energy_at
 from .floor_contact import floor_energy, floor_energy_at
 from .joint_axes import axis_energy, axis_energy_at
 from .springs import spring_energy, spring_energy_at
+
+wp.set_module_options(MODULE_OPTIONS)
 
 CUDA_BLOCK = 64
 """Threads per block on CUDA."""

@@ -9,6 +9,10 @@ flesh and bones are damped, rigid objects are not). State arrays are float64, SI
 
 import warp as wp
 
+from . import MODULE_OPTIONS
+
+wp.set_module_options(MODULE_OPTIONS)
+
 
 @wp.func
 def rotation_exp(v: wp.vec3d):

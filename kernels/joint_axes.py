@@ -16,6 +16,10 @@ c's second derivative, and ``project_spd`` keeps only the Gauss–Newton part ``
 
 import warp as wp
 
+from . import MODULE_OPTIONS
+
+wp.set_module_options(MODULE_OPTIONS)
+
 AXIS_HESSIAN_BLOCKS = 4
 """3x3 blocks per term: (A, A), (A, B), (B, A), (B, B) on the two rotation unknowns."""
 

@@ -27,6 +27,10 @@ import functools
 import numpy as np
 import warp as wp
 
+from . import MODULE_OPTIONS
+
+wp.set_module_options(MODULE_OPTIONS)
+
 GAMMA, DELTA, RR = 0, 1, 2
 ALPHA, GAMMA_PREV, RR_START, TOL2 = 6, 8, 9, 10
 CG_ITER, CG_ITER_MATVEC, CG_CONTINUE, CG_MAX, CG_TOTAL, CG_BREAKDOWN, CG_ACTIVE = 0, 1, 2, 3, 4, 5, 6
@@ -170,7 +174,7 @@ def matvec_rows_kernel(rows: int, lanes: int):
     threads sum their part of the row in a tile, and the block adds its rows' u.w in one atomic add.
     On the CPU (a thread per block) only ``rows = lanes = 1`` compiles."""
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", module_options=MODULE_OPTIONS)
     def cg_matvec_rows(
         n: int,
         offsets: wp.array(dtype=int),

@@ -10,7 +10,10 @@ Counters (``nt`` array): ``N_ITER``, ``N_CONTINUE``, ``N_MAX``, ``LS_TRIES``, ``
 
 import warp as wp
 
+from . import MODULE_OPTIONS
 from .integrator import step_state
+
+wp.set_module_options(MODULE_OPTIONS)
 
 E0, E_TRIAL, SLOPE, ALPHA, RESIDUAL, TOL = 0, 1, 2, 3, 4, 5
 N_ITER, N_CONTINUE, N_MAX, LS_TRIES, LS_CONTINUE, LS_MAX, ACCEPTED, CONVERGED = 0, 1, 2, 3, 4, 5, 6, 7

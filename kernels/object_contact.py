@@ -19,9 +19,12 @@ object translation, object rotation).
 
 import warp as wp
 
+from . import MODULE_OPTIONS
 from .friction import df1 as friction_df1
 from .friction import f0 as friction_f0
 from .friction import f1_over_y as friction_f1_over_y
+
+wp.set_module_options(MODULE_OPTIONS)
 
 BOX = wp.constant(0)
 SPHERE = wp.constant(1)

@@ -18,6 +18,10 @@ floor_max``, a checkerboard of squares of ``checker_size`` metres. Rays that hit
 
 import warp as wp
 
+from . import MODULE_OPTIONS
+
+wp.set_module_options(MODULE_OPTIONS)
+
 NO_HIT = wp.constant(1.0e30)
 
 

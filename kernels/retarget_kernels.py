@@ -14,6 +14,10 @@ are indexed by joint DOF (pose index minus 6), bones in MANO order with ``parent
 
 import warp as wp
 
+from . import MODULE_OPTIONS
+
+wp.set_module_options(MODULE_OPTIONS)
+
 N_ROOT = 6
 N_TIPS = 5
 MAX_TRIALS = 10

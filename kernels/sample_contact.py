@@ -17,9 +17,12 @@ looking each (row, column) block up in the fixed pattern, which holds every (ski
 
 import warp as wp
 
+from . import MODULE_OPTIONS
 from .friction import df1 as friction_df1
 from .friction import f0 as friction_f0
 from .friction import f1_over_y as friction_f1_over_y
+
+wp.set_module_options(MODULE_OPTIONS)
 
 vec5i = wp.types.vector(length=5, dtype=int)
 

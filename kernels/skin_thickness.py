@@ -3,6 +3,10 @@ the inward normal, to the first other face it meets (the tet mesh's quality chec
 
 import warp as wp
 
+from . import MODULE_OPTIONS
+
+wp.set_module_options(MODULE_OPTIONS)
+
 
 @wp.kernel
 def thickness_below_faces(

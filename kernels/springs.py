@@ -20,6 +20,10 @@ the exact gradient and Hessian below; ``project_spd`` keeps only the Gauss–New
 import numpy as np
 import warp as wp
 
+from . import MODULE_OPTIONS
+
+wp.set_module_options(MODULE_OPTIONS)
+
 FIXED = wp.constant(0)
 NODE = wp.constant(1)
 BODY_POINT = wp.constant(2)
