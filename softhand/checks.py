@@ -8,6 +8,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+import warp as wp
 
 
 def number(name: str, value, *, minimum: float | None = None, positive: bool = False) -> float:
@@ -68,3 +69,13 @@ def file_path(name: str, value) -> Path:
     if not isinstance(value, (str, os.PathLike)):
         raise ValueError(f"{name} must be a file path (str or os.PathLike), got {type(value).__name__}")
     return Path(value)
+
+
+def warp_device(name: str, value) -> wp.context.Device:
+    """``value`` (``"cpu"``, ``"cuda"``, ``"cuda:1"`` or a Warp device) as a Warp device; a device this
+    machine lacks is a ``ValueError`` naming the argument (Warp raises a RuntimeError for ``"cuda"``
+    without a driver)."""
+    try:
+        return wp.get_device(value)
+    except (RuntimeError, ValueError) as e:
+        raise ValueError(f"{name} {value!r} is not available here ({e})") from None

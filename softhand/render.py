@@ -22,9 +22,9 @@ import warp as wp
 
 from kernels.raycast import render_image
 
+from .checks import warp_device
 from .files import write_atomically
 from .preview import check_png_path
-from .simulator import _device
 
 SKIN_PATH = "/World/Hand/Skin"
 OBJECTS_PATH = "/World/Objects"
@@ -194,7 +194,7 @@ def load_scene(path: str | os.PathLike, frame: float | None = None) -> Scene:
 def render_scene(scene: Scene, camera: Camera, device: str = "cpu") -> np.ndarray:
     """An (height, width, 3) uint8 RGB picture of ``scene`` seen by ``camera``, ray cast on the
     Warp ``device`` ("cpu" or "cuda")."""
-    device = _device(device)
+    device = warp_device("device", device)
     floor = scene.floor
     with wp.ScopedDevice(device):
         points = wp.array(scene.vertices, dtype=wp.vec3)

@@ -28,7 +28,7 @@ from kernels import retarget_kernels as rk
 
 from . import kinematics
 from .anthropometry import FINGER_BONE_START, TIP_ORDER
-from .checks import float_array, integer, number
+from .checks import float_array, integer, number, warp_device
 from .hand import Hand
 from .skeleton import N_ROOT_DOFS, PARENTS
 from .tracking import BASE_ROWS, TIP_ROWS, TrackedHand, palm_frame
@@ -93,7 +93,7 @@ class Retargeter:
         integer("max_iterations", max_iterations)
         self.hand = hand
         self.strategy = strategy
-        self.device = wp.get_device(device)
+        self.device = warp_device("device", device)
         self._scale: float | None = None
         self._rest = TrackedHand.from_pose(hand, hand.zero_pose())
         self._rest_frame = self._rest.palm_frame()[0]

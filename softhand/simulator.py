@@ -16,7 +16,7 @@ import warp as wp
 
 from kernels import linalg, newton
 
-from .checks import number, vector3
+from .checks import number, vector3, warp_device
 from .hand import Hand
 from .kinematics import check_pose, exp_so3
 from .objects import RIGID_OBJECT_TYPES
@@ -26,13 +26,6 @@ from .solver import NewtonSolver, SolverSettings
 START_PENETRATION_WARNING = 1e-3
 """m: a contact deeper than this after the first frame (or the first after :meth:`Simulator.reset`)
 means the scene started overlapped, and :meth:`Simulator.step` warns."""
-
-
-def _device(name) -> wp.context.Device:
-    try:
-        return wp.get_device(name)
-    except (RuntimeError, ValueError) as e:
-        raise ValueError(f"device {name!r} is not available here ({e})") from None
 
 
 class Simulator:
@@ -92,7 +85,7 @@ class Simulator:
         self.gravity = vector3("gravity", gravity)
         self.material = material or Material()
         self.settings = settings or SolverSettings()
-        self.device = _device(device)
+        self.device = warp_device("device", device)
         self.objects = objects
         self.model = build_hand_model(hand, self.material, self.dt, objects, self.friction)
         self.frame = 0

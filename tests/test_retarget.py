@@ -262,6 +262,9 @@ def test_bad_input_raises(hand):
         sh.Retargeter(hand, temporal=-1.0)
     with pytest.raises(ValueError, match="hand"):
         sh.Retargeter("hand")
+    for device in ["tpu"] + ([] if wp.is_cuda_available() else ["cuda"]):  # Warp raises RuntimeError for the second
+        with pytest.raises(ValueError, match="device"):
+            sh.Retargeter(hand, device=device)
     for name, bad in [("temporal", None), ("abduction", "x"), ("max_iterations", 2.7), ("max_iterations", np.inf)]:
         with pytest.raises(ValueError, match=name):
             sh.Retargeter(hand, **{name: bad})

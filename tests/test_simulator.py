@@ -110,8 +110,9 @@ def test_bad_arguments_raise(hand):
         sh.Simulator(hand, dt=0.0)
     with pytest.raises(ValueError, match="gravity"):
         sh.Simulator(hand, gravity=(0.0, np.nan, 0.0))
-    with pytest.raises(ValueError, match="device"):
-        sh.Simulator(hand, device="tpu")
+    for device in ["tpu"] + ([] if wp.is_cuda_available() else ["cuda"]):
+        with pytest.raises(ValueError, match="device"):
+            sh.Simulator(hand, device=device)
     for name, bad in [("dt", True), ("dt", "0.01"), ("dt", None), ("friction", [0.5]), ("floor", "0")]:
         with pytest.raises(ValueError, match=name):
             sh.Simulator(hand, **{name: bad})
