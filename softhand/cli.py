@@ -129,9 +129,11 @@ def _cmd_render(args: argparse.Namespace) -> None:
 
 def _cmd_bench(args: argparse.Namespace) -> None:
     from .bench import GRASP_TASKS, grasp_summary, run_grasp_task, time_fist_cycle
+    from .checks import warp_device
 
     if args.frames < 1:
         raise ValueError(f"--frames must be a positive number of frames, got {args.frames}")
+    warp_device("device", args.device)  # before the header line
     hand = load_hand(args.hand) if args.hand else load_hand(resolution=args.resolution)
     print(f"softhand bench: {hand.n_tets} tets, device {args.device} (ms per frame: median / p95 / mean)")
     rows = [("fist cycle", time_fist_cycle(hand, args.device, args.frames), "")]

@@ -195,6 +195,9 @@ def test_cli_bench_prints_the_frame_time(capsys):
     assert 0.0 < median <= p95 and mean > 0.0
     assert main(["bench", "--frames", "0"]) == 2
     assert "--frames" in capsys.readouterr().err
+    assert main(["bench", "--device", "tpu"]) == 2
+    out, err = capsys.readouterr()
+    assert "device 'tpu'" in err and "tets" not in out
 
 
 def test_bench_summary_is_in_milliseconds_per_frame():
