@@ -233,9 +233,7 @@ class TrackedHand:
         selfie image: swap it for an unmirrored camera).
         """
         _check_side(side)
-        arr = float_array("landmarks", landmarks, finite=False)
-        if arr.shape != (N_JOINTS, 3):
-            raise ValueError(f"landmarks must have shape ({N_JOINTS}, 3), got {arr.shape}")
+        arr = float_array("landmarks", landmarks, (N_JOINTS, 3), finite=False)
         return cls(arr * np.array([1.0, -1.0, -1.0]), side)
 
     @classmethod
