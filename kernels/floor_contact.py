@@ -3,10 +3,8 @@
 For a sample ``p = c_b + R_b r`` (r from the body's centre of mass, body frame):
 
 - normal: ``k/2 max(floor - p_y, 0)^2`` (penalty stiffness k, N/m per sample);
-- friction (IPC-style lagged Coulomb, Li et al. 2020): ``mu lam f0(|u|)`` with ``u`` the tangential
-  (x, z) displacement of the sample over the frame, ``lam`` the sample's normal force at the start of
-  the frame, and ``f0`` the C1 smoothing of ``|u|`` over ``eps = eps_v h`` (static friction becomes a
-  stiff spring that lets the sample creep at most ``eps_v``).
+- friction (kernels/friction.py): ``mu lam f0(|u|)`` with ``u`` the tangential (x, z) offset of the
+  sample from its anchor on the floor, ``lam`` the sample's normal force at the start of the frame.
 
 Unknown layout and the body-point chain rule follow kernels/springs.py (translation block
 ``n_nodes + 2b``, rotation block ``n_nodes + 2b + 1``; ``project_spd`` drops the lever's second-order term;
@@ -19,6 +17,7 @@ from . import MODULE_OPTIONS
 from .friction import df1 as friction_df1
 from .friction import f0 as friction_f0
 from .friction import f1_over_y as friction_f1_over_y
+from .friction import slide_anchor
 from .springs import lever_curvature
 
 wp.set_module_options(MODULE_OPTIONS)
@@ -42,15 +41,22 @@ def floor_lag(
     body_com: wp.array(dtype=wp.vec3d),
     body_rot: wp.array(dtype=wp.mat33d),
     floor: wp.float64,
-    normal_force_out: wp.array(dtype=wp.float64),
-    position_out: wp.array(dtype=wp.vec3d),
+    eps: wp.float64,
+    normal_force: wp.array(dtype=wp.float64),
+    anchor: wp.array(dtype=wp.vec3d),
 ):
-    """At the start of a frame: each sample's normal force and position, for the lagged friction."""
+    """At the start of a frame: each sample's normal force, and its friction anchor, kept (or dragged
+    behind, :func:`kernels.friction.slide_anchor`) if the sample was in contact at the last frame's
+    start too, else set where the sample is."""
     i = wp.tid()
     b = sample_body[i]
     p = body_com[b] + body_rot[b] * sample_local[i]
-    normal_force_out[i] = stiffness[i] * wp.max(floor - p[1], wp.float64(0.0))
-    position_out[i] = p
+    lam = stiffness[i] * wp.max(floor - p[1], wp.float64(0.0))
+    if lam > wp.float64(0.0) and normal_force[i] > wp.float64(0.0):
+        anchor[i] = anchor[i] + slide_anchor(_tangential(p - anchor[i]), eps)
+    else:
+        anchor[i] = p
+    normal_force[i] = lam
 
 
 @wp.func
@@ -61,7 +67,7 @@ def floor_energy_at(
     stiffness: wp.array(dtype=wp.float64),
     friction: wp.array(dtype=wp.float64),
     normal_force: wp.array(dtype=wp.float64),
-    start_position: wp.array(dtype=wp.vec3d),
+    anchor: wp.array(dtype=wp.vec3d),
     body_com: wp.array(dtype=wp.vec3d),
     body_rot: wp.array(dtype=wp.mat33d),
     floor: wp.float64,
@@ -74,7 +80,7 @@ def floor_energy_at(
     e = wp.float64(0.5) * stiffness[i] * depth * depth
     lam = normal_force[i]
     if lam > wp.float64(0.0):
-        e += friction[i] * lam * friction_f0(wp.length(_tangential(p - start_position[i])), eps)
+        e += friction[i] * lam * friction_f0(wp.length(_tangential(p - anchor[i])), eps)
     return e
 
 
@@ -85,14 +91,14 @@ def floor_energy(
     stiffness: wp.array(dtype=wp.float64),
     friction: wp.array(dtype=wp.float64),
     normal_force: wp.array(dtype=wp.float64),
-    start_position: wp.array(dtype=wp.vec3d),
+    anchor: wp.array(dtype=wp.vec3d),
     body_com: wp.array(dtype=wp.vec3d),
     body_rot: wp.array(dtype=wp.mat33d),
     floor: wp.float64,
     eps: wp.float64,
     energy_out: wp.array(dtype=wp.float64),
 ):
-    e = floor_energy_at(wp.tid(), sample_body, sample_local, stiffness, friction, normal_force, start_position, body_com, body_rot, floor, eps)
+    e = floor_energy_at(wp.tid(), sample_body, sample_local, stiffness, friction, normal_force, anchor, body_com, body_rot, floor, eps)
     wp.atomic_add(energy_out, 0, e)
 
 
@@ -103,7 +109,7 @@ def floor_gradient_hessian(
     stiffness: wp.array(dtype=wp.float64),
     friction: wp.array(dtype=wp.float64),
     normal_force: wp.array(dtype=wp.float64),
-    start_position: wp.array(dtype=wp.vec3d),
+    anchor: wp.array(dtype=wp.vec3d),
     body_com: wp.array(dtype=wp.vec3d),
     body_rot: wp.array(dtype=wp.mat33d),
     floor: wp.float64,
@@ -125,7 +131,7 @@ def floor_gradient_hessian(
         K[1, 1] = stiffness[i]
     lam = normal_force[i]
     if lam > wp.float64(0.0):
-        u = _tangential(p - start_position[i])
+        u = _tangential(p - anchor[i])
         y = wp.length(u)
         w = friction[i] * lam
         g_over_y = w * friction_f1_over_y(y, eps)

@@ -1,6 +1,18 @@
-"""Smoothed Coulomb friction (IPC, Li et al., "Incremental Potential Contact", 2020): ``f0`` is a C1 stand-in for ``|u|`` that is
-quadratic below ``eps`` (static friction as a stiff spring) and exact above it; ``f1 = f0'``.
-Friction energy of a contact: ``mu lam f0(|u|)`` with ``u`` the tangential slip over the frame.
+"""Smoothed Coulomb friction with persistent sliding anchors.
+
+Each contact keeps an *anchor*: the point of the other surface it is stuck to. Its friction energy
+within a frame is ``mu lam f0(|u|)`` with ``u`` the tangential offset of the contact from its anchor,
+``lam`` the contact's normal force at the frame's start (lagged, as in IPC, Li et al. 2020) and ``f0``
+IPC's C1 stand-in for ``|u|``: quadratic below ``eps`` (friction as a spring of stiffness
+``2 mu lam / eps`` at rest) and exact above it, where the force is the full ``mu lam``.
+
+Between frames (:func:`slide_anchor`) an anchor that the contact has pulled farther than ``eps`` is
+dragged along behind it to ``eps`` away; one that stays within ``eps`` stays put. So a sticking contact
+holds its place however long it sticks (no creep: the anchor does not move), and a sliding one feels
+``mu lam``, as Coulomb's law says. This is the sliding-anchor friction of CLAP (Verschoor, Lobo and
+Otaduy, IEEE VR 2018) with IPC's smoothing: ``eps`` can be a tenth of a millimetre, soft enough for
+Newton to converge in a few iterations, because it is a length of elastic give rather than, as with
+IPC's lagged friction alone, a slip speed times the time step (1 um at 1e-4 m/s and 90 Hz).
 """
 
 import warp as wp
@@ -29,3 +41,13 @@ def df1(y: wp.float64, eps: wp.float64):
     if y < eps:
         return -wp.float64(2.0) * y / (eps * eps) + wp.float64(2.0) / eps
     return wp.float64(0.0)
+
+
+@wp.func
+def slide_anchor(u: wp.vec3d, eps: wp.float64):
+    """How far an anchor moves (m, along ``u``) when its contact sits at tangential offset ``u`` from
+    it: none within ``eps``, else to ``eps`` behind the contact."""
+    y = wp.length(u)
+    if y <= eps:
+        return wp.vec3d()
+    return (wp.float64(1.0) - eps / y) * u

@@ -57,7 +57,7 @@ def hand_energy(
     floor_stiffness: wp.array(dtype=wp.float64),
     floor_friction: wp.array(dtype=wp.float64),
     normal_force: wp.array(dtype=wp.float64),
-    start_position: wp.array(dtype=wp.vec3d),
+    anchor: wp.array(dtype=wp.vec3d),
     floor: wp.float64,
     eps: wp.float64,
     energy_out: wp.array(dtype=wp.float64),
@@ -81,7 +81,7 @@ def hand_energy(
                 i -= n_axes
                 if i < n_floor:
                     e = floor_energy_at(
-                        i, sample_body, sample_local, floor_stiffness, floor_friction, normal_force, start_position, body_com, body_rot, floor, eps
+                        i, sample_body, sample_local, floor_stiffness, floor_friction, normal_force, anchor, body_com, body_rot, floor, eps
                     )
     total = wp.tile_sum(wp.tile(e, preserve_type=True))[0]
     if lane == 0:

@@ -175,8 +175,8 @@ def newton_decide(
     contact_stats: wp.array(dtype=wp.float64),
     hessian_period: int,
 ):
-    """After a line search: commit its energy; stop when converged (the accepted step below the
-    tolerance, and a full step unless the last frame had contacts), stuck or out of iterations; else
+    """After a line search: commit its energy; stop when converged (a full step below the tolerance),
+    stuck or out of iterations; else
     decide whether the next iteration rebuilds the matrix (:func:`hessian_due`) and reset the line search."""
     it = nt[N_ITER] + 1
     nt[N_ITER] = it
@@ -184,10 +184,9 @@ def newton_decide(
     if accepted:
         ls[E0] = ls[E_TRIAL]
     history[it] = ls[E0]
-    # Without contacts a step the line search cut short does not count as converged (its alpha x step
-    # can be tiny while the state is millimetres off); with them it does (see the README's Grasping).
-    full = ls[ALPHA] == wp.float64(1.0) or contact_stats[1] != wp.float64(0.0)
-    converged = accepted and full and ls[RESIDUAL] < ls[TOL]
+    # A step the line search cut short does not count as converged: its alpha x step can be tiny while
+    # the state is millimetres off.
+    converged = accepted and ls[ALPHA] == wp.float64(1.0) and ls[RESIDUAL] < ls[TOL]
     nt[CONVERGED] = wp.where(converged, 1, 0)
     go = accepted and not converged and it < nt[N_MAX]
     nt[N_CONTINUE] = wp.where(go, 1, 0)

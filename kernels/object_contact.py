@@ -3,10 +3,10 @@ Coulomb friction.
 
 For node ``x`` and object (centre of mass ``c``, rotation ``R``, shape ``s``) the node's position in
 the object's centre-of-mass frame is ``p = R^T (x - c)`` and its signed distance ``sdf_s(p)`` (negative
-inside). The penalty is ``k/2 max(-sdf, 0)^2``. Friction (IPC-style, as in kernels/floor_contact.py) is
-``mu lam f0(|u|)`` with ``u = T (x - c - R r)``: ``r`` the object's material point under the node at the
-start of the frame, ``lam`` the normal force there and ``T`` the projector onto that contact's tangent
-plane. With ``w = dx - dc + d x dtheta`` (``d = x - c``) the variation of the node relative to the
+inside). The penalty is ``k/2 max(-sdf, 0)^2``. Friction (kernels/friction.py) is ``mu lam f0(|u|)``
+with ``u = T (x - c - R r)``: ``r`` the node's friction anchor, a material point of the object (in its
+centre-of-mass frame), ``lam`` the normal force at the frame's start and ``T`` the projector onto that
+contact's tangent plane then. With ``w = dx - dc + d x dtheta`` (``d = x - c``) the variation of the node relative to the
 object, the gradient is exact and the Hessian is the Gauss–Newton ``J^T K J`` (positive semi-definite).
 
 Shapes (``shape_kind``, ``shape_size``, ``shape_mesh``, ``shape_offset`` = the shape frame's origin in
@@ -23,6 +23,7 @@ from . import MODULE_OPTIONS
 from .friction import df1 as friction_df1
 from .friction import f0 as friction_f0
 from .friction import f1_over_y as friction_f1_over_y
+from .friction import slide_anchor
 
 wp.set_module_options(MODULE_OPTIONS)
 
@@ -96,23 +97,33 @@ def contact_lag(
     shape_mesh: wp.array(dtype=wp.uint64),
     shape_offset: wp.array(dtype=wp.vec3d),
     stiffness: wp.float64,
+    eps: wp.float64,
     x: wp.array(dtype=wp.vec3d),
     body_com: wp.array(dtype=wp.vec3d),
     body_rot: wp.array(dtype=wp.mat33d),
-    normal_force_out: wp.array2d(dtype=wp.float64),
+    normal_force: wp.array2d(dtype=wp.float64),
     normal_out: wp.array2d(dtype=wp.vec3d),
-    material_point_out: wp.array2d(dtype=wp.vec3d),
+    material_point: wp.array2d(dtype=wp.vec3d),
 ):
-    """At the start of a frame, per (node, object): normal force, world normal, object material point."""
+    """At the start of a frame, per (node, object): normal force, world normal, and the friction
+    anchor: kept (or dragged behind, :func:`kernels.friction.slide_anchor`) if the pair was in contact
+    at the last frame's start too, else the object's material point under the node."""
     i, o = wp.tid()
     b = object_body[o]
     R = body_rot[b]
-    xi = x[skin_nodes[i]]
-    p = wp.transpose(R) * (xi - body_com[b])
+    d = x[skin_nodes[i]] - body_com[b]
+    p = wp.transpose(R) * d
     depth = -shape_sdf(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
-    normal_force_out[i, o] = stiffness * wp.max(depth, wp.float64(0.0))
-    normal_out[i, o] = R * shape_normal(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
-    material_point_out[i, o] = p
+    n = R * shape_normal(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
+    lam = stiffness * wp.max(depth, wp.float64(0.0))
+    if lam > wp.float64(0.0) and normal_force[i, o] > wp.float64(0.0):
+        r = material_point[i, o]
+        u = (wp.identity(3, dtype=wp.float64) - wp.outer(n, n)) * (d - R * r)
+        material_point[i, o] = r + wp.transpose(R) * slide_anchor(u, eps)
+    else:
+        material_point[i, o] = p
+    normal_force[i, o] = lam
+    normal_out[i, o] = n
 
 
 @wp.func

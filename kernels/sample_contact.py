@@ -4,9 +4,10 @@ between skin nodes.
 At the start of a frame each sample picks the skin triangle nearest to it (among the faces around its
 nearest skin node) if it lies within ``margin``, and keeps that triangle's outward normal ``n`` and the
 barycentric weights ``b`` of its closest point (lagged, like the friction basis). The energy is then
-``k/2 min(g, 0)^2`` with ``g = n . (p - sum_m b_m x_m)``, ``p = c + R r`` the sample, plus lagged
-smoothed Coulomb friction ``mu lam f0(|u|)`` on the sample's tangential slip ``u`` over its triangle
-since the frame's start (kernels/friction.py). Both are functions of the offset ``p - sum_m b_m x_m``,
+``k/2 min(g, 0)^2`` with ``g = n . (p - sum_m b_m x_m)``, ``p = c + R r`` the sample, plus
+smoothed Coulomb friction ``mu lam f0(|u|)`` (kernels/friction.py) on the sample's tangential offset
+``u`` from its anchor, a material point of the skin kept from frame to frame as the sample's offset
+from its triangle point at the frame's start. Both are functions of the offset ``p - sum_m b_m x_m``,
 linear in the unknowns apart from the rotation's lever, so the gradient is exact and the Gauss–Newton
 Hessian over the sample's body and the triangle's three nodes is positive semi-definite.
 
@@ -21,6 +22,7 @@ from . import MODULE_OPTIONS
 from .friction import df1 as friction_df1
 from .friction import f0 as friction_f0
 from .friction import f1_over_y as friction_f1_over_y
+from .friction import slide_anchor
 
 wp.set_module_options(MODULE_OPTIONS)
 
@@ -81,17 +83,27 @@ def sample_lag(
     body_com: wp.array(dtype=wp.vec3d),
     body_rot: wp.array(dtype=wp.mat33d),
     stiffness: wp.float64,
-    face_out: wp.array(dtype=int),
+    eps: wp.float64,
+    face: wp.array(dtype=int),
     normal_out: wp.array(dtype=wp.vec3d),
-    weights_out: wp.array(dtype=wp.vec3d),
-    normal_force_out: wp.array(dtype=wp.float64),
-    start_offset_out: wp.array(dtype=wp.vec3d),
+    weights: wp.array(dtype=wp.vec3d),
+    normal_force: wp.array(dtype=wp.float64),
+    anchor_offset: wp.array(dtype=wp.vec3d),
 ):
-    """Per sample: the nearest skin triangle within ``margin`` (or -1), its normal, the weights, and
-    for friction the normal force and the sample's offset from its triangle point at the frame's start."""
+    """Per sample: the nearest skin triangle within ``margin`` (or -1), its normal, the weights of the
+    sample's closest point on it, the normal force, and the friction anchor as an offset from that
+    point: where the anchor of the last frame's start is now on the skin (kept, or dragged behind by
+    :func:`kernels.friction.slide_anchor`) if the sample was in contact then too, else the sample's
+    own offset (no pull)."""
     s = wp.tid()
     b = sample_body[s]
     p = body_com[b] + body_rot[b] * sample_local[s]
+    anchored = face[s] >= 0 and normal_force[s] > wp.float64(0.0)
+    anchor = p
+    if anchored:
+        f = faces[face[s]]
+        w = weights[s]
+        anchor = w[0] * x[f[0]] + w[1] * x[f[1]] + w[2] * x[f[2]] + anchor_offset[s]
     best = int(-1)
     best_d2 = margin * margin
     for k in range(skin_nodes.shape[0]):
@@ -100,12 +112,13 @@ def sample_lag(
         if d2 < best_d2:
             best_d2 = d2
             best = k
-    face_out[s] = -1
-    normal_force_out[s] = wp.float64(0.0)
+    face[s] = -1
+    normal_force[s] = wp.float64(0.0)
     if best < 0:
         return
     best_face = int(-1)
     best_d2 = margin * margin
+    q_best = wp.vec3d()
     for j in range(node_face_offsets[best], node_face_offsets[best + 1]):
         f = faces[node_faces[j]]
         xa = x[f[0]]
@@ -117,13 +130,21 @@ def sample_lag(
         if d2 <= best_d2:
             best_d2 = d2
             best_face = node_faces[j]
-            weights_out[s] = w
+            weights[s] = w
             normal_out[s] = wp.normalize(wp.cross(xb - xa, xc - xa))
-            start_offset_out[s] = p - q
-    face_out[s] = best_face
-    if best_face >= 0:
-        g = wp.dot(normal_out[s], start_offset_out[s])
-        normal_force_out[s] = stiffness * wp.max(-g, wp.float64(0.0))
+            q_best = q
+    face[s] = best_face
+    if best_face < 0:
+        return
+    n = normal_out[s]
+    lam = stiffness * wp.max(-wp.dot(n, p - q_best), wp.float64(0.0))
+    normal_force[s] = lam
+    if lam > wp.float64(0.0) and anchored:
+        u = (wp.identity(3, dtype=wp.float64) - wp.outer(n, n)) * (p - anchor)
+        anchor = anchor + slide_anchor(u, eps)
+    else:
+        anchor = p
+    anchor_offset[s] = anchor - q_best
 
 
 @wp.func
@@ -143,7 +164,7 @@ def _gap(s: int, sample_body: wp.array(dtype=int), sample_local: wp.array(dtype=
 def sample_energy(
     sample_body: wp.array(dtype=int), sample_local: wp.array(dtype=wp.vec3d), faces: wp.array(dtype=wp.vec3i),
     face: wp.array(dtype=int), normal: wp.array(dtype=wp.vec3d), weights: wp.array(dtype=wp.vec3d),
-    normal_force: wp.array(dtype=wp.float64), start_offset: wp.array(dtype=wp.vec3d),
+    normal_force: wp.array(dtype=wp.float64), anchor_offset: wp.array(dtype=wp.vec3d),
     friction: wp.array(dtype=wp.float64), stiffness: wp.float64, eps: wp.float64, x: wp.array(dtype=wp.vec3d),
     body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d), energy_out: wp.array(dtype=wp.float64),
 ):  # fmt: skip
@@ -156,15 +177,15 @@ def sample_energy(
         e = wp.float64(0.5) * stiffness * g * g
     lam = normal_force[s]
     if lam > wp.float64(0.0):
-        u = _slip(normal[s], offset, start_offset[s])
+        u = _slip(normal[s], offset, anchor_offset[s])
         e += friction[s] * lam * friction_f0(wp.length(u), eps)
     wp.atomic_add(energy_out, 0, e)
 
 
 @wp.func
-def _slip(n: wp.vec3d, offset: wp.vec3d, start_offset: wp.vec3d):
-    """Tangential slip of the sample over its triangle since the frame's start."""
-    return (wp.identity(3, dtype=wp.float64) - wp.outer(n, n)) * (offset - start_offset)
+def _slip(n: wp.vec3d, offset: wp.vec3d, anchor_offset: wp.vec3d):
+    """Tangential offset of the sample from its friction anchor."""
+    return (wp.identity(3, dtype=wp.float64) - wp.outer(n, n)) * (offset - anchor_offset)
 
 
 @wp.func
@@ -198,7 +219,7 @@ def _add_block(values: wp.array(dtype=wp.mat33d), offsets: wp.array(dtype=int), 
 def sample_gradient_hessian(
     sample_body: wp.array(dtype=int), sample_local: wp.array(dtype=wp.vec3d), faces: wp.array(dtype=wp.vec3i),
     face: wp.array(dtype=int), normal: wp.array(dtype=wp.vec3d), weights: wp.array(dtype=wp.vec3d),
-    normal_force: wp.array(dtype=wp.float64), start_offset: wp.array(dtype=wp.vec3d),
+    normal_force: wp.array(dtype=wp.float64), anchor_offset: wp.array(dtype=wp.vec3d),
     friction: wp.array(dtype=wp.float64), stiffness: wp.float64, eps: wp.float64, x: wp.array(dtype=wp.vec3d),
     body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d), n_nodes: int,
     grad_out: wp.array(dtype=wp.vec3d), add_blocks: int, bsr_offsets: wp.array(dtype=int),
@@ -221,7 +242,7 @@ def sample_gradient_hessian(
         K = stiffness * wp.outer(n, n)
     lam = normal_force[s]
     if lam > wp.float64(0.0):
-        u = _slip(n, offset, start_offset[s])
+        u = _slip(n, offset, anchor_offset[s])
         y = wp.length(u)
         w = friction[s] * lam
         g_over_y = w * friction_f1_over_y(y, eps)

@@ -78,6 +78,11 @@ def trial_row(result: TrialResult, trial: int) -> dict:
     }
 
 
+def trial_rng(seed: int, length: float, task: str, trial: int) -> np.random.Generator:
+    """The random generator of one trial of the study: its user's timing, tracker noise and jitter."""
+    return np.random.default_rng([seed, round(length * 1e4), tuple(TASKS).index(task), trial])
+
+
 def _check_choices(name: str, values: Sequence[str], allowed: Sequence[str]) -> tuple[str, ...]:
     values = (values,) if isinstance(values, str) else tuple(values)
     bad = [v for v in values if v not in allowed]
@@ -160,7 +165,7 @@ def run_experiment(
             if (task, user.squeeze) not in virtual:
                 virtual[task, user.squeeze] = virtual_grip(hand, make_task(task), user.squeeze)
             grips[length, task] = user_grip(hand, user, make_task(task), virtual[task, user.squeeze])
-        rng = np.random.default_rng([seed, round(length * 1e4), tuple(TASKS).index(task), trial])
+        rng = trial_rng(seed, length, task, trial)
         result = run_trial(hand, user, make_task(task), strategy, device=device, rng=rng, max_attempts=max_attempts,
                            grip=grips[length, task])  # fmt: skip
         rows.append(trial_row(result, trial))

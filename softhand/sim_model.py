@@ -42,8 +42,8 @@ class Material:
         track_stiffness: N/m pulling each bone's centre of mass to the target pose.
         track_rotation_stiffness: N m/rad pulling each bone's orientation to the target pose.
         contact_stiffness: N/m of the penalty at each contact sample.
-        friction_velocity: m/s, the slip speed below which friction acts as a spring (static friction
-            lets a contact creep at most this fast).
+        stick_distance: m, the elastic give of static friction: a contact this far from its friction
+            anchor feels the full Coulomb force, and beyond it the anchor slides (kernels/friction.py).
     """
 
     youngs_modulus: float = 50e3
@@ -57,7 +57,7 @@ class Material:
     track_stiffness: float = 2000.0
     track_rotation_stiffness: float = 4.0
     contact_stiffness: float = 4000.0
-    friction_velocity: float = 1e-4
+    stick_distance: float = 1e-4
 
     def __post_init__(self) -> None:
         for name in self.__dataclass_fields__:

@@ -96,7 +96,7 @@ class Simulator:
                 self.settings,
                 self.device,
                 self.floor,
-                self.material.friction_velocity * self.dt,
+                self.material.stick_distance,
                 self.material.contact_stiffness,
             )
         self._graph = None
@@ -136,6 +136,7 @@ class Simulator:
         solver.v.zero_()
         solver.v_last.zero_()
         solver.assume_contact()
+        solver.forget_contacts()
         self.frame = 0
         self.stats = {}
         self.set_target(q)

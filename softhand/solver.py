@@ -198,7 +198,7 @@ class NewtonSolver:
             wp.array(model.floor_stiffness, dtype=wp.float64, device=d),
             wp.array(model.floor_friction, dtype=wp.float64, device=d),
             wp.zeros(self.n_floor, dtype=wp.float64, device=d),  # normal force at the frame's start
-            wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),  # position at the frame's start
+            wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),  # friction anchor
         ]
         self.contact_stats = wp.zeros(3, dtype=wp.float64, device=d)
         n_obj = len(model.object_shape_kind)
@@ -242,7 +242,7 @@ class NewtonSolver:
                 wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),  # normal
                 wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),  # barycentric weights
                 wp.zeros(self.n_floor, dtype=wp.float64, device=d),  # normal force
-                wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),  # offset at the frame's start
+                wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),  # friction anchor's offset from the triangle point
             ]
         self.body_damping = wp.array(model.body_damping, dtype=wp.float64, device=d)
         self.element_block = ELEMENT_BLOCK if wp.get_device(d).is_cuda else 256  # 256: Warp's default
@@ -473,15 +473,23 @@ class NewtonSolver:
                 block_dim=self.element_block,
             )  # fmt: skip
 
+    def forget_contacts(self) -> None:
+        """Drop every contact's friction anchor (after a reset the hand is elsewhere): the next frame
+        anchors each contact where it is."""
+        self.floor[4].zero_()
+        if self.n_skin:
+            self.sample_lag[3].zero_()
+            self.contact_lag[0].zero_()
+
     def _lag_contacts(self) -> None:
         """The lagged contact data, from the frame's start state: each contact's normal force, normal and
-        where its slip is measured from, and each object sample's skin triangle."""
+        friction anchor (kernels/friction.py), and each object sample's skin triangle."""
         d = self.device
         if self.n_floor:
             wp.launch(
                 floor_contact.floor_lag,
                 self.n_floor,
-                [self.floor[0], self.floor[1], self.floor[2], self.com_prev, self.rot_prev, self.floor_height, self.floor[4], self.floor[5]],
+                [self.floor[0], self.floor[1], self.floor[2], self.com_prev, self.rot_prev, self.floor_height, self.friction_eps, self.floor[4], self.floor[5]],
                 device=d,
                 block_dim=self.element_block,
             )
@@ -491,7 +499,7 @@ class NewtonSolver:
                 self.n_floor,
                 [
                     self.floor[0], self.floor[1], self.contact[0], self.node_face_offsets, self.node_faces, self.faces,
-                    SAMPLE_MARGIN, self.x_prev, self.com_prev, self.rot_prev, self.contact_stiffness, *self.sample_lag,
+                    SAMPLE_MARGIN, self.x_prev, self.com_prev, self.rot_prev, self.contact_stiffness, self.friction_eps, *self.sample_lag,
                 ],
                 device=d,
                 block_dim=self.element_block,
@@ -499,7 +507,7 @@ class NewtonSolver:
             wp.launch(
                 object_contact.contact_lag,
                 (self.n_skin, self.n_objects),
-                [*self.contact[:6], self.contact_stiffness, self.x_prev, self.com_prev, self.rot_prev, *self.contact_lag],
+                [*self.contact[:6], self.contact_stiffness, self.friction_eps, self.x_prev, self.com_prev, self.rot_prev, *self.contact_lag],
                 device=d,
                 block_dim=self.element_block,
             )

@@ -72,6 +72,7 @@ class TrialResult:
             scaled tracked ones (the retargeting's features), m.
         palm_rotation: (F, 3, 3) the simulated palm bone's orientation.
         penetration: (F,) m; step_seconds: (F,) wall time of each simulation step, s.
+        converged: (F,) whether each frame met the Newton tolerance (``Simulator.stats``).
     """
 
     strategy: str
@@ -105,6 +106,7 @@ class TrialResult:
     palm_rotation: np.ndarray = field(repr=False)
     penetration: np.ndarray = field(repr=False)
     step_seconds: np.ndarray = field(repr=False)
+    converged: np.ndarray = field(repr=False)
 
     @property
     def pad_gap(self) -> np.ndarray:
@@ -270,7 +272,7 @@ def run_trial(
                     sim_tips=simulated_tips(hand, bones)[:2],
                     virtual_tips=wrist + scale * (tracked.fingertips[:2] - wrist),
                     palm_rotation=bones[0, :3, :3], penetration=sim.stats["max_penetration"],
-                    step_seconds=sim.stats["seconds"],
+                    step_seconds=sim.stats["seconds"], converged=sim.stats["converged"],
                 )  # fmt: skip
             review = _AttemptReview(task, log.arrays(first), sim.dt)
             reviews.append(review)

@@ -196,8 +196,9 @@ def test_the_extrapolated_start_lets_smooth_motion_converge_in_one_newton_iterat
     assert at_least <= one <= at_most, f"{one} of 55 frames in one Newton iteration"
 
 
-@pytest.mark.parametrize("alpha, contacts, converged", [(1.0, 0.0, 1), (0.25, 0.0, 0), (0.25, 3.0, 1)])
-def test_a_cut_step_counts_as_converged_only_with_contacts(alpha, contacts, converged):
+@pytest.mark.parametrize("alpha, contacts, converged", [(1.0, 0.0, 1), (0.25, 0.0, 0), (1.0, 3.0, 1), (0.25, 3.0, 0)])
+def test_only_a_whole_newton_step_counts_as_converged(alpha, contacts, converged):
+    """A step the line search cut short is no sign of convergence, with contacts or without."""
     ls = np.zeros(newton.N_LS_SCALARS)
     ls[newton.ALPHA], ls[newton.RESIDUAL], ls[newton.TOL] = alpha, 1e-6, 1e-4
     nt = np.zeros(newton.N_NEWTON_INTS, dtype=np.int32)
