@@ -175,8 +175,8 @@ def newton_decide(
     contact_stats: wp.array(dtype=wp.float64),
     hessian_period: int,
 ):
-    """After a line search: commit its energy; stop when converged (a full step below the tolerance),
-    stuck or out of iterations; else
+    """After a line search: commit its energy; stop when converged (the whole step below the
+    tolerance), stuck or out of iterations; else
     decide whether the next iteration rebuilds the matrix (:func:`hessian_due`) and reset the line search."""
     it = nt[N_ITER] + 1
     nt[N_ITER] = it
@@ -184,9 +184,11 @@ def newton_decide(
     if accepted:
         ls[E0] = ls[E_TRIAL]
     history[it] = ls[E0]
-    # A step the line search cut short does not count as converged: its alpha x step can be tiny while
-    # the state is millimetres off.
-    converged = accepted and ls[ALPHA] == wp.float64(1.0) and ls[RESIDUAL] < ls[TOL]
+    # Converged when the whole Newton step is below the tolerance (RESIDUAL is alpha x its length):
+    # a step the line search cut short can be tiny while the state is millimetres off. A whole step
+    # that small converges the frame even where no trial lowered the energy: near the minimum the
+    # energy's round-off (float32 mesh distances) can exceed its decrease.
+    converged = ls[RESIDUAL] < ls[TOL] * ls[ALPHA]
     nt[CONVERGED] = wp.where(converged, 1, 0)
     go = accepted and not converged and it < nt[N_MAX]
     nt[N_CONTINUE] = wp.where(go, 1, 0)

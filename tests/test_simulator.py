@@ -196,13 +196,18 @@ def test_the_extrapolated_start_lets_smooth_motion_converge_in_one_newton_iterat
     assert at_least <= one <= at_most, f"{one} of 55 frames in one Newton iteration"
 
 
-@pytest.mark.parametrize("alpha, contacts, converged", [(1.0, 0.0, 1), (0.25, 0.0, 0), (1.0, 3.0, 1), (0.25, 3.0, 0)])
-def test_only_a_whole_newton_step_counts_as_converged(alpha, contacts, converged):
-    """A step the line search cut short is no sign of convergence, with contacts or without."""
+@pytest.mark.parametrize(
+    "alpha, residual, accepted, contacts, converged",
+    [(1.0, 1e-6, 1, 0.0, 1), (0.25, 5e-5, 1, 0.0, 0), (1.0, 1e-6, 1, 3.0, 1), (0.25, 5e-5, 1, 3.0, 0), (2.0**-10, 5e-8, 0, 3.0, 1)],
+)
+def test_a_frame_converges_on_the_whole_newton_step(alpha, residual, accepted, contacts, converged):
+    """The whole step (residual / alpha) must be below the tolerance, with contacts or without: a step
+    the line search cut short is no sign of convergence, and a whole step below the tolerance is one,
+    even where the line search found no lower energy (round-off near the minimum)."""
     ls = np.zeros(newton.N_LS_SCALARS)
-    ls[newton.ALPHA], ls[newton.RESIDUAL], ls[newton.TOL] = alpha, 1e-6, 1e-4
+    ls[newton.ALPHA], ls[newton.RESIDUAL], ls[newton.TOL] = alpha, residual, 1e-4
     nt = np.zeros(newton.N_NEWTON_INTS, dtype=np.int32)
-    nt[newton.ACCEPTED], nt[newton.N_MAX] = 1, 8
+    nt[newton.ACCEPTED], nt[newton.N_MAX] = accepted, 8
     ls, nt = wp.array(ls, dtype=wp.float64, device="cpu"), wp.array(nt, dtype=int, device="cpu")
     history = wp.zeros(9, dtype=wp.float64, device="cpu")
     stats = wp.array([0.0, contacts, 0.0], dtype=wp.float64, device="cpu")
