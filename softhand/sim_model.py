@@ -24,6 +24,11 @@ BONE_DENSITY = 1900.0
 """kg/m^3, cortical bone."""
 BONE_RADIUS_FRACTION = 0.4
 """Bone radius as a fraction of the skin radius around it."""
+RESTING_DEPTH = 1e-4
+"""m: how deep an object's weight at :data:`STANDARD_GRAVITY` presses its samples into what it rests
+on, at most (their stiffness grows with the mass from ``Material.contact_stiffness``)."""
+STANDARD_GRAVITY = 9.81
+"""m/s^2."""
 
 
 @dataclass(frozen=True)
@@ -270,7 +275,9 @@ class HandModel:
     inertia, body translational inertia, body rotational inertia (3 per body, along the principal
     axes), bone tracking position and orientation (3 per bone), whose fixed ends are rewritten every
     frame, then the static ties (coupling, joint anchors). Floor contact samples (``floor_*``) are
-    points of the objects, from their centres of mass in their body frames.
+    points of the objects, from their centres of mass in their body frames; they touch the floor, the
+    skin (kernels/sample_contact.py) and, as the pairs ``pair_sample`` x ``pair_object`` with the
+    coefficients ``pair_friction``, every other object (kernels/object_pair_contact.py).
     """
 
     n_nodes: int
@@ -298,6 +305,9 @@ class HandModel:
     object_thickness: np.ndarray
     object_meshes: tuple
     object_friction: np.ndarray
+    pair_sample: np.ndarray
+    pair_object: np.ndarray
+    pair_friction: np.ndarray
 
     @property
     def n_blocks(self) -> int:
@@ -379,6 +389,13 @@ def build_hand_model(hand: Hand, material: Material, dt: float, objects=(), fric
     samples = [o.surface_samples() - o.com_local() for o in objects]
     floor_body = np.concatenate([np.full(len(p), 16 + k) for k, p in enumerate(samples)]) if objects else np.zeros(0)
     friction_of = [friction if o.friction is None else o.friction for o in objects]
+    # Stiff enough that an object's weight on a sixth of its samples (a box's face) sinks it at most
+    # RESTING_DEPTH: the penalty's resting depth does not grow with the mass.
+    sample_stiffness = [np.full(len(p), max(material.contact_stiffness, 6.0 * o.total_mass() * STANDARD_GRAVITY / (len(p) * RESTING_DEPTH)))
+                        for o, p in zip(objects, samples)]  # fmt: skip
+    owner = floor_body.astype(int) - 16
+    pairs = [(s, o) for s in range(len(owner)) for o in range(len(objects)) if o != owner[s]]
+    pair_sample, pair_object = (np.array(c, dtype=np.int32).reshape(-1) for c in zip(*pairs)) if pairs else (np.zeros(0, np.int32),) * 2
     return HandModel(
         n_nodes=n,
         rest_positions=x.copy(),
@@ -395,7 +412,7 @@ def build_hand_model(hand: Hand, material: Material, dt: float, objects=(), fric
         object_com_local=np.array([o.com_local() for o in objects]).reshape(-1, 3),
         floor_body=floor_body.astype(np.int32),
         floor_local=np.concatenate(samples).reshape(-1, 3) if objects else np.zeros((0, 3)),
-        floor_stiffness=np.full(len(floor_body), material.contact_stiffness),
+        floor_stiffness=np.concatenate(sample_stiffness) if objects else np.zeros(0),
         body_damping=body_damping,
         skin_nodes=np.unique(hand.surface_faces).astype(np.int32),
         surface_faces=hand.surface_faces.astype(np.int32),
@@ -405,4 +422,7 @@ def build_hand_model(hand: Hand, material: Material, dt: float, objects=(), fric
         object_meshes=tuple(o.contact_mesh() for o in objects),
         object_friction=np.array(friction_of, dtype=np.float64),
         floor_friction=np.concatenate([np.full(len(p), f) for p, f in zip(samples, friction_of)]) if objects else np.zeros(0),
+        pair_sample=pair_sample,
+        pair_object=pair_object,
+        pair_friction=0.5 * (np.array(friction_of)[owner[pair_sample]] + np.array(friction_of)[pair_object]) if pairs else np.zeros(0),
     )

@@ -24,8 +24,9 @@ from .sim_model import Material, build_hand_model
 from .solver import NewtonSolver, SolverSettings
 
 START_PENETRATION_WARNING = 1e-3
-"""m: a contact deeper than this after the first frame (or the first after :meth:`Simulator.reset`)
-means the scene started overlapped, and :meth:`Simulator.step` warns."""
+"""m: a contact deeper than this at the start of the first frame (or the first after
+:meth:`Simulator.reset`), or after it, means the scene started overlapped, and :meth:`Simulator.step`
+warns. (An object resting on something sinks at most ``sim_model.RESTING_DEPTH``, whatever its mass.)"""
 
 
 class Simulator:
@@ -100,6 +101,7 @@ class Simulator:
                 self.material.contact_stiffness,
             )
         self._graph = None
+        self._start_contacts = wp.zeros(3, dtype=wp.float64, device=self.device)
         self._joint_minus_com = hand.joint_positions - self.model.bodies.rest_com[:16]
         self.set_target(hand.zero_pose())
 
@@ -142,12 +144,16 @@ class Simulator:
         self.set_target(q)
 
     def step(self) -> None:
-        """Advance one frame of ``dt`` seconds. After the first frame (and the first after :meth:`reset`)
-        a ``RuntimeWarning`` says if a contact is deeper than :data:`START_PENETRATION_WARNING`: the
-        scene started with an object inside the hand or the floor."""
+        """Advance one frame of ``dt`` seconds. In the first frame (and the first after :meth:`reset`)
+        a ``RuntimeWarning`` says if a contact is deeper than :data:`START_PENETRATION_WARNING` at its
+        start or end: the scene started with an object inside the hand, the floor or another object."""
         solver = self._solver
         start = time.perf_counter()
         with wp.ScopedDevice(self.device):
+            start_depth = 0.0
+            if self.frame == 0:
+                solver.measure_contacts(self._start_contacts, with_samples=False)
+                start_depth = float(self._start_contacts.numpy()[0])
             # The whole frame is one captured graph on either device (Newton, CG and line-search loops
             # included, as conditional nodes); on the CPU replaying it measured ~20% faster than
             # launching (default hand, 39 -> 31 ms per frame) with bitwise equal results.
@@ -177,10 +183,12 @@ class Simulator:
             "inverted_tets": inverted,
             "seconds": time.perf_counter() - start,
         }
-        if self.frame == 1 and contact[0] > START_PENETRATION_WARNING:
+        depth = max(start_depth, float(contact[0]))
+        if self.frame == 1 and depth > START_PENETRATION_WARNING:
             warnings.warn(
-                f"after the first frame a contact is {contact[0] * 1e3:.1f} mm deep: an object started inside the hand "
-                "or the floor; place the objects clear of the hand, or reset(q) the hand to a root pose clear of them",
+                f"in the first frame a contact is {depth * 1e3:.1f} mm deep: an object started inside the hand, the floor "
+                "or another object; place the objects clear of each other and of the hand, or reset(q) the hand to a "
+                "root pose clear of them",
                 RuntimeWarning,
                 stacklevel=2,
             )

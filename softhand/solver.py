@@ -14,7 +14,7 @@ import numpy as np
 import warp as wp
 import warp.sparse as wsp
 
-from kernels import elasticity, floor_contact, hand_energy, integrator, joint_axes, linalg, newton, object_contact, sample_contact, springs
+from kernels import elasticity, floor_contact, hand_energy, integrator, joint_axes, linalg, newton, object_contact, object_pair_contact, sample_contact, springs
 
 from .checks import integer, number
 from .sim_model import HandModel
@@ -114,9 +114,15 @@ def _hessian_pattern(model: HandModel, spring_arrays: dict, spring_blocks: int, 
     slots = np.stack([nodes, model.n_nodes + 2 * bodies, model.n_nodes + 2 * bodies + 1], axis=1)
     pair_rows = np.repeat(slots, 3, axis=1).ravel()
     pair_cols = np.tile(slots, (1, 3)).ravel()
+    # Object sample / other object pairs: (A translation, A rotation, B translation, B rotation) squared.
+    ta = model.n_nodes + 2 * model.floor_body[model.pair_sample]
+    tb = model.n_nodes + 2 * (newton.N_BONES + model.pair_object)
+    body_slots = np.stack([ta, ta + 1, tb, tb + 1], axis=1)
+    object_rows = np.repeat(body_slots, 4, axis=1).ravel()
+    object_cols = np.tile(body_slots, (1, 4)).ravel()
     return (
-        np.concatenate([tet_rows, rows.numpy(), axis_rows, floor_rows, pair_rows]).astype(np.int32),
-        np.concatenate([tet_cols, cols.numpy(), axis_cols, floor_cols, pair_cols]).astype(np.int32),
+        np.concatenate([tet_rows, rows.numpy(), axis_rows, floor_rows, pair_rows, object_rows]).astype(np.int32),
+        np.concatenate([tet_cols, cols.numpy(), axis_cols, floor_cols, pair_cols, object_cols]).astype(np.int32),
     )
 
 
@@ -244,6 +250,18 @@ class NewtonSolver:
                 wp.zeros(self.n_floor, dtype=wp.float64, device=d),  # normal force
                 wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),  # friction anchor's offset from the triangle point
             ]
+        self.n_object_pairs = len(model.pair_sample)
+        if self.n_object_pairs:
+            self.object_pairs = [
+                wp.array(model.pair_sample, dtype=int, device=d), wp.array(model.pair_object, dtype=int, device=d),
+                self.floor[0], self.floor[1], self.contact[1], *self.contact[2:6],
+            ]  # fmt: skip
+            self.object_pair_friction = wp.array(model.pair_friction, dtype=wp.float64, device=d)
+            self.object_pair_lag = [
+                wp.zeros(self.n_object_pairs, dtype=wp.float64, device=d),  # normal force at the frame's start
+                wp.zeros(self.n_object_pairs, dtype=wp.vec3d, device=d),  # normal
+                wp.zeros(self.n_object_pairs, dtype=wp.vec3d, device=d),  # friction anchor
+            ]
         self.body_damping = wp.array(model.body_damping, dtype=wp.float64, device=d)
         self.element_block = ELEMENT_BLOCK if wp.get_device(d).is_cuda else 256  # 256: Warp's default
 
@@ -255,13 +273,15 @@ class NewtonSolver:
         s_end = t_end + spring_blocks
         a_end = s_end + self.n_axes * joint_axes.AXIS_HESSIAN_BLOCKS
         f_end = a_end + self.n_floor * floor_contact.FLOOR_HESSIAN_BLOCKS
-        n_values = f_end + n_pairs * object_contact.PAIR_HESSIAN_BLOCKS
+        p_end = f_end + n_pairs * object_contact.PAIR_HESSIAN_BLOCKS
+        n_values = p_end + self.n_object_pairs * object_pair_contact.OBJECT_PAIR_HESSIAN_BLOCKS
         self.hess_values = wp.zeros(n_values, dtype=wp.mat33d, device=d)
         self.hess_tets = self.hess_values[0:t_end]
         self.hess_springs = self.hess_values[t_end:s_end]
         self.hess_axes = self.hess_values[s_end:a_end]
         self.hess_floor = self.hess_values[a_end:f_end] if self.n_floor else None
-        self.hess_contact = self.hess_values[f_end:n_values] if n_pairs else None
+        self.hess_contact = self.hess_values[f_end:p_end] if n_pairs else None
+        self.hess_object_pairs = self.hess_values[p_end:n_values] if self.n_object_pairs else None
         rows, cols = _hessian_pattern(model, self.springs, spring_blocks, d)
         # warp.sparse builds the pattern once; every iteration refills its values by a gather.
         self.matrix = wsp.bsr_zeros(self.n_blocks, self.n_blocks, wp.mat33d, device=d)
@@ -332,6 +352,14 @@ class NewtonSolver:
                 device=d,
                 block_dim=self.element_block,
             )
+        if self.n_object_pairs:
+            wp.launch(
+                object_pair_contact.object_pair_energy,
+                self.n_object_pairs,
+                [*self.object_pairs, self.floor[2], self.object_pair_friction, self.friction_eps, *self.object_pair_lag, com, rot, out],
+                device=d,
+                block_dim=self.element_block,
+            )
 
     def _gradients(self, tet_hessians: bool) -> None:
         """Every term's gradient into ``grad`` and Hessian blocks into ``hess_values`` (the tets' only
@@ -376,6 +404,17 @@ class NewtonSolver:
                 [
                     *self.contact, self.contact_stiffness, self.friction_eps, *self.contact_lag,
                     self.x, self.com, self.rot, self.n_nodes, self.grad, self.hess_contact,
+                ],
+                device=d,
+                block_dim=self.element_block,
+            )  # fmt: skip
+        if self.n_object_pairs:
+            wp.launch(
+                object_pair_contact.object_pair_gradient_hessian,
+                self.n_object_pairs,
+                [
+                    *self.object_pairs, self.floor[2], self.object_pair_friction, self.friction_eps, *self.object_pair_lag,
+                    self.com, self.rot, self.n_nodes, self.grad, self.hess_object_pairs,
                 ],
                 device=d,
                 block_dim=self.element_block,
@@ -480,6 +519,8 @@ class NewtonSolver:
         if self.n_skin:
             self.sample_lag[3].zero_()
             self.contact_lag[0].zero_()
+        if self.n_object_pairs:
+            self.object_pair_lag[0].zero_()
 
     def _lag_contacts(self) -> None:
         """The lagged contact data, from the frame's start state: each contact's normal force, normal and
@@ -508,6 +549,14 @@ class NewtonSolver:
                 object_contact.contact_lag,
                 (self.n_skin, self.n_objects),
                 [*self.contact[:6], self.contact_stiffness, self.friction_eps, self.x_prev, self.com_prev, self.rot_prev, *self.contact_lag],
+                device=d,
+                block_dim=self.element_block,
+            )
+        if self.n_object_pairs:
+            wp.launch(
+                object_pair_contact.object_pair_lag,
+                self.n_object_pairs,
+                [*self.object_pairs, self.floor[2], self.friction_eps, self.com_prev, self.rot_prev, *self.object_pair_lag],
                 device=d,
                 block_dim=self.element_block,
             )
@@ -567,27 +616,42 @@ class NewtonSolver:
         )
         self.inverted.zero_()
         wp.launch(elasticity.count_inverted, len(m.tets), [self.x, self.tets, self.inverted], device=d)
-        self.contact_stats.zero_()
+        self.measure_contacts(self.contact_stats, with_samples=True)
+
+    def measure_contacts(self, stats_out: wp.array, with_samples: bool) -> None:
+        """Deepest contact (m), contacts and their normal force (N) of the current state into
+        ``stats_out[0:3]``; the object samples against the skin only ``with_samples`` (their triangles
+        are chosen at a frame's start)."""
+        d = self.device
+        stats_out.zero_()
         if self.n_floor:
             wp.launch(
                 floor_contact.floor_penetration,
                 self.n_floor,
-                [self.floor[0], self.floor[1], self.com, self.rot, self.floor[2], self.floor_height, self.contact_stats],
+                [self.floor[0], self.floor[1], self.com, self.rot, self.floor[2], self.floor_height, stats_out],
                 device=d,
             )
         if self.n_skin:
-            wp.launch(
-                sample_contact.sample_penetration,
-                self.n_floor,
-                [
-                    self.floor[0], self.floor[1], self.faces, *self.sample_lag[:3], self.contact_stiffness,
-                    self.x, self.com, self.rot, self.contact_stats,
-                ],  # fmt: skip
-                device=d,
-            )
+            if with_samples:
+                wp.launch(
+                    sample_contact.sample_penetration,
+                    self.n_floor,
+                    [
+                        self.floor[0], self.floor[1], self.faces, *self.sample_lag[:3], self.contact_stiffness,
+                        self.x, self.com, self.rot, stats_out,
+                    ],  # fmt: skip
+                    device=d,
+                )
             wp.launch(
                 object_contact.contact_penetration,
                 (self.n_skin, self.n_objects),
-                [*self.contact[:6], self.contact_stiffness, self.x, self.com, self.rot, self.contact_stats],
+                [*self.contact[:6], self.contact_stiffness, self.x, self.com, self.rot, stats_out],
+                device=d,
+            )
+        if self.n_object_pairs:
+            wp.launch(
+                object_pair_contact.object_pair_penetration,
+                self.n_object_pairs,
+                [*self.object_pairs, self.floor[2], self.com, self.rot, stats_out],
                 device=d,
             )

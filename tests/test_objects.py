@@ -182,7 +182,7 @@ def test_objects_validate_their_arguments():
 def test_a_scene_that_starts_overlapped_warns_after_its_first_frame():
     hand = sh.load_hand(resolution="coarse")
     inside = sh.Simulator(hand, objects=[sh.Box(half_extents=(0.005,) * 3, mass=0.005, position=(0.0, 0.005, -0.12))])
-    with pytest.warns(RuntimeWarning, match="started inside the hand or the floor"):
+    with pytest.warns(RuntimeWarning, match="started inside the hand, the floor"):
         inside.step()
     assert inside.stats["max_penetration"] > 2e-3
     clear = sh.Simulator(hand, objects=[sh.Box(half_extents=(0.005,) * 3, mass=0.005, position=(0.3, 0.005, 0.0))])

@@ -1,0 +1,198 @@
+"""Contact between rigid objects: each object's surface samples against every other object's signed
+distance, with the same penalty and friction as the skin's (kernels/object_contact.py).
+
+A pair is (sample ``s`` of body A, object ``o`` of body B != A). The sample is ``p = c_A + R_A r_s``;
+its position in B's centre-of-mass frame ``R_B^T (p - c_B)`` gives the depth ``-sdf_o``, the penalty
+``k_s/2 max(-sdf, 0)^2`` and the outward normal ``n``. Friction (kernels/friction.py) is
+``mu lam f0(|u|)`` with ``u = T (p - c_B - R_B r)``: ``r`` the pair's anchor, a material point of B,
+``lam`` and ``T`` the normal force and tangent projector at the frame's start; ``mu`` is the pair's
+(``friction[k]``: the mean of the two objects' coefficients). ``stiffness`` is per sample.
+
+The relative motion ``w = dp - (point of B)`` has the Jacobian ``I`` (A's translation), ``-[a]x``
+(A's rotation, ``a = R_A r_s``), ``-I`` (B's translation) and ``[l]x`` (B's rotation, lever ``l`` =
+``p - c_B`` for the penalty, ``R_B r`` for friction): the gradient is exact and the Hessian is
+Gauss–Newton, ``J^T K J``, positive semi-definite. Each pair writes 16 Hessian blocks over (A
+translation, A rotation, B translation, B rotation), row-major. Unknown blocks follow
+kernels/springs.py (body ``b``: translation ``n_nodes + 2b``, rotation ``n_nodes + 2b + 1``).
+"""
+
+import warp as wp
+
+from . import MODULE_OPTIONS
+from .friction import df1 as friction_df1
+from .friction import f0 as friction_f0
+from .friction import f1_over_y as friction_f1_over_y
+from .friction import slide_anchor
+from .object_contact import shape_normal, shape_sdf
+
+wp.set_module_options(MODULE_OPTIONS)
+
+OBJECT_PAIR_HESSIAN_BLOCKS = 16
+
+
+@wp.func
+def _pair_geometry(
+    k: int, pair_sample: wp.array(dtype=int), pair_object: wp.array(dtype=int), sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
+    body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
+):  # fmt: skip
+    """(depth (m, positive inside), world normal of B's surface, a = R_A r_s, d = p - c_B, B's rotation)."""
+    s = pair_sample[k]
+    o = pair_object[k]
+    a = body_rot[sample_body[s]] * sample_local[s]
+    b = object_body[o]
+    R = body_rot[b]
+    d = body_com[sample_body[s]] + a - body_com[b]
+    local = wp.transpose(R) * d - shape_offset[o]
+    depth = -shape_sdf(shape_kind[o], shape_size[o], shape_mesh[o], local)
+    n = R * shape_normal(shape_kind[o], shape_size[o], shape_mesh[o], local)
+    return depth, n, a, d, R
+
+
+@wp.kernel
+def object_pair_lag(
+    pair_sample: wp.array(dtype=int), pair_object: wp.array(dtype=int), sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
+    stiffness: wp.array(dtype=wp.float64), eps: wp.float64, body_com: wp.array(dtype=wp.vec3d),
+    body_rot: wp.array(dtype=wp.mat33d), normal_force: wp.array(dtype=wp.float64), normal_out: wp.array(dtype=wp.vec3d),
+    anchor: wp.array(dtype=wp.vec3d),
+):  # fmt: skip
+    """At the start of a frame, per pair: normal force, normal and friction anchor (kept, or dragged
+    behind by :func:`kernels.friction.slide_anchor`, if the pair was in contact at the last frame's
+    start too; else B's material point under the sample)."""
+    k = wp.tid()
+    depth, n, a, d, R = _pair_geometry(
+        k, pair_sample, pair_object, sample_body, sample_local, object_body, shape_kind, shape_size, shape_mesh,
+        shape_offset, body_com, body_rot,
+    )  # fmt: skip
+    lam = stiffness[pair_sample[k]] * wp.max(depth, wp.float64(0.0))
+    if lam > wp.float64(0.0) and normal_force[k] > wp.float64(0.0):
+        u = (wp.identity(3, dtype=wp.float64) - wp.outer(n, n)) * (d - R * anchor[k])
+        anchor[k] = anchor[k] + wp.transpose(R) * slide_anchor(u, eps)
+    else:
+        anchor[k] = wp.transpose(R) * d
+    normal_force[k] = lam
+    normal_out[k] = n
+
+
+@wp.func
+def _pair_terms(
+    k: int, pair_sample: wp.array(dtype=int), pair_object: wp.array(dtype=int), sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
+    stiffness: wp.array(dtype=wp.float64), friction: wp.array(dtype=wp.float64), eps: wp.float64,
+    normal_force: wp.array(dtype=wp.float64), lag_normal: wp.array(dtype=wp.vec3d), anchor: wp.array(dtype=wp.vec3d),
+    body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
+):  # fmt: skip
+    """Energy (J), the world gradient and Gauss–Newton Hessian of the penalty (``fn``, ``Kn``) and of
+    friction (``ff``, ``Kf``), the sample's lever ``a``, and B's levers for each (``d``, ``l``)."""
+    depth, n, a, d, R = _pair_geometry(
+        k, pair_sample, pair_object, sample_body, sample_local, object_body, shape_kind, shape_size, shape_mesh,
+        shape_offset, body_com, body_rot,
+    )  # fmt: skip
+    s = pair_sample[k]
+    e = wp.float64(0.0)
+    fn = wp.vec3d()
+    Kn = wp.mat33d()
+    if depth > wp.float64(0.0):
+        e = wp.float64(0.5) * stiffness[s] * depth * depth
+        fn = -stiffness[s] * depth * n
+        Kn = stiffness[s] * wp.outer(n, n)
+    l = R * anchor[k]
+    ff = wp.vec3d()
+    Kf = wp.mat33d()
+    lam = normal_force[k]
+    if lam > wp.float64(0.0):
+        nl = lag_normal[k]
+        T = wp.identity(3, dtype=wp.float64) - wp.outer(nl, nl)
+        u = T * (d - l)
+        y = wp.length(u)
+        w = friction[k] * lam
+        e += w * friction_f0(y, eps)
+        g_over_y = w * friction_f1_over_y(y, eps)
+        ff = g_over_y * u
+        Kf = g_over_y * T
+        if y > wp.float64(0.0):
+            Kf = Kf + (w * friction_df1(y, eps) - g_over_y) * wp.outer(u, u) / (y * y)
+    return e, fn, Kn, ff, Kf, a, d, l
+
+
+@wp.func
+def _jacobian(slot: int, a: wp.vec3d, lever: wp.vec3d):
+    """d(relative motion)/d(unknown block): A translation, A rotation, B translation, B rotation."""
+    if slot == 0:
+        return wp.identity(3, dtype=wp.float64)
+    if slot == 1:
+        return -wp.skew(a)
+    if slot == 2:
+        return -wp.identity(3, dtype=wp.float64)
+    return wp.skew(lever)
+
+
+@wp.kernel
+def object_pair_energy(
+    pair_sample: wp.array(dtype=int), pair_object: wp.array(dtype=int), sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
+    stiffness: wp.array(dtype=wp.float64), friction: wp.array(dtype=wp.float64), eps: wp.float64,
+    normal_force: wp.array(dtype=wp.float64), lag_normal: wp.array(dtype=wp.vec3d), anchor: wp.array(dtype=wp.vec3d),
+    body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d), energy_out: wp.array(dtype=wp.float64),
+):  # fmt: skip
+    e, fn, Kn, ff, Kf, a, d, l = _pair_terms(
+        wp.tid(), pair_sample, pair_object, sample_body, sample_local, object_body, shape_kind, shape_size, shape_mesh,
+        shape_offset, stiffness, friction, eps, normal_force, lag_normal, anchor, body_com, body_rot,
+    )  # fmt: skip
+    wp.atomic_add(energy_out, 0, e)
+
+
+@wp.kernel
+def object_pair_gradient_hessian(
+    pair_sample: wp.array(dtype=int), pair_object: wp.array(dtype=int), sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
+    stiffness: wp.array(dtype=wp.float64), friction: wp.array(dtype=wp.float64), eps: wp.float64,
+    normal_force: wp.array(dtype=wp.float64), lag_normal: wp.array(dtype=wp.vec3d), anchor: wp.array(dtype=wp.vec3d),
+    body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d), n_nodes: int,
+    grad_out: wp.array(dtype=wp.vec3d), hess_out: wp.array(dtype=wp.mat33d),
+):  # fmt: skip
+    """Gradient into both bodies' blocks; 16 Gauss–Newton Hessian blocks per pair."""
+    k = wp.tid()
+    e, fn, Kn, ff, Kf, a, d, l = _pair_terms(
+        k, pair_sample, pair_object, sample_body, sample_local, object_body, shape_kind, shape_size, shape_mesh,
+        shape_offset, stiffness, friction, eps, normal_force, lag_normal, anchor, body_com, body_rot,
+    )  # fmt: skip
+    ta = n_nodes + 2 * sample_body[pair_sample[k]]
+    tb = n_nodes + 2 * object_body[pair_object[k]]
+    f = fn + ff
+    wp.atomic_add(grad_out, ta, f)
+    wp.atomic_add(grad_out, ta + 1, wp.cross(a, f))
+    wp.atomic_add(grad_out, tb, -f)
+    wp.atomic_add(grad_out, tb + 1, wp.cross(fn, d) + wp.cross(ff, l))
+    for i in range(4):
+        for j in range(4):
+            Jn_i = _jacobian(i, a, d)
+            Jf_i = _jacobian(i, a, l)
+            hess_out[k * 16 + 4 * i + j] = wp.transpose(Jn_i) * Kn * _jacobian(j, a, d) + wp.transpose(Jf_i) * Kf * _jacobian(j, a, l)
+
+
+@wp.kernel
+def object_pair_penetration(
+    pair_sample: wp.array(dtype=int), pair_object: wp.array(dtype=int), sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
+    stiffness: wp.array(dtype=wp.float64), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
+    stats_out: wp.array(dtype=wp.float64),
+):  # fmt: skip
+    """stats_out[0] = deepest sample inside another object (m), stats_out[1] += pairs in contact,
+    stats_out[2] += their normal force (N)."""
+    k = wp.tid()
+    depth, n, a, d, R = _pair_geometry(
+        k, pair_sample, pair_object, sample_body, sample_local, object_body, shape_kind, shape_size, shape_mesh,
+        shape_offset, body_com, body_rot,
+    )  # fmt: skip
+    if depth > wp.float64(0.0):
+        wp.atomic_max(stats_out, 0, depth)
+        wp.atomic_add(stats_out, 1, wp.float64(1.0))
+        wp.atomic_add(stats_out, 2, stiffness[pair_sample[k]] * depth)
