@@ -11,6 +11,8 @@ import warp as wp
 
 from . import MODULE_OPTIONS
 
+from .object_contact import HAND_CONTACTS
+
 wp.set_module_options(MODULE_OPTIONS)
 
 
@@ -92,9 +94,9 @@ def carried_step(
     """The step from the last state to where the velocities carry it in ``dt`` (the Newton start, once
     :func:`apply_step` applies it): ``h (v + c (v - v_last))`` per node and, with v and w, per body,
     where ``c`` is ``extrapolation`` (1 keeps the last frame's acceleration) unless the last frame had
-    contacts (``contact_stats[1]``), and 0 (the velocity only) if it had."""
+    contacts of the skin (``contact_stats[HAND_CONTACTS]``), and 0 (the velocity only) if it had."""
     i = wp.tid()
-    c = wp.where(contact_stats[1] == wp.float64(0.0), extrapolation, wp.float64(0.0))
+    c = wp.where(contact_stats[HAND_CONTACTS] == wp.float64(0.0), extrapolation, wp.float64(0.0))
     if i < n_nodes:
         step_out[i] = dt * (v[i] + c * (v[i] - v_last[i]))
     else:

@@ -12,6 +12,7 @@ import warp as wp
 
 from . import MODULE_OPTIONS
 from .integrator import step_state
+from .object_contact import HAND_CONTACTS
 
 wp.set_module_options(MODULE_OPTIONS)
 
@@ -71,10 +72,11 @@ was within this many tolerances: near convergence, where a lagged Hessian costs 
 def hessian_due(ls: wp.array(dtype=wp.float64), contact_stats: wp.array(dtype=wp.float64), period: int, it: int) -> int:
     """1 if iteration ``it`` rebuilds the matrix: every ``period``-th iteration, after an iteration far
     from convergence (``ls`` still holds its step length and residual) and whenever the last frame had
-    contacts (``contact_stats[1]``): contacts switching on and off change the Hessian too much to reuse
-    it (measured: more frames at the iteration budget in the pinch and grasp)."""
+    contacts of the skin (``contact_stats[HAND_CONTACTS]``): contacts switching on and off change the
+    Hessian too much to reuse it (measured: more frames at the iteration budget in the pinch and grasp).
+    Objects resting on the floor or on each other do not count."""
     near = ls[ALPHA] == wp.float64(1.0) and ls[RESIDUAL] < wp.float64(LAGGED_HESSIAN_RESIDUAL) * ls[TOL]
-    near = near and contact_stats[1] == wp.float64(0.0)
+    near = near and contact_stats[HAND_CONTACTS] == wp.float64(0.0)
     return wp.where(it % period == 0 or not near, 1, 0)
 
 

@@ -36,6 +36,11 @@ MESH_QUERY_DISTANCE = wp.constant(wp.float32(1.0))
 
 PAIR_HESSIAN_BLOCKS = 9
 
+DEEPEST, CONTACTS, NORMAL_FORCE, HAND_CONTACTS = 0, 1, 2, 3
+N_CONTACT_STATS = 4
+"""The contact figures of a state (the ``*_penetration`` kernels): the deepest contact (m), the
+contacts, their normal force (N), and the contacts of the hand's skin alone (with objects)."""
+
 
 @wp.func
 def _mesh_offset(mesh: wp.uint64, p: wp.vec3d):
@@ -272,8 +277,8 @@ def contact_penetration(
     stiffness: wp.float64, x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d),
     body_rot: wp.array(dtype=wp.mat33d), stats_out: wp.array(dtype=wp.float64),
 ):  # fmt: skip
-    """stats_out[0] = deepest penetration (m), stats_out[1] += pairs in contact, stats_out[2] += their
-    normal force (N)."""
+    """stats_out[0] = deepest penetration (m), stats_out[1] and stats_out[3] += pairs in contact,
+    stats_out[2] += their normal force (N)."""
     i, o = wp.tid()
     b = object_body[o]
     p = wp.transpose(body_rot[b]) * (x[skin_nodes[i]] - body_com[b])
@@ -282,3 +287,4 @@ def contact_penetration(
         wp.atomic_max(stats_out, 0, depth)
         wp.atomic_add(stats_out, 1, wp.float64(1.0))
         wp.atomic_add(stats_out, 2, stiffness * depth)
+        wp.atomic_add(stats_out, HAND_CONTACTS, wp.float64(1.0))

@@ -304,8 +304,8 @@ def sample_penetration(
     stiffness: wp.float64, x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d),
     body_rot: wp.array(dtype=wp.mat33d), stats_out: wp.array(dtype=wp.float64),
 ):  # fmt: skip
-    """stats_out[0] = deepest sample below its skin triangle (m), stats_out[1] += samples in contact,
-    stats_out[2] += their normal force (N)."""
+    """stats_out[0] = deepest sample below its skin triangle (m), stats_out[1] and stats_out[3] +=
+    samples in contact, stats_out[2] += their normal force (N)."""
     s = wp.tid()
     if face[s] < 0:
         return
@@ -314,3 +314,4 @@ def sample_penetration(
         wp.atomic_max(stats_out, 0, -g)
         wp.atomic_add(stats_out, 1, wp.float64(1.0))
         wp.atomic_add(stats_out, 2, -stiffness * g)
+        wp.atomic_add(stats_out, 3, wp.float64(1.0))  # object_contact.HAND_CONTACTS

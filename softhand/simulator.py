@@ -15,6 +15,7 @@ import numpy as np
 import warp as wp
 
 from kernels import linalg, newton
+from kernels.object_contact import N_CONTACT_STATS
 
 from .checks import number, vector3, warp_device
 from .hand import Hand
@@ -101,7 +102,7 @@ class Simulator:
                 self.material.contact_stiffness,
             )
         self._graph = None
-        self._start_contacts = wp.zeros(3, dtype=wp.float64, device=self.device)
+        self._start_contacts = wp.zeros(N_CONTACT_STATS, dtype=wp.float64, device=self.device)
         self._joint_minus_com = hand.joint_positions - self.model.bodies.rest_com[:16]
         self.set_target(hand.zero_pose())
 

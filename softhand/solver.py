@@ -67,7 +67,7 @@ class SolverSettings:
             On the Leap replays (tracked targets move in steps) 1 took 5% more iterations than 0.
     """
 
-    max_newton: int = 8
+    max_newton: int = 16
     newton_tol: float = 1e-4
     max_cg: int = 30
     cg_tol: float = 1e-2
@@ -206,7 +206,7 @@ class NewtonSolver:
             wp.zeros(self.n_floor, dtype=wp.float64, device=d),  # normal force at the frame's start
             wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),  # friction anchor
         ]
-        self.contact_stats = wp.zeros(3, dtype=wp.float64, device=d)
+        self.contact_stats = wp.zeros(object_contact.N_CONTACT_STATS, dtype=wp.float64, device=d)
         n_obj = len(model.object_shape_kind)
         self.n_skin = len(model.skin_nodes) if n_obj else 0
         self.n_objects = n_obj
@@ -487,7 +487,7 @@ class NewtonSolver:
         """Count the frame before the first (and a reset) as one with contacts when there are objects,
         so that the first frame runs plain Newton (``kernels.newton.hessian_due``)."""
         if self.n_objects:
-            self.contact_stats.assign(np.array([0.0, 1.0, 0.0]))
+            self.contact_stats.assign(np.array([0.0, 1.0, 0.0, 1.0]))
 
     def _bound_step(self, x, com, rot) -> None:
         """Cap ``ls[ALPHA]`` so that ``alpha step`` from (x, com, rot) keeps skin nodes out of objects
@@ -619,8 +619,8 @@ class NewtonSolver:
         self.measure_contacts(self.contact_stats, with_samples=True)
 
     def measure_contacts(self, stats_out: wp.array, with_samples: bool) -> None:
-        """Deepest contact (m), contacts and their normal force (N) of the current state into
-        ``stats_out[0:3]``; the object samples against the skin only ``with_samples`` (their triangles
+        """The contact figures of the current state (``kernels.object_contact.N_CONTACT_STATS``) into
+        ``stats_out``; the object samples against the skin only ``with_samples`` (their triangles
         are chosen at a frame's start)."""
         d = self.device
         stats_out.zero_()
