@@ -37,6 +37,7 @@ def fake_result(strategy: str, task: str, length: float, success: bool, time_s: 
         sim_pads=z((frames, 2, 3)), pad_normals=z((frames, 2, 3)), target_pads=z((frames, 2, 3)),
         sim_tips=z((frames, 2, 3)), virtual_tips=z((frames, 2, 3)),
         palm_rotation=np.broadcast_to(np.eye(3), (frames, 3, 3)), penetration=z(frames), step_seconds=z(frames),
+        converged=np.ones(frames, dtype=bool),
     )  # fmt: skip
 
 

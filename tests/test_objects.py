@@ -109,9 +109,11 @@ def test_box_on_the_floor_settles_and_stays(hand):
     assert np.abs(R - np.eye(3)).max() < 1e-3, "it lands flat"
 
 
-def test_scenes_with_contact_rebuild_the_matrix_every_newton_iteration(hand):
-    """Reusing the matrix is for free motion (SolverSettings.hessian_period): with a box resting on the
-    floor, a hand closing to a fist away from it runs plain Newton (alone, it reuses the matrix)."""
+def test_only_skin_contacts_make_every_newton_iteration_rebuild_the_matrix(hand):
+    """Reusing the matrix is for the hand's free motion (SolverSettings.hessian_period): a box resting
+    on the floor away from a hand closing to a fist changes nothing (the hand reuses its matrix as it
+    does alone); a hand touching an object runs plain Newton (kernels.newton.hessian_due)."""
+    from kernels import newton
     from softhand.bench import fist_pose
 
     def close_fist(sim):
@@ -124,13 +126,24 @@ def test_scenes_with_contact_rebuild_the_matrix_every_newton_iteration(hand):
 
     alone = sh.Simulator(hand)
     alone.reset(away(hand))
-    assert sum(s["newton_iterations"] - s["matrix_builds"] for s in close_fist(alone)) >= 5
+    alone_stats = close_fist(alone)
+    assert sum(s["newton_iterations"] - s["matrix_builds"] for s in alone_stats) >= 5
     box = sh.Box(half_extents=(0.005,) * 3, mass=0.005, position=(0.0, 0.005, 0.0))
     with_box = sh.Simulator(hand, objects=[box])
     with_box.reset(away(hand))
     stats = close_fist(with_box)
     assert all(s["contacts"] > 0 for s in stats), "the box rests on the floor"
-    assert all(s["matrix_builds"] == s["newton_iterations"] for s in stats)
+    assert [s["matrix_builds"] for s in stats[1:]] == [s["matrix_builds"] for s in alone_stats[1:]]
+    # After a near-converged full step, iteration 1 of 8 reuses the matrix unless the skin touches.
+    for skin_contacts, due in ((0.0, 0), (3.0, 1)):
+        ls = np.zeros(newton.N_LS_SCALARS)
+        ls[newton.ALPHA], ls[newton.RESIDUAL], ls[newton.TOL] = 1.0, 2e-4, 1e-4
+        nt = np.zeros(newton.N_NEWTON_INTS, dtype=np.int32)
+        nt[newton.ACCEPTED], nt[newton.N_MAX] = 1, 8
+        ls, nt = wp.array(ls, dtype=wp.float64, device="cpu"), wp.array(nt, dtype=int, device="cpu")
+        contact_stats = wp.array([0.0, 25.0, 0.1, skin_contacts], dtype=wp.float64, device="cpu")
+        wp.launch(newton.newton_decide, 1, [ls, nt, wp.zeros(9, dtype=wp.float64, device="cpu"), contact_stats, 8], device="cpu")
+        assert nt.numpy()[newton.HESSIAN_DUE] == due
 
 
 @pytest.mark.parametrize("degrees, slides", [(20.0, False), (40.0, True)])

@@ -172,14 +172,15 @@ def test_reset_places_the_hand_at_a_root_pose(hand):
     assert bone_error(sim, q).max() < 2e-3
 
 
-def test_newton_starts_at_the_last_frames_acceleration_without_contacts():
+def test_newton_starts_at_the_last_frames_acceleration_without_skin_contacts():
+    """Objects resting on the floor (contacts, but none of the skin) keep the extrapolated start."""
     n_nodes, n_bodies, h = 2, 1, 0.01
     rng = np.random.default_rng(3)
     v, vel, omega, v_last, vel_last, omega_last = (rng.normal(size=(k, 3)) for k in (n_nodes, n_bodies, n_bodies) * 2)
-    for contacts, c in ((0.0, 1.0), (2.0, 0.0)):
+    for contacts, skin_contacts, c in ((0.0, 0.0, 1.0), (5.0, 0.0, 1.0), (7.0, 2.0, 0.0)):
         step = wp.zeros(n_nodes + 2 * n_bodies, dtype=wp.vec3d, device="cpu")
         arrays = [wp.array(a, dtype=wp.vec3d, device="cpu") for a in (v, vel, omega, v_last, vel_last, omega_last)]
-        stats = wp.array([0.0, contacts, 0.0], dtype=wp.float64, device="cpu")
+        stats = wp.array([0.0, contacts, 0.0, skin_contacts], dtype=wp.float64, device="cpu")
         wp.launch(integrator.carried_step, n_nodes + n_bodies, [*arrays, h, 1.0, stats, n_nodes, step], device="cpu")
         want = np.concatenate([h * (v + c * (v - v_last)), h * (vel + c * (vel - vel_last)), h * (omega + c * (omega - omega_last))])
         np.testing.assert_allclose(step.numpy(), want, rtol=1e-14)
@@ -210,7 +211,7 @@ def test_a_frame_converges_on_the_whole_newton_step(alpha, residual, accepted, c
     nt[newton.ACCEPTED], nt[newton.N_MAX] = accepted, 8
     ls, nt = wp.array(ls, dtype=wp.float64, device="cpu"), wp.array(nt, dtype=int, device="cpu")
     history = wp.zeros(9, dtype=wp.float64, device="cpu")
-    stats = wp.array([0.0, contacts, 0.0], dtype=wp.float64, device="cpu")
+    stats = wp.array([0.0, contacts, 0.0, contacts], dtype=wp.float64, device="cpu")
     wp.launch(newton.newton_decide, 1, [ls, nt, history, stats, 8], device="cpu")
     out = nt.numpy()
     assert (out[newton.CONVERGED], out[newton.N_CONTINUE]) == (converged, 1 - converged)
