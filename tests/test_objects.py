@@ -146,20 +146,24 @@ def test_only_skin_contacts_make_every_newton_iteration_rebuild_the_matrix(hand)
         assert nt.numpy()[newton.HESSIAN_DUE] == due
 
 
-@pytest.mark.parametrize("degrees, slides", [(20.0, False), (40.0, True)])
+@pytest.mark.parametrize("degrees, slides", [(20.0, False), (25.0, False), (40.0, True)])
 def test_tilted_gravity_sticks_or_slides_as_coulomb_says(hand, degrees, slides):
+    """mu = 0.5 holds up to 26.6 deg. Sticking, the friction anchors hold the box in place for good
+    (measured: no creep at 20 deg; at 25 deg 0.17 mm of elastic give in the first second, then none);
+    sliding, it accelerates at g (sin - mu cos) (measured 2.548 against 2.548 m/s^2)."""
     mu, g, t = 0.5, 9.81, np.radians(degrees)
     gravity = (g * np.sin(t), -g * np.cos(t), 0.0)
-    sim, path = run_box(hand, 90, gravity=gravity, friction=mu)
+    sim, path = run_box(hand, 180 if not slides else 90, gravity=gravity, friction=mu)
     x = np.array([p[0] for p, _ in path])
     dt = sim.dt
     if not slides:
-        assert abs(x[-1] - x[10]) < 1e-3, f"crept {abs(x[-1] - x[10]) * 1e3:.2f} mm in 0.9 s"
+        assert abs(x[89] - x[10]) < 3e-4, f"gave {abs(x[89] - x[10]) * 1e3:.3f} mm in 0.9 s"
+        assert abs(x[179] - x[90]) < 1e-5, f"crept {abs(x[179] - x[90]) * 1e3:.4f} mm in the next second"
     else:
         v = np.gradient(x, dt)
         a = np.polyfit(np.arange(30, 90) * dt, v[30:90], 1)[0]
         expected = g * (np.sin(t) - mu * np.cos(t))
-        assert a == pytest.approx(expected, rel=0.1)
+        assert a == pytest.approx(expected, rel=0.02)
 
 
 def test_objects_validate_their_arguments():
