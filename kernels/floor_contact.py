@@ -14,10 +14,8 @@ the point-space Hessians here are already positive semi-definite).
 import warp as wp
 
 from . import MODULE_OPTIONS
-from .friction import df1 as friction_df1
 from .friction import f0 as friction_f0
-from .friction import f1_over_y as friction_f1_over_y
-from .friction import slide_anchor
+from .friction import friction_terms, slide_anchor
 from .springs import lever_curvature
 
 wp.set_module_options(MODULE_OPTIONS)
@@ -131,16 +129,9 @@ def floor_gradient_hessian(
         K[1, 1] = stiffness[i]
     lam = normal_force[i]
     if lam > wp.float64(0.0):
-        u = _tangential(p - anchor[i])
-        y = wp.length(u)
-        w = friction[i] * lam
-        g_over_y = w * friction_f1_over_y(y, eps)
-        f = f + g_over_y * u
-        # mu lam [f1'(y) u u^T / y^2 + f1(y)/y (P - u u^T / y^2)], P the tangential projector.
-        K = K + g_over_y * wp.diag(ZERO_Y)
-        if y > wp.float64(0.0):
-            uu = wp.outer(u, u) / (y * y)
-            K = K + (w * friction_df1(y, eps) - g_over_y) * uu
+        ef, ff, Kf = friction_terms(_tangential(p - anchor[i]), wp.diag(ZERO_Y), friction[i] * lam, eps)
+        f = f + ff
+        K = K + Kf
     t_dof = n_nodes + 2 * b
     wp.atomic_add(grad_out, t_dof, f)
     wp.atomic_add(grad_out, t_dof + 1, wp.cross(a, f))

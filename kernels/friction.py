@@ -51,3 +51,16 @@ def slide_anchor(u: wp.vec3d, eps: wp.float64):
     if y <= eps:
         return wp.vec3d()
     return (wp.float64(1.0) - eps / y) * u
+
+
+@wp.func
+def friction_terms(u: wp.vec3d, tangent: wp.mat33d, weight: wp.float64, eps: wp.float64):
+    """A contact's friction energy ``weight f0(|u|)`` (``weight`` = mu lam, N), its gradient with
+    respect to ``u`` (the tangential offset from the anchor, in the plane ``tangent`` projects onto)
+    and its Hessian, positive semi-definite: ``f1/y`` across the slip and ``f1'`` along it."""
+    y = wp.length(u)
+    g_over_y = weight * f1_over_y(y, eps)
+    K = g_over_y * tangent
+    if y > wp.float64(0.0):
+        K = K + (weight * df1(y, eps) - g_over_y) * wp.outer(u, u) / (y * y)
+    return weight * f0(y, eps), g_over_y * u, K

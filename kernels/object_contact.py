@@ -20,10 +20,7 @@ object translation, object rotation).
 import warp as wp
 
 from . import MODULE_OPTIONS
-from .friction import df1 as friction_df1
-from .friction import f0 as friction_f0
-from .friction import f1_over_y as friction_f1_over_y
-from .friction import slide_anchor
+from .friction import friction_terms, slide_anchor
 
 wp.set_module_options(MODULE_OPTIONS)
 
@@ -163,17 +160,8 @@ def _pair_terms(
     if lam > wp.float64(0.0):
         nl = lag_normal[i, o]
         T = wp.identity(3, dtype=wp.float64) - wp.outer(nl, nl)
-        u = T * (d - a)
-        y = wp.length(u)
-        w = friction[o] * lam
-        e += w * friction_f0(y, eps)
-        g_over_y = w * friction_f1_over_y(y, eps)
-        # d|u| chain: u = T (d - a), so the gradient w.r.t. the relative motion is T^T (f1/y) u.
-        ff = g_over_y * (T * u)
-        Kf = g_over_y * T
-        if y > wp.float64(0.0):
-            tu = T * u
-            Kf = Kf + (w * friction_df1(y, eps) - g_over_y) * wp.outer(tu, tu) / (y * y)
+        ef, ff, Kf = friction_terms(T * (d - a), T, friction[o] * lam, eps)
+        e += ef
     return e, fn, Kn, ff, Kf, d, a
 
 

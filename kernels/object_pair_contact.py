@@ -19,10 +19,7 @@ kernels/springs.py (body ``b``: translation ``n_nodes + 2b``, rotation ``n_nodes
 import warp as wp
 
 from . import MODULE_OPTIONS
-from .friction import df1 as friction_df1
-from .friction import f0 as friction_f0
-from .friction import f1_over_y as friction_f1_over_y
-from .friction import slide_anchor
+from .friction import friction_terms, slide_anchor
 from .object_contact import shape_normal, shape_sdf
 
 wp.set_module_options(MODULE_OPTIONS)
@@ -107,15 +104,8 @@ def _pair_terms(
     if lam > wp.float64(0.0):
         nl = lag_normal[k]
         T = wp.identity(3, dtype=wp.float64) - wp.outer(nl, nl)
-        u = T * (d - l)
-        y = wp.length(u)
-        w = friction[k] * lam
-        e += w * friction_f0(y, eps)
-        g_over_y = w * friction_f1_over_y(y, eps)
-        ff = g_over_y * u
-        Kf = g_over_y * T
-        if y > wp.float64(0.0):
-            Kf = Kf + (w * friction_df1(y, eps) - g_over_y) * wp.outer(u, u) / (y * y)
+        ef, ff, Kf = friction_terms(T * (d - l), T, friction[k] * lam, eps)
+        e += ef
     return e, fn, Kn, ff, Kf, a, d, l
 
 

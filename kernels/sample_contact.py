@@ -19,10 +19,8 @@ looking each (row, column) block up in the fixed pattern, which holds every (ski
 import warp as wp
 
 from . import MODULE_OPTIONS
-from .friction import df1 as friction_df1
 from .friction import f0 as friction_f0
-from .friction import f1_over_y as friction_f1_over_y
-from .friction import slide_anchor
+from .friction import friction_terms, slide_anchor
 
 wp.set_module_options(MODULE_OPTIONS)
 
@@ -242,15 +240,10 @@ def sample_gradient_hessian(
         K = stiffness * wp.outer(n, n)
     lam = normal_force[s]
     if lam > wp.float64(0.0):
-        u = _slip(n, offset, anchor_offset[s])
-        y = wp.length(u)
-        w = friction[s] * lam
-        g_over_y = w * friction_f1_over_y(y, eps)
         T = wp.identity(3, dtype=wp.float64) - wp.outer(n, n)
-        f = f + g_over_y * u
-        K = K + g_over_y * T
-        if y > wp.float64(0.0):
-            K = K + (w * friction_df1(y, eps) - g_over_y) * wp.outer(u, u) / (y * y)
+        ef, ff, Kf = friction_terms(_slip(n, offset, anchor_offset[s]), T, friction[s] * lam, eps)
+        f = f + ff
+        K = K + Kf
     if wp.length(f) == wp.float64(0.0) and K[0, 0] == wp.float64(0.0) and K[1, 1] == wp.float64(0.0) and K[2, 2] == wp.float64(0.0):
         return
     tri = faces[face[s]]
