@@ -62,6 +62,8 @@ def test_a_pinched_1cm_object_is_lifted_held_without_slip_and_dropped(hand, pinc
     assert min(s["normal_force"] for s in held) > 2.0 * 0.005 * 9.81 / sim.friction  # a real grip, not luck
     assert abs(result.final_height - rest_height) < 5e-4  # back on the floor once the fingers open
     assert all(s["inverted_tets"] == 0 for s in result.frame_stats)
+    assert max(s["max_penetration"] for s in result.frame_stats) <= 1e-3  # measured 0.38-0.45 mm
+    assert sum(not s["converged"] for s in result.frame_stats) <= 0.01 * len(result.frame_stats)  # measured 0
 
 
 def test_a_6cm_cube_is_grasped_by_the_whole_hand_and_lifted(hand):
@@ -76,9 +78,10 @@ def test_a_6cm_cube_is_grasped_by_the_whole_hand_and_lifted(hand):
     assert result.hold_slip < 1e-3
     assert abs(result.final_height - half) < 5e-4
     held = [s for t, s in zip(result.times, result.frame_stats) if plan.hold_at + 0.1 <= t <= plan.open_at]
-    assert max(s["max_penetration"] for s in held) <= 5e-4  # measured 0.30 mm
-    assert max(s["max_penetration"] for s in result.frame_stats) < 3e-3  # measured 1.5 mm, as the fingers close
+    assert max(s["max_penetration"] for s in held) <= 5e-4  # measured 0.38 mm
+    assert max(s["max_penetration"] for s in result.frame_stats) <= 1e-3  # measured 0.38 mm (1.5 mm before the sliding anchors)
     assert all(s["inverted_tets"] == 0 for s in result.frame_stats)
+    assert sum(not s["converged"] for s in result.frame_stats) <= 0.01 * len(result.frame_stats)  # measured 0
 
 
 def test_the_step_bound_stops_a_fast_node_at_the_allowance():
