@@ -42,18 +42,19 @@ class SolverSettings:
     """Iteration budget and tolerances of one frame.
 
     Attributes:
-        max_newton: Newton iterations per frame at most.
-        newton_tol: converged when the accepted step's infinity norm is below this (m; rotations count
-            ``kernels.newton.ROTATION_SCALE`` m/rad).
+        max_newton: Newton iterations per frame at most (the frames of contact starting or ending
+            take up to 10 in the pinch; ``stats["converged"]`` is False for a frame that ran out).
+        newton_tol: converged when the whole Newton step's infinity norm is below this (m; rotations
+            count ``kernels.newton.ROTATION_SCALE`` m/rad, objects ``kernels.newton.OBJECT_SCALE`` times).
         max_cg: CG iterations per Newton iteration at most.
         cg_tol: CG stops at this relative residual.
         max_line_search: step halvings at most.
         hessian_period: the matrix (every term's Hessian, the preconditioner) is rebuilt on a frame's
             first Newton iteration and every ``hessian_period``-th after it; the iterations between
             reuse it with fresh gradients (the line search keeps every step a descent step), unless
-            the last step was far from converged or the last frame had contacts
-            (``kernels.newton.hessian_due``). 1 is plain Newton; the default, ``max_newton``'s,
-            builds it once per frame in free motion: on the default hand the fist cycle (before
+            the last step was far from converged or the skin touched an object in the last frame
+            (``kernels.newton.hessian_due``). 1 is plain Newton; the default 8 builds it once per
+            frame in free motion (which takes 1-3 iterations): on the default hand the fist cycle (before
             bench.fist_pose's fix) takes the same Newton and CG iterations to the same residual in
             7.1-7.3 instead of 10.2 ms per frame (2-core CPU).
         start_extrapolation: Newton starts at ``x + h (v + c (v - v_last))`` with this ``c`` in [0, 1]
