@@ -71,6 +71,8 @@ class Material:
             raise ValueError(f"poisson_ratio must be in [0, 0.5), got {self.poisson_ratio!r}")
         if self.youngs_modulus <= 0.0 or self.density <= 0.0:
             raise ValueError("youngs_modulus and density must be positive")
+        if self.stick_distance <= 0.0:  # friction's smoothing divides by it
+            raise ValueError(f"stick_distance must be a positive distance in metres, got {self.stick_distance!r}")
 
 
 @dataclass

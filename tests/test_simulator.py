@@ -141,6 +141,8 @@ def test_bad_settings_raise():
         sh.Material(youngs_modulus=-1.0)
     with pytest.raises(ValueError, match="damping"):
         sh.Material(damping=float("nan"))
+    with pytest.raises(ValueError, match="stick_distance"):
+        sh.Material(stick_distance=0.0)
     for bad in (True, None, "50e3"):
         with pytest.raises(ValueError, match="youngs_modulus"):
             sh.Material(youngs_modulus=bad)
