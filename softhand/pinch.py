@@ -2,8 +2,8 @@
 across an object (for tests, benchmarks and scripted grasps).
 
 A pinch held on the pads is stable: the pads are nearly flat and soft, so an object between them
-touches over an area. Pressing the rounded finger *ends* together instead (tips on the target points)
-wedges a small cube out sideways, which the simulation reproduces faithfully.
+touches over an area. A tip pinch (:func:`plan_tip_pinch_lift`) presses the rounded finger *ends* on
+the object instead.
 
 A pad is the palmar skin point over the end of the distal phalanx's bone (the bone's axis end offset by
 the tip radius toward the palm); its normal is that bone's palmar direction.
@@ -30,6 +30,8 @@ BONE_SAMPLES = 6
 """Points per bone axis kept out of the box by :func:`pinch_pose`."""
 FD_STEP = 1e-7
 """rad (or m) of the finite differences."""
+TIP_DAMPING = 1e-6
+"""m^2 of Levenberg damping in :func:`tip_pose`'s fit."""
 
 
 def _distal_bone(hand: Hand, digit: str) -> int:
@@ -292,6 +294,45 @@ def plan_pinch_lift(
         axis=axis,
         box_yaw=float(np.arctan2(-axis[2], axis[0])),
         approach=max(0.08, 2.0 * half_width + 0.05),  # the curling fingers stay clear of the box
+    )
+
+
+def tip_pose(hand: Hand, start: np.ndarray, centre: np.ndarray, gap: float, axis: np.ndarray, iterations: int = 60) -> np.ndarray:
+    """A pose whose thumb and index fingertips (the skin tips, ``Hand.fingertips``) lie ``gap`` metres
+    apart on the line through ``centre`` along the unit ``axis``, the finger *ends* facing each other
+    (a tip pinch). The thumb's and index's angles nearest to ``start``'s are fitted with the root's
+    rotation held (damped Gauss–Newton on ``Hand.fingertip_jacobian``, joint limits by clipping);
+    then the root moves the tips' midpoint onto ``centre``."""
+    if not np.isfinite(gap) or gap < 0.0:
+        raise ValueError(f"gap must be a non-negative distance in metres, got {gap!r}")
+    axis = np.asarray(axis, dtype=np.float64).reshape(3)
+    q = np.asarray(start, dtype=np.float64).copy()
+    lo, hi = hand.dof_limits.T
+    free = np.array([n.startswith(PINCH_DIGITS) for n in hand.dof_names])
+    for _ in range(iterations):
+        tips = hand.fingertips(q)[:2]
+        J = hand.fingertip_jacobian(q)[:6][:, free]
+        middle = tips.mean(axis=0)
+        r = (tips - np.stack([middle - 0.5 * gap * axis, middle + 0.5 * gap * axis])).ravel()
+        q[free] = np.clip(q[free] - np.linalg.solve(J.T @ J + TIP_DAMPING * np.eye(free.sum()), J.T @ r), lo[free], hi[free])
+    q[0:3] += np.asarray(centre, dtype=np.float64).reshape(3) - hand.fingertips(q)[:2].mean(axis=0)
+    return q
+
+
+def plan_tip_pinch_lift(hand: Hand, centre: np.ndarray, half_width: float, squeeze: float = 0.002, clearance: float = 0.008) -> PinchLift:
+    """Plan a tip pinch of a box ``2 half_width`` wide centred at ``centre`` (m): the thumb's and
+    index's finger ends on two opposite faces, ``squeeze`` inside them, the grip axis level; the same
+    approach, lift, hold and release as :func:`plan_pinch_lift`'s pad pinch (whose grip axis, box
+    turn and open pose it starts from)."""
+    if not np.isfinite(squeeze) or not 0.0 <= squeeze < half_width:
+        raise ValueError(f"squeeze must be in [0, half_width), got {squeeze!r}")
+    pad = plan_pinch_lift(hand, centre, half_width, clearance=clearance)
+    return PinchLift(
+        opened=tip_pose(hand, pad.opened, centre, 2.0 * (half_width + clearance), pad.axis),
+        pinched=tip_pose(hand, pad.pinched, centre, 2.0 * (half_width - squeeze), pad.axis),
+        axis=pad.axis,
+        box_yaw=pad.box_yaw,
+        approach=pad.approach,
     )
 
 

@@ -13,8 +13,7 @@ Modelling choices (the same for both strategies: the user does not know which on
   *virtual* hand grips the cube. The virtual grip is a pad-to-pad pinch of the simulated hand
   (:func:`softhand.pinch.plan_pinch_lift`: thumb and index pads facing each other across the cube,
   each ``squeeze`` inside its face, default 3.5 mm as in the pinch benchmark; the other fingers
-  curled away). Pressing the rounded finger ends together instead wedges a small cube out, in the
-  simulation as in reality, so a user who watches the virtual hand uses its pads.
+  curled away): the grip a user who watches the virtual hand makes on a small cube.
 * **Visual guidance with a scaled hand.** The retargeter scales the tracked hand about its wrist by
   ``s = simulated size / user size`` (its calibration), so the user's model of the virtual hand is
   their own hand scaled by ``s``. The user poses their own hand (wrist, palm orientation and every

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import softhand as sh
-from softhand.pinch import curled_start, pads, pinch_pose, plan_pinch_lift, run_pinch_lift
+from softhand.pinch import curled_start, pads, pinch_pose, plan_pinch_lift, plan_tip_pinch_lift, run_pinch_lift
 from softhand.tetmesh import winding_numbers
 
 CUBE_HALF = 0.005
@@ -82,6 +82,27 @@ def test_a_6cm_cube_is_grasped_by_the_whole_hand_and_lifted(hand):
     assert max(s["max_penetration"] for s in result.frame_stats) <= 1e-3  # measured 0.38 mm (1.5 mm before the sliding anchors)
     assert all(s["inverted_tets"] == 0 for s in result.frame_stats)
     assert sum(not s["converged"] for s in result.frame_stats) <= 0.01 * len(result.frame_stats)  # measured 0
+
+
+def test_a_tip_pinch_lifts_a_1cm_cube_holds_it_and_releases_it(hand):
+    """The finger ends pressed 2 mm into opposite faces, the grip axis level (measured: lift 49.9 mm,
+    slip 0.00 mm, grip 10.6 N, 0.45 mm deep, every frame converged; the code before the sliding
+    anchors lifted it too, 0.06 mm of slip, 32 of 297 frames unconverged)."""
+    plan = plan_tip_pinch_lift(hand, CUBE_CENTRE, CUBE_HALF, squeeze=0.002)
+    tips = hand.fingertips(plan.pinched)[:2]
+    assert abs((tips[1] - tips[0]) @ plan.axis - 2.0 * (CUBE_HALF - 0.002)) < 1e-4
+    assert np.linalg.norm(tips.mean(axis=0) - CUBE_CENTRE) < 1e-9
+    cube = sh.Box(half_extents=(CUBE_HALF,) * 3, mass=0.005, position=CUBE_CENTRE, rotation=(0.0, plan.box_yaw, 0.0))
+    result = run_pinch_lift(sh.Simulator(hand, objects=[cube]), plan)
+    assert result.lift > 0.048
+    assert result.hold_slip < 1e-3
+    held = [s for t, s in zip(result.times, result.frame_stats) if plan.hold_at + 0.1 <= t <= plan.open_at]
+    assert max(s["max_penetration"] for s in held) <= 5e-4
+    assert max(s["max_penetration"] for s in result.frame_stats) <= 1e-3
+    assert abs(result.final_height - CUBE_HALF) < 5e-4
+    assert sum(not s["converged"] for s in result.frame_stats) <= 0.01 * len(result.frame_stats)
+    with pytest.raises(ValueError, match="squeeze"):
+        plan_tip_pinch_lift(hand, CUBE_CENTRE, CUBE_HALF, squeeze=CUBE_HALF)
 
 
 def test_the_step_bound_stops_a_fast_node_at_the_allowance():
