@@ -20,7 +20,7 @@ from .bench import GRASP_TASKS, GRASP_CENTRE_Z, grasp_summary
 from .hand import Hand
 from .kinematics import exp_so3, log_so3
 from .objects import Box, MeshObject, Sphere
-from .pinch import plan_pinch_lift, run_pinch_lift
+from .pinch import plan_pinch_lift, plan_tip_pinch_lift, run_pinch_lift
 from .simulator import Simulator
 from .tetmesh import winding_numbers
 
@@ -93,16 +93,20 @@ def _frame_figures(stats: list[dict]) -> tuple[int, int, float]:
     return (sum(not s["converged"] for s in stats), len(stats), max(s["max_penetration"] for s in stats) * 1e3)
 
 
-def grasp_scene(task: str, mesh: bool = False) -> Callable[[Hand, Variant], Outcome]:
+def grasp_scene(task: str, mesh: bool = False, tip: bool = False) -> Callable[[Hand, Variant], Outcome]:
     """A scene of one of :data:`softhand.bench.GRASP_TASKS` (approach, close, lift 5 cm, hold 1 s,
-    open); ``mesh``: the cube given as a triangle mesh. Its verdict joins ``held`` (lifted at least
-    4.5 cm, slip under 1 mm in the hold) or ``dropped``, and ``released`` (back on the floor within
-    0.5 mm) or ``kept``."""
+    open); ``mesh``: the cube given as a triangle mesh; ``tip``: a tip pinch (finger ends 2 mm into
+    the faces, :func:`softhand.pinch.plan_tip_pinch_lift`) instead of the pads. Its verdict joins
+    ``held`` (lifted at least 4.5 cm, slip under 1 mm in the hold) or ``dropped``, and ``released``
+    (back on the floor within 0.5 mm) or ``kept``."""
 
     def run(hand: Hand, variant: Variant) -> Outcome:
         half, mass, fingers, squeeze = GRASP_TASKS[task]
         centre = np.array([0.0, half, GRASP_CENTRE_Z])
-        plan = plan_pinch_lift(hand, centre, half, squeeze=squeeze, fingers=fingers)
+        if tip:
+            plan = plan_tip_pinch_lift(hand, centre, half)
+        else:
+            plan = plan_pinch_lift(hand, centre, half, squeeze=squeeze, fingers=fingers)
         where, turn = _moved(centre, variant), (0.0, plan.box_yaw, 0.0)
         if mesh:
             import trimesh
@@ -117,7 +121,8 @@ def grasp_scene(task: str, mesh: bool = False) -> Callable[[Hand, Variant], Outc
         held = result.lift > 0.045 and result.hold_slip < 1e-3
         released = abs(result.final_height - where[1]) < 5e-4
         verdict = f"{'held' if held else 'dropped'}+{'released' if released else 'kept'}"
-        return Outcome(f"{task}{' (mesh)' if mesh else ''}", variant.label, verdict, g["lift_mm"], *_frame_figures(result.frame_stats))
+        name = f"{'tip ' if tip else ''}{task}{' (mesh)' if mesh else ''}"
+        return Outcome(name, variant.label, verdict, g["lift_mm"], *_frame_figures(result.frame_stats))
 
     return run
 
