@@ -54,6 +54,15 @@ def slide_anchor(u: wp.vec3d, eps: wp.float64):
 
 
 @wp.func
+def slide_body_anchor(r: wp.vec3d, d: wp.vec3d, R: wp.mat33d, n: wp.vec3d, eps: wp.float64):
+    """A contact's anchor ``r``, a material point of a rigid body (its centre-of-mass frame, rotation
+    ``R``), after :func:`slide_anchor`: the contact is at ``d`` from the body's centre (world), the
+    tangent plane is normal to ``n``."""
+    u = (wp.identity(3, dtype=wp.float64) - wp.outer(n, n)) * (d - R * r)
+    return r + wp.transpose(R) * slide_anchor(u, eps)
+
+
+@wp.func
 def friction_terms(u: wp.vec3d, tangent: wp.mat33d, weight: wp.float64, eps: wp.float64):
     """A contact's friction energy ``weight f0(|u|)`` (``weight`` = mu lam, N), its gradient with
     respect to ``u`` (the tangential offset from the anchor, in the plane ``tangent`` projects onto)

@@ -20,7 +20,7 @@ object translation, object rotation).
 import warp as wp
 
 from . import MODULE_OPTIONS
-from .friction import friction_terms, slide_anchor
+from .friction import friction_terms, slide_body_anchor
 
 wp.set_module_options(MODULE_OPTIONS)
 
@@ -33,10 +33,10 @@ MESH_QUERY_DISTANCE = wp.constant(wp.float32(1.0))
 
 PAIR_HESSIAN_BLOCKS = 9
 
-DEEPEST, CONTACTS, NORMAL_FORCE, HAND_CONTACTS = 0, 1, 2, 3
+HAND_CONTACTS = 3
 N_CONTACT_STATS = 4
 """The contact figures of a state (the ``*_penetration`` kernels): the deepest contact (m), the
-contacts, their normal force (N), and the contacts of the hand's skin alone (with objects)."""
+contacts, their normal force (N), and at ``HAND_CONTACTS`` the contacts of the hand's skin alone."""
 
 
 @wp.func
@@ -119,9 +119,7 @@ def contact_lag(
     n = R * shape_normal(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
     lam = stiffness * wp.max(depth, wp.float64(0.0))
     if lam > wp.float64(0.0) and normal_force[i, o] > wp.float64(0.0):
-        r = material_point[i, o]
-        u = (wp.identity(3, dtype=wp.float64) - wp.outer(n, n)) * (d - R * r)
-        material_point[i, o] = r + wp.transpose(R) * slide_anchor(u, eps)
+        material_point[i, o] = slide_body_anchor(material_point[i, o], d, R, n, eps)
     else:
         material_point[i, o] = p
     normal_force[i, o] = lam

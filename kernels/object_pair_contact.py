@@ -19,7 +19,7 @@ kernels/springs.py (body ``b``: translation ``n_nodes + 2b``, rotation ``n_nodes
 import warp as wp
 
 from . import MODULE_OPTIONS
-from .friction import friction_terms, slide_anchor
+from .friction import friction_terms, slide_body_anchor
 from .object_contact import shape_normal, shape_sdf
 
 wp.set_module_options(MODULE_OPTIONS)
@@ -66,8 +66,7 @@ def object_pair_lag(
     )  # fmt: skip
     lam = stiffness[pair_sample[k]] * wp.max(depth, wp.float64(0.0))
     if lam > wp.float64(0.0) and normal_force[k] > wp.float64(0.0):
-        u = (wp.identity(3, dtype=wp.float64) - wp.outer(n, n)) * (d - R * anchor[k])
-        anchor[k] = anchor[k] + wp.transpose(R) * slide_anchor(u, eps)
+        anchor[k] = slide_body_anchor(anchor[k], d, R, n, eps)
     else:
         anchor[k] = wp.transpose(R) * d
     normal_force[k] = lam
@@ -161,10 +160,10 @@ def object_pair_gradient_hessian(
     wp.atomic_add(grad_out, tb, -f)
     wp.atomic_add(grad_out, tb + 1, wp.cross(fn, d) + wp.cross(ff, l))
     for i in range(4):
+        JnK = wp.transpose(_jacobian(i, a, d)) * Kn
+        JfK = wp.transpose(_jacobian(i, a, l)) * Kf
         for j in range(4):
-            Jn_i = _jacobian(i, a, d)
-            Jf_i = _jacobian(i, a, l)
-            hess_out[k * 16 + 4 * i + j] = wp.transpose(Jn_i) * Kn * _jacobian(j, a, d) + wp.transpose(Jf_i) * Kf * _jacobian(j, a, l)
+            hess_out[k * 16 + 4 * i + j] = JnK * _jacobian(j, a, d) + JfK * _jacobian(j, a, l)
 
 
 @wp.kernel

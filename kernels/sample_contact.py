@@ -21,6 +21,7 @@ import warp as wp
 from . import MODULE_OPTIONS
 from .friction import f0 as friction_f0
 from .friction import friction_terms, slide_anchor
+from .object_contact import HAND_CONTACTS
 
 wp.set_module_options(MODULE_OPTIONS)
 
@@ -307,4 +308,4 @@ def sample_penetration(
         wp.atomic_max(stats_out, 0, -g)
         wp.atomic_add(stats_out, 1, wp.float64(1.0))
         wp.atomic_add(stats_out, 2, -stiffness * g)
-        wp.atomic_add(stats_out, 3, wp.float64(1.0))  # object_contact.HAND_CONTACTS
+        wp.atomic_add(stats_out, HAND_CONTACTS, wp.float64(1.0))

@@ -324,9 +324,9 @@ def plan_tip_pinch_lift(hand: Hand, centre: np.ndarray, half_width: float, squee
     index's finger ends on two opposite faces, ``squeeze`` inside them, the grip axis level; the same
     approach, lift, hold and release as :func:`plan_pinch_lift`'s pad pinch (whose grip axis, box
     turn and open pose it starts from)."""
+    pad = plan_pinch_lift(hand, centre, half_width, clearance=clearance)  # checks half_width and clearance
     if not np.isfinite(squeeze) or not 0.0 <= squeeze < half_width:
         raise ValueError(f"squeeze must be in [0, half_width), got {squeeze!r}")
-    pad = plan_pinch_lift(hand, centre, half_width, clearance=clearance)
     return PinchLift(
         opened=tip_pose(hand, pad.opened, centre, 2.0 * (half_width + clearance), pad.axis),
         pinched=tip_pose(hand, pad.pinched, centre, 2.0 * (half_width - squeeze), pad.axis),
