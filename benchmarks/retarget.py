@@ -1,12 +1,17 @@
-"""Retargeting figures: ms per frame, iterations, fingertip and pinch error, ours against naive.
+"""Retargeting figures: speed, fingertip and pinch error, and how much the pose looks like the user's.
 
     python benchmarks/retarget.py [--device cpu] [--hands 6] [--batch 1,16,64,256]
 
 Data: synthetic tracked hands of other sizes and skeletons (softhand.tracking_synthetic: 0.16-0.205 m,
 varied proportions, mobile metacarpals, oblique flexion axes) doing pinch / open motions, and, where
 ``../shared/data`` is beside the checkout, the real Leap Motion pinch recordings and the Quest poses.
-Errors: fingertip error is the simulated tip's distance to the scaled tracked tip; pinch error is
-|simulated thumb-index distance - scaled tracked one| over frames where the tracked one is < 20 mm.
+Strategies: ``ours`` (the default Retargeter), ``naive`` (joint copy), and ``v0.1`` (ours with the
+first release's weights: no pose prior, limit margins or pinch term, the root loosely tied).
+Figures (softhand.retarget_quality): fingertip error (simulated tip to scaled tracked tip), gap error
+(|simulated - scaled tracked thumb-index distance| where the tracked one is < 30 mm), wrist offset and
+palm angle (for ours and v0.1 over the frames with every tip within reach), PIP/DIP/IP angle error against the tracked hand's own
+angles, frames with a joint parked at a limit the tracked joint is not near, branch switches, frames
+where a warm and a cold solve differ by > 5 degrees, frames with a tip out of reach.
 """
 
 from __future__ import annotations
@@ -21,10 +26,13 @@ import warp as wp
 
 import softhand as sh
 from kernels import retarget_kernels as rk
+from softhand.retarget_quality import assess
 from softhand.tracking_synthetic import SyntheticHand, varied_proportions
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
-PINCH_GAP = 0.02
+V01_WEIGHTS = dict(pinch_weight=0.0, pose_prior=0.0, shape_prior=0.0, limit_weight=0.0, temporal=1e-4,
+                   root_translation=1e-2, root_rotation=1e-4)  # fmt: skip
+STRATEGIES = {"ours": ("ours", {}), "naive": ("naive", {}), "v0.1": ("ours", V01_WEIGHTS)}
 
 
 def synthetic_recordings(count: int, frames: int = 120, seed: int = 0) -> list[tuple[str, list, sh.TrackedHand]]:
@@ -43,42 +51,28 @@ def synthetic_recordings(count: int, frames: int = 120, seed: int = 0) -> list[t
 
 
 def run(hand: sh.Hand, strategy: str, frames: list, open_palm: sh.TrackedHand | None, device: str) -> dict:
-    rt = sh.Retargeter(hand, strategy, device=device)
-    if open_palm is not None:
-        rt.calibrate(open_palm)
-    seconds, iterations, tip_err, pinch_err = [], [], [], []
-    for f in frames:
-        start = time.perf_counter()
-        q = rt.retarget(f)
-        seconds.append(time.perf_counter() - start)
-        st = rt.last_stats
-        if st["held"]:
-            continue
-        iterations.append(st["iterations"])
-        tip_err.append(st["fingertip_error"])
-        tracked = f if f.side == hand.side else f.mirrored()
-        gap = rt.scale * np.linalg.norm(tracked.fingertips[0] - tracked.fingertips[1])
-        if gap < PINCH_GAP:
-            tips = hand.fingertips(q)
-            pinch_err.append(abs(np.linalg.norm(tips[0] - tips[1]) - gap))
-    return {
-        "seconds": np.array(seconds[1:] if len(seconds) > 1 else seconds),  # the first frame also compiles
-        "iterations": np.array(iterations),
-        "tip_err": np.array(tip_err),
-        "pinch_err": np.array(pinch_err),
-    }
+    kind, weights = STRATEGIES[strategy]
+    rts = [sh.Retargeter(hand, kind, device=device, **weights) for _ in range(2)]
+    for rt in rts:
+        if open_palm is not None:
+            rt.calibrate(open_palm)
+    rts[0].retarget(frames[0])  # compiles, outside the timing
+    rts[0].reset()
+    return assess(rts[0], frames, rts[1]).summary(within_reach=kind == "ours")
+
+
+HEADER = (f"{'data':26s} {'strat':5s} {'ms mean':>7s} {'p95':>5s}  {'tip mm':>6s}  {'gap mm':>6s} {'max':>5s}"
+          f"  {'wrist mm':>8s} {'max':>5s}  {'palm deg':>8s} {'max':>5s}  {'flex deg':>8s}  parked switch"
+          f"  {'cold!=warm (max deg)':>20s}  unreached")  # fmt: skip
 
 
 def report(name: str, results: dict[str, dict]) -> None:
     for strategy, r in results.items():
-        ms = r["seconds"] * 1e3
-        tip = r["tip_err"] * 1e3
-        pinch = r["pinch_err"] * 1e3
-        pinch_text = f"{np.median(pinch):6.2f} {pinch.max():6.2f}" if len(pinch) else "     -      -"
         print(
-            f"{name:28s} {strategy:5s} {np.median(ms):7.3f} {np.mean(ms):7.3f} {np.quantile(ms, 0.95):7.3f} "
-            f"{r['iterations'].mean():5.1f} {r['iterations'].max():4d}  {tip.mean():6.2f} {tip[:, :2].mean():6.2f} "
-            f"{np.quantile(tip, 0.95):6.2f}  {pinch_text}"
+            f"{name:26s} {strategy:5s} {r['ms_mean']:7.3f} {r['ms_p95']:5.2f}  {r['tip_mm']:6.2f}  {r['gap_mm']:6.2f}"
+            f" {r['gap_max_mm']:5.2f}  {r['wrist_mm']:8.2f} {r['wrist_max_mm']:5.1f}  {r['palm_deg']:8.2f}"
+            f" {r['palm_max_deg']:5.1f}  {r['flexion_deg']:8.2f}  {r['parked_frames']:6d} {r['switches']:6d}"
+            f"  {r['cold_warm_over_5']:10d} ({r['cold_warm_max_deg']:5.1f})  {r['out_of_reach_frames']:9d}"
         )
 
 
@@ -141,20 +135,19 @@ def main() -> None:
           f"{len(__import__('os').sched_getaffinity(0))} cores), sim hand {hand.length:.3f} m {hand.side}")  # fmt: skip
     sh.Retargeter(hand, device=args.device).retarget(sh.TrackedHand.from_pose(hand, hand.zero_pose()))  # compile
     kinematics_speed(hand, args.device)
-    print(f"\n{'data':28s} strat  ms/frame: med    mean     p95   its  max   tip err mm: mean thumb+index p95"
-          f"  pinch err mm: med max")  # fmt: skip
+    print("\n" + HEADER)
     datasets = [(name, frames, open_palm) for name, frames, open_palm in synthetic_recordings(args.hands)]
     for path in (DATA / "leap" / "pinch-57fps.json", DATA / "leap" / "pinch.json"):
         if path.is_file():
             datasets.append((f"Leap {path.name}", sh.read_tracking(path, format="leap"), None))
-    quest = DATA / "openxr" / "quest_hand_poses_left.json"
     for name, frames, open_palm in datasets:
-        report(name, {s: run(hand, s, frames, open_palm, args.device) for s in ("ours", "naive")})
+        report(name, {s: run(hand, s, frames, open_palm, args.device) for s in STRATEGIES})
+    quest = DATA / "openxr" / "quest_hand_poses_left.json"
     if quest.is_file():
         poses = sh.read_tracking(quest, format="openxr")
         for pose, label in zip(poses, ("pinch", "point", "relaxed")):
-            # Static captures: each one is a first frame (cold start from the naive pose).
-            report(f"Quest {label} (cold)", {s: run(hand, s, [pose], poses[2], args.device) for s in ("ours", "naive")})
+            # Static captures: each one is a first frame (a cold start).
+            report(f"Quest {label} (cold)", {s: run(hand, s, [pose], poses[2], args.device) for s in STRATEGIES})
     else:
         print(f"(no real recordings: {DATA} is absent)")
     batch_speed(hand, [int(x) for x in args.batch.split(",")], args.device)

@@ -21,6 +21,11 @@ wp.set_module_options(MODULE_OPTIONS)
 N_ROOT = 6
 N_TIPS = 5
 MAX_TRIALS = 10
+WRIST_STIFFNESS, PALM_STIFFNESS = 1.0e2, 1.0
+"""Weights of the squared distance of the root beyond its margins: translation (m^2/m^2) and
+rotation (m^2/rad^2); a tip out of reach moves it a fraction of a millimetre or degree further."""
+PINCH_RANGE = 0.03
+"""m: thumb–index gaps up to which the pinch term has its full weight (zero beyond twice this)."""
 MU_START, MU_MIN, MU_UP, MU_DOWN = 1.0e-3, 1.0e-7, 8.0, 0.2
 """Marquardt damping ``H_jj (1 + mu)``: its value on a frame's first iteration, floor, growth after a
 rejected step and shrink after an accepted one."""
@@ -142,6 +147,83 @@ def jacobian(
 
 
 @wp.func
+def limit_margin_excess(
+    q: wp.float64, lower: wp.float64, upper: wp.float64, tracked: wp.float64, margin: wp.float64
+) -> wp.float64:
+    """How far ``q`` is inside the margin of a limit that the tracked angle is not in (signed, rad).
+
+    The margin ends ``margin`` inside each limit, or at the tracked angle if that is nearer the
+    limit: a joint is kept off a limit its tracked twin is not near (one of two otherwise equal fits
+    of a digit longer than the user's sits there), yet follows the user all the way to it.
+    """
+    low = wp.min(lower + margin, tracked)
+    high = wp.max(upper - margin, tracked)
+    if q < low:
+        return q - low
+    if q > high:
+        return q - high
+    return wp.float64(0.0)
+
+
+@wp.func
+def huber(r2: wp.float64, delta: wp.float64) -> wp.float64:
+    """Huber's loss of a residual of squared length ``r2``: r^2/2 within ``delta``, then linear (m^2)."""
+    if r2 <= delta * delta:
+        return wp.float64(0.5) * r2
+    return delta * (wp.sqrt(r2) - wp.float64(0.5) * delta)
+
+
+@wp.func
+def huber_weight(r2: wp.float64, delta: wp.float64) -> wp.float64:
+    """Its Gauss–Newton (IRLS) weight: 1 within ``delta``, delta / |r| beyond."""
+    if r2 <= delta * delta:
+        return wp.float64(1.0)
+    return delta / wp.sqrt(r2)
+
+
+@wp.func
+def beyond_margin(v: wp.vec3d, margin: wp.float64) -> wp.float64:
+    """How far ``v`` reaches beyond a ball of radius ``margin`` (0 inside)."""
+    return wp.max(wp.length(v) - margin, wp.float64(0.0))
+
+
+@wp.func
+def add_margin_terms(
+    tid: int, start: int, v: wp.vec3d, margin: wp.float64, weight: wp.float64,
+    normal: wp.array3d(dtype=wp.float64), gradient: wp.array2d(dtype=wp.float64),
+):  # fmt: skip
+    """Gradient and Hessian of weight/2 (|v| - margin)^2 beyond the margin, v = q[start:start+3]:
+    weight (1 - margin/|v|) v and weight (u u^T + (1 - margin/|v|)(I - u u^T)), u = v/|v| (PSD)."""
+    length = wp.length(v)
+    if length <= margin:
+        return
+    u = v / length
+    f = wp.float64(1.0) - margin / length
+    for a in range(3):
+        gradient[tid, start + a] += weight * f * v[a]
+        for b in range(a + 1):
+            h = (wp.float64(1.0) - f) * u[a] * u[b]
+            if a == b:
+                h += f
+            normal[tid, start + a, start + b] += weight * h
+
+
+@wp.func
+def pinch_residual(tid: int, tips: wp.array2d(dtype=wp.vec3d), target: wp.array2d(dtype=wp.vec3d)) -> wp.vec3d:
+    """The thumb tip's offset from the index tip minus the target's (m): a pinch's gap and direction."""
+    return (tips[tid, 0] - tips[tid, 1]) - (target[tid, 0] - target[tid, 1])
+
+
+@wp.func
+def pinch_strength(tid: int, target: wp.array2d(dtype=wp.vec3d), pinch_weight: wp.float64) -> wp.float64:
+    """The pinch term's weight: ``pinch_weight`` while the targets' thumb–index gap is below
+    ``PINCH_RANGE``, fading linearly to zero at twice that (an open hand is no pinch to keep)."""
+    gap = wp.length(target[tid, 0] - target[tid, 1])
+    fade = wp.clamp(wp.float64(2.0) - gap / wp.float64(PINCH_RANGE), wp.float64(0.0), wp.float64(1.0))
+    return pinch_weight * fade
+
+
+@wp.func
 def objective(
     tid: int,
     q: wp.array2d(dtype=wp.float64),
@@ -153,19 +235,39 @@ def objective(
     smooth_a: wp.array(dtype=int),
     smooth_b: wp.array(dtype=int),
     smooth_weight: wp.array(dtype=wp.float64),
+    tracked: wp.array2d(dtype=wp.float64),
+    lower: wp.array(dtype=wp.float64),
+    upper: wp.array(dtype=wp.float64),
+    limit_weight: wp.float64,
+    limit_margin: wp.float64,
+    pinch_weight: wp.float64,
+    reach: wp.float64,
+    wrist_margin: wp.float64,
+    palm_margin: wp.float64,
 ) -> wp.float64:
-    """Eq. 1: weighted fingertip misfit plus the quadratic regulariser R (prior and smoothness)."""
+    """Eq. 1: weighted fingertip misfit, the thumb–index offset's misfit, and the regulariser R
+    (prior, smoothness, joint-limit and root margins). The misfits are Huber losses, quadratic up to ``reach``
+    (m) and linear beyond: a tip out of reach pulls with a bounded force and does not drag the hand."""
     half = wp.float64(0.5)
     e = wp.float64(0.0)
     for i in range(N_TIPS):
         r = tips[tid, i] - target[tid, i]
-        e += half * tip_weight[i] * wp.dot(r, r)
+        e += tip_weight[i] * huber(wp.dot(r, r), reach)
+    rp = pinch_residual(tid, tips, target)
+    e += pinch_strength(tid, target, pinch_weight) * huber(wp.dot(rp, rp), reach)
     for j in range(q.shape[1]):
         d = q[tid, j] - prior[tid, j]
         e += half * prior_weight[tid, j] * d * d
     for k in range(smooth_a.shape[0]):
         d = q[tid, smooth_a[k]] - q[tid, smooth_b[k]]
         e += half * smooth_weight[k] * d * d
+    for j in range(N_ROOT, q.shape[1]):
+        d = limit_margin_excess(q[tid, j], lower[j], upper[j], tracked[tid, j], limit_margin)
+        e += half * limit_weight * d * d
+    d = beyond_margin(wp.vec3d(q[tid, 0], q[tid, 1], q[tid, 2]), wrist_margin)
+    e += half * wp.float64(WRIST_STIFFNESS) * d * d
+    d = beyond_margin(wp.vec3d(q[tid, 3], q[tid, 4], q[tid, 5]), palm_margin)
+    e += half * wp.float64(PALM_STIFFNESS) * d * d
     return e
 
 
@@ -215,11 +317,25 @@ def normal_equations(
     smooth_a: wp.array(dtype=int),
     smooth_b: wp.array(dtype=int),
     smooth_weight: wp.array(dtype=wp.float64),
+    tracked: wp.array2d(dtype=wp.float64),
+    lower: wp.array(dtype=wp.float64),
+    upper: wp.array(dtype=wp.float64),
+    limit_weight: wp.float64,
+    limit_margin: wp.float64,
+    pinch_weight: wp.float64,
+    reach: wp.float64,
+    wrist_margin: wp.float64,
+    palm_margin: wp.float64,
+    tip_scale: wp.array2d(dtype=wp.float64),
     normal: wp.array3d(dtype=wp.float64),
     gradient: wp.array2d(dtype=wp.float64),
 ):
-    """Lower triangle of H = J^T W J + d2R and the gradient g = J^T W (f - f_t) + dR of eq. 1."""
+    """Lower triangle of H = J^T W J + d2R and the gradient g = J^T W (f - f_t) + dR of eq. 1, with
+    the Huber losses' weights folded into W (``tip_scale``, iteratively reweighted least squares)."""
     n = q.shape[1]
+    for i in range(N_TIPS):
+        miss = tips[tid, i] - target[tid, i]
+        tip_scale[tid, i] = tip_weight[i] * huber_weight(wp.dot(miss, miss), reach)
     # A joint DOF moves one tip: only that tip's three rows of J enter its entries.
     for j in range(n):
         tj = int(-1)
@@ -233,7 +349,7 @@ def normal_equations(
         g = wp.float64(0.0)
         for r in range(r0, r1):
             res = tips[tid, r // 3][r % 3] - target[tid, r // 3][r % 3]
-            g += tip_weight[r // 3] * jac[tid, r, j] * res
+            g += tip_scale[tid, r // 3] * jac[tid, r, j] * res
         gradient[tid, j] = g + prior_weight[tid, j] * (q[tid, j] - prior[tid, j])
         for k in range(j + 1):
             h = wp.float64(0.0)
@@ -247,7 +363,7 @@ def normal_equations(
                     s0 = 3 * tk
                     s1 = s0 + 3
                 for r in range(s0, s1):
-                    h += tip_weight[r // 3] * jac[tid, r, j] * jac[tid, r, k]
+                    h += tip_scale[tid, r // 3] * jac[tid, r, j] * jac[tid, r, k]
             normal[tid, j, k] = h
         normal[tid, j, j] += prior_weight[tid, j]
     for k in range(smooth_a.shape[0]):
@@ -260,6 +376,26 @@ def normal_equations(
         normal[tid, a, a] += w
         normal[tid, b, b] += w
         normal[tid, wp.max(a, b), wp.min(a, b)] -= w
+    for j in range(N_ROOT, n):
+        d = limit_margin_excess(q[tid, j], lower[j], upper[j], tracked[tid, j], limit_margin)
+        if d != wp.float64(0.0):
+            gradient[tid, j] += limit_weight * d
+            normal[tid, j, j] += limit_weight
+    add_margin_terms(tid, 0, wp.vec3d(q[tid, 0], q[tid, 1], q[tid, 2]), wrist_margin, wp.float64(WRIST_STIFFNESS),
+                     normal, gradient)  # fmt: skip
+    add_margin_terms(tid, 3, wp.vec3d(q[tid, 3], q[tid, 4], q[tid, 5]), palm_margin, wp.float64(PALM_STIFFNESS),
+                     normal, gradient)  # fmt: skip
+    # The thumb–index offset: its Jacobian is the thumb's rows minus the index's (the root's
+    # rotation columns, the thumb's and the index's DOFs; zero elsewhere).
+    rp = pinch_residual(tid, tips, target)
+    pinch = pinch_strength(tid, target, pinch_weight) * huber_weight(wp.dot(rp, rp), reach)
+    for j in range(n):
+        dj = wp.vec3d(jac[tid, 0, j] - jac[tid, 3, j], jac[tid, 1, j] - jac[tid, 4, j], jac[tid, 2, j] - jac[tid, 5, j])
+        if wp.length_sq(dj) > wp.float64(0.0):
+            gradient[tid, j] += pinch * wp.dot(dj, rp)
+            for k in range(j + 1):
+                dk = wp.vec3d(jac[tid, 0, k] - jac[tid, 3, k], jac[tid, 1, k] - jac[tid, 4, k], jac[tid, 2, k] - jac[tid, 5, k])
+                normal[tid, j, k] += pinch * wp.dot(dj, dk)
 
 
 @wp.func
@@ -337,6 +473,45 @@ def constrained_step(
             break
 
 
+@wp.func
+def tracked_angles(
+    tid: int,
+    joints: wp.array2d(dtype=wp.vec3d),
+    parent: wp.array(dtype=int),
+    bone_dof_start: wp.array(dtype=int),
+    dof_axis: wp.array(dtype=wp.vec3d),
+    bone_direction: wp.array(dtype=wp.vec3d),
+    bone_from: wp.array(dtype=int),
+    bone_to: wp.array(dtype=int),
+    lower: wp.array(dtype=wp.float64),
+    upper: wp.array(dtype=wp.float64),
+    rot: wp.array2d(dtype=wp.mat33d),
+    angles: wp.array2d(dtype=wp.float64),
+):
+    """The tracked hand's own joint angles in the simulated hand's DOFs, root at the identity.
+
+    ``joints`` are the 21 tracked joints in the solver frame (the root prior's frame). Parent before
+    child, each tracked bone (joint rows ``bone_from`` -> ``bone_to``) is seen from the simulated
+    parent bone and turned into that joint's angles about its axes (the first about the first axis,
+    the rest about the next), each clamped to its limits; as ``softhand.retarget.tracked_joint_angles``.
+    """
+    rot[tid, 0] = wp.identity(n=3, dtype=wp.float64)
+    for j in range(N_ROOT):
+        angles[tid, j] = wp.float64(0.0)
+    for b in range(1, bone_direction.shape[0]):
+        R = rot[tid, parent[b]]
+        v = wp.transpose(R) @ (joints[tid, bone_to[b]] - joints[tid, bone_from[b]])
+        d0 = bone_direction[b]
+        for d in range(bone_dof_start[b], bone_dof_start[b + 1]):
+            a = dof_axis[d]
+            angle = wp.clamp(wp.atan2(wp.dot(v, wp.cross(a, d0)), wp.dot(v, d0)), lower[N_ROOT + d], upper[N_ROOT + d])
+            angles[tid, N_ROOT + d] = angle
+            turn = rodrigues(a, angle)
+            v = wp.transpose(turn) @ v
+            R = R @ turn
+        rot[tid, b] = R
+
+
 @wp.kernel
 def fingertip_fit(
     # skeleton (shared)
@@ -350,24 +525,38 @@ def fingertip_fit(
     upper: wp.array(dtype=wp.float64),
     tip_bone: wp.array(dtype=int),
     tip_local: wp.array(dtype=wp.vec3d),
+    bone_direction: wp.array(dtype=wp.vec3d),
+    bone_from: wp.array(dtype=int),
+    bone_to: wp.array(dtype=int),
+    tip_row: wp.array(dtype=int),
     # objective (shared)
     tip_weight: wp.array(dtype=wp.float64),
+    pose_weight: wp.array(dtype=wp.float64),
+    temporal_weight: wp.array(dtype=wp.float64),
     smooth_a: wp.array(dtype=int),
     smooth_b: wp.array(dtype=int),
     smooth_weight: wp.array(dtype=wp.float64),
+    limit_weight: wp.float64,
+    limit_margin: wp.float64,
+    pinch_weight: wp.float64,
+    reach: wp.float64,
+    wrist_margin: wp.float64,
+    palm_margin: wp.float64,
     damping: wp.float64,
     max_iterations: int,
     tip_tolerance: wp.float64,
     # per hand, in
-    target_in: wp.array2d(dtype=wp.vec3d),
+    joints_in: wp.array2d(dtype=wp.vec3d),
     frame_rot_in: wp.array(dtype=wp.mat33d),
     frame_pos_in: wp.array(dtype=wp.vec3d),
-    prior_in: wp.array2d(dtype=wp.float64),
-    prior_weight_in: wp.array2d(dtype=wp.float64),
-    start_in: wp.array2d(dtype=wp.float64),
+    previous_in: wp.array2d(dtype=wp.float64),
     solve_in: wp.array(dtype=int),
     # per hand, scratch
+    joints: wp.array2d(dtype=wp.vec3d),
     target: wp.array2d(dtype=wp.vec3d),
+    prior: wp.array2d(dtype=wp.float64),
+    prior_weight: wp.array2d(dtype=wp.float64),
+    tip_scale: wp.array2d(dtype=wp.float64),
     rot: wp.array2d(dtype=wp.mat33d),
     pos: wp.array2d(dtype=wp.vec3d),
     axis_world: wp.array2d(dtype=wp.vec3d),
@@ -385,16 +574,20 @@ def fingertip_fit(
     # per hand, out
     q_out: wp.array2d(dtype=wp.float64),
     q_world_out: wp.array2d(dtype=wp.float64),
+    tracked_out: wp.array2d(dtype=wp.float64),
     iterations_out: wp.array(dtype=int),
     error_out: wp.array2d(dtype=wp.float64),
 ):
-    """Fit pose row ``tid`` to its world fingertip targets; ``solve_in[tid] == 0`` leaves it alone.
+    """Fit pose row ``tid`` to its tracked hand; ``solve_in[tid]``: 0 leaves it alone, 1 starts cold,
+    2 warm (from ``previous_in``, which the temporal term then pulls toward).
 
-    The fit runs in the hand's frame ``F`` (``frame_rot_in``, ``frame_pos_in``: world from solver
-    coordinates), where the root prior is the identity; ``start_in``, ``prior_in`` and ``q_out`` are
-    in that frame, ``q_world_out`` is ``q_out`` with the root carried to the world. ``active`` holds
-    +1 (held at the lower limit), -1 (upper) or 0 per pose DOF; ``solves`` rows 0..n-1 hold H^-1 C^T
-    columns and row n the unconstrained step.
+    ``joints_in`` are the 21 scaled tracked joints in the world; the fit runs in the hand's frame ``F``
+    (``frame_rot_in``, ``frame_pos_in``: world from solver coordinates, the tracked palm frame), where
+    the root prior is the identity. The prior on the joints is the tracked hand's own angles
+    (:func:`tracked_angles`, written to ``tracked_out``, also the cold start), blended with the previous
+    pose on warm frames. ``previous_in`` and ``q_out`` are in ``F``, ``q_world_out`` is ``q_out`` with
+    the root carried to the world. ``active`` holds +1 (held at the lower limit), -1 (upper) or 0 per
+    pose DOF; ``solves`` rows 0..n-1 hold H^-1 C^T columns and row n the unconstrained step.
     """
     tid = wp.tid()
     if solve_in[tid] == 0:
@@ -403,10 +596,24 @@ def fingertip_fit(
     one = wp.float64(1.0)
     tiny = wp.float64(1.0e-9)
     frame_t = wp.transpose(frame_rot_in[tid])
+    for r in range(joints_in.shape[1]):
+        joints[tid, r] = frame_t @ (joints_in[tid, r] - frame_pos_in[tid])
     for i in range(N_TIPS):
-        target[tid, i] = frame_t @ (target_in[tid, i] - frame_pos_in[tid])
+        target[tid, i] = joints[tid, tip_row[i]]
+    tracked_angles(tid, joints, parent, bone_dof_start, dof_axis, bone_direction, bone_from, bone_to, lower, upper,
+                   rot, tracked_out)  # fmt: skip
+    warm = solve_in[tid] == 2
     for j in range(n):
-        q_out[tid, j] = start_in[tid, j]
+        w_pose = pose_weight[j]
+        w_time = wp.float64(0.0)
+        q_out[tid, j] = tracked_out[tid, j]
+        if warm:
+            w_time = temporal_weight[j]
+            q_out[tid, j] = previous_in[tid, j]
+        prior_weight[tid, j] = w_pose + w_time
+        prior[tid, j] = tracked_out[tid, j]
+        if w_pose + w_time > wp.float64(0.0):
+            prior[tid, j] = (w_pose * tracked_out[tid, j] + w_time * previous_in[tid, j]) / (w_pose + w_time)
         active[tid, j] = 0
         if j >= N_ROOT:
             if q_out[tid, j] <= lower[j] + tiny:
@@ -415,15 +622,18 @@ def fingertip_fit(
                 active[tid, j] = -1
     forward(tid, q_out, parent, rest_offset, bone_dof_start, dof_axis, tip_bone, tip_local, rot, pos, axis_world, tips)
     energy = objective(
-        tid, q_out, tips, target, tip_weight, prior_weight_in, prior_in, smooth_a, smooth_b, smooth_weight
+        tid, q_out, tips, target, tip_weight, prior_weight, prior, smooth_a, smooth_b, smooth_weight,
+        tracked_out, lower, upper, limit_weight, limit_margin, pinch_weight, reach,
+        wrist_margin, palm_margin
     )
     it = int(0)
     mu = wp.float64(MU_START)
     while it < max_iterations:
         it += 1
         jacobian(tid, q_out, dof_bone, dof_tip, pos, axis_world, tips, jac)
-        normal_equations(tid, q_out, tips, target, jac, dof_tip, tip_weight, prior_weight_in, prior_in,
-                         smooth_a, smooth_b, smooth_weight, normal, gradient)  # fmt: skip
+        normal_equations(tid, q_out, tips, target, jac, dof_tip, tip_weight, prior_weight, prior,
+                         smooth_a, smooth_b, smooth_weight, tracked_out, lower, upper, limit_weight, limit_margin,
+                         pinch_weight, reach, wrist_margin, palm_margin, tip_scale, normal, gradient)  # fmt: skip
         # Levenberg–Marquardt: a step that raises the objective is retried with more damping
         # (Gauss–Newton alone overshoots where targets are out of reach and residuals are large).
         accepted = int(0)
@@ -460,7 +670,9 @@ def fingertip_fit(
                 tid, q_trial, parent, rest_offset, bone_dof_start, dof_axis, tip_bone, tip_local, rot, pos, axis_world, tips
             )
             e = objective(
-                tid, q_trial, tips, target, tip_weight, prior_weight_in, prior_in, smooth_a, smooth_b, smooth_weight
+                tid, q_trial, tips, target, tip_weight, prior_weight, prior, smooth_a, smooth_b, smooth_weight,
+        tracked_out, lower, upper, limit_weight, limit_margin, pinch_weight, reach,
+        wrist_margin, palm_margin
             )
             if e <= energy:
                 energy = e
@@ -482,9 +694,12 @@ def fingertip_fit(
         q_world_out[tid, j] = q_out[tid, j]
     p = frame_rot_in[tid] @ wp.vec3d(q_out[tid, 0], q_out[tid, 1], q_out[tid, 2]) + frame_pos_in[tid]
     rv = log_so3(frame_rot_in[tid] @ rot[tid, 0])
+    frame_rv = log_so3(frame_rot_in[tid])
     for c in range(3):
         q_world_out[tid, c] = p[c]
         q_world_out[tid, 3 + c] = rv[c]
+        tracked_out[tid, c] = frame_pos_in[tid][c]
+        tracked_out[tid, 3 + c] = frame_rv[c]
     for i in range(N_TIPS):
         error_out[tid, i] = wp.length(tips[tid, i] - target[tid, i])
 

@@ -31,9 +31,13 @@ from .anthropometry import FINGER_BONE_START, TIP_ORDER
 from .checks import float_array, integer, number, warp_device
 from .hand import Hand
 from .skeleton import N_ROOT_DOFS, PARENTS
-from .tracking import BASE_ROWS, TIP_ROWS, TrackedHand, palm_frame
+from .tracking import BASE_ROWS, DIGIT_JOINTS, TIP_ROWS, TrackedHand, palm_frame
 
 STRATEGIES = ("ours", "naive")
+DISTAL_FLEXIONS = ("pip_flexion", "dip_flexion", "thumb_ip_flexion")
+"""Suffixes of the interphalangeal flexion DOF names."""
+SHAPE_DOFS = DISTAL_FLEXIONS + ("mcp_abduction",)
+"""Suffixes of the DOF names weighted by ``shape_prior``."""
 BOX_ROWS = np.r_[0, 5:21]
 """Joints whose palm-frame bounding box calibrates the scale: the wrist and the four long fingers (the
 thumb's open pose differs too much between trackers and users)."""
@@ -46,22 +50,48 @@ class Retargeter:
         hand: the simulated hand.
         strategy: ``"ours"`` (constrained Gauss–Newton fingertip fit) or ``"naive"``.
         tip_weights: (5,) diagonal of W, thumb..pinky (dimensionless).
-        temporal: weight of |q - q_prev|^2 on the joint angles, m^2/rad^2 (tip misfit is in m^2).
+        pinch_weight: weight of the misfit of the thumb tip's offset from the index tip
+            (dimensionless, like ``tip_weights``) while the tracked gap is below 30 mm, fading to zero
+            at 60 mm (``kernels.retarget_kernels.PINCH_RANGE``): a pinch keeps its gap where the tips
+            cannot both be reached.
+        pose_prior: weight of |q - q_tracked|^2 on the joint angles, m^2/rad^2 (tip misfit is in
+            m^2), where q_tracked is the tracked hand's own angles (the naive mapping, root on the
+            tracked palm): the fingertips fix 3 of each digit's 4-5 DOFs, this fixes the rest so
+            that the pose looks like the user's and a cold and a warm solve agree.
+        shape_prior: the same weight on the DOFs that shape a digit (:data:`SHAPE_DOFS`: PIP, DIP
+            and thumb IP flexions, MCP abductions), m^2/rad^2. Heavier than ``pose_prior``: where a
+            simulated digit is longer or shorter than the user's, its MCP and CMC flexions take up the
+            difference, the finger keeps the user's curl and does not fold at a joint that has two
+            equal ways to fold (an IP hyperextended or flexed, an MCP abducted left or right).
+        temporal: weight of |q - q_prev|^2 on the joint angles, m^2/rad^2.
         spatial: weight of the squared difference of neighbouring flexion angles of a digit
             (MCP-PIP, PIP-DIP; thumb MCP-IP), m^2/rad^2: smooth interphalangeal angles.
-        abduction: weight of the squared MCP abduction angles, m^2/rad^2. With the MCP flexed
-            toward 90 degrees abduction turns into a twist the fingertip barely sees; this keeps it
-            near neutral there instead of swinging between its limits.
         root_translation: weight tying the root to the tracked wrist, dimensionless (m^2/m^2).
         root_rotation: weight tying the root rotation to the tracked palm frame, m^2/rad^2.
+        limit_weight: weight of the squared depth into a joint limit's margin, m^2/rad^2, where the
+            tracked joint is not as near that limit (a joint is not parked at a limit the user's is
+            not near).
+        limit_margin: width of that margin inside each limit, radians.
         max_iterations: Gauss–Newton iterations per frame at most.
         tolerance: stop when a full Gauss–Newton step would move no fingertip by more than this
             (linearised), metres.
+        reach_tolerance: a tip farther than this from its target after the fit is reported out of
+            reach (``last_stats["out_of_reach"]``), metres. The tip misfits are Huber losses that
+            turn linear beyond it: a tip out of reach pulls with a bounded force.
+        wrist_margin: how far the root may stray from the tracked wrist before a stiff penalty
+            (``kernels.retarget_kernels.WRIST_STIFFNESS``) holds it, metres.
+        palm_margin: how far the root may turn from the tracked palm frame before a stiff penalty
+            holds it, radians: the simulated hand stays on the user's even where a tip cannot be
+            reached (a splay beyond the abduction limits).
+        max_speed: a tracked frame whose joints moved faster than this since the last accepted frame
+            is a tracker glitch and is held like tracking loss, m/s.
+        frame_dt: seconds between frames without a ``timestamp`` (for ``max_speed``).
         device: Warp device of the solver (``"cpu"``, ``"cuda:0"``).
 
-    The first valid frame starts from the naive pose (a pose derived from the tracked joints, close to
-    the right basin: from the flat hand a pinch fit first extends the index away); later frames start
-    from the previous solution. Invalid frames (tracking loss) return the last good pose.
+    Every frame starts from the tracked hand's own pose (cold: the first frame, or after
+    :meth:`reset`) or from the previous solution (warm). Invalid frames (tracking loss: no hand, NaN,
+    a hand outside ``tracking.HAND_LENGTH_RANGE`` or joints beyond ``tracking.MAX_COORDINATE``) and
+    glitches return the last good pose.
     """
 
     def __init__(
@@ -70,13 +100,22 @@ class Retargeter:
         strategy: str = "ours",
         *,
         tip_weights: Sequence[float] = (10.0, 10.0, 1.0, 1.0, 1.0),
-        temporal: float = 1e-4,
+        pinch_weight: float = 100.0,
+        pose_prior: float = 1e-5,
+        shape_prior: float = 1e-4,
+        temporal: float = 1e-6,
         spatial: float = 1e-6,
-        abduction: float = 1e-5,
-        root_translation: float = 1e-2,
-        root_rotation: float = 1e-4,
+        root_translation: float = 2.0,
+        root_rotation: float = 2e-3,
+        limit_weight: float = 1e-3,
+        limit_margin: float = np.radians(10.0),
         max_iterations: int = 30,
         tolerance: float = 1e-5,
+        reach_tolerance: float = 3e-3,
+        wrist_margin: float = 5e-3,
+        palm_margin: float = np.radians(5.0),
+        max_speed: float = 10.0,
+        frame_dt: float = 1.0 / 90.0,
         device: str | None = "cpu",
     ) -> None:
         if not isinstance(hand, Hand):
@@ -86,11 +125,16 @@ class Retargeter:
         w = float_array("tip_weights", tip_weights, (5,))
         if np.any(w <= 0):
             raise ValueError(f"tip_weights must be 5 positive numbers, got {tip_weights!r}")
-        for name, value in (("temporal", temporal), ("spatial", spatial), ("abduction", abduction),
-                            ("root_translation", root_translation),
-                            ("root_rotation", root_rotation), ("tolerance", tolerance)):  # fmt: skip
+        for name, value in (("pinch_weight", pinch_weight), ("pose_prior", pose_prior), ("shape_prior", shape_prior), ("temporal", temporal), ("spatial", spatial),
+                            ("root_translation", root_translation), ("root_rotation", root_rotation),
+                            ("limit_weight", limit_weight), ("limit_margin", limit_margin),
+                            ("tolerance", tolerance), ("reach_tolerance", reach_tolerance),
+                            ("wrist_margin", wrist_margin), ("palm_margin", palm_margin)):  # fmt: skip
             number(name, value, minimum=0.0)
         integer("max_iterations", max_iterations)
+        self.max_speed = number("max_speed", max_speed, positive=True)
+        self.frame_dt = number("frame_dt", frame_dt, positive=True)
+        self.reach_tolerance = float(reach_tolerance)
         self.hand = hand
         self.strategy = strategy
         self.device = warp_device("device", device)
@@ -99,8 +143,9 @@ class Retargeter:
         self._rest_frame = self._rest.palm_frame()[0]
         self._solver = None
         if strategy == "ours":
-            self._solver = _FitSolver(hand, w, temporal, spatial, abduction, root_translation, root_rotation,
-                                      int(max_iterations), tolerance, self.device)  # fmt: skip
+            self._solver = _FitSolver(hand, w, pose_prior, shape_prior, temporal, spatial, root_translation, root_rotation,
+                                      limit_weight, limit_margin, pinch_weight, reach_tolerance, wrist_margin,
+                                      palm_margin, int(max_iterations), tolerance, self.device)  # fmt: skip
         self._streams: dict[int, _Streams] = {}
         self.last_stats: dict = {}
 
@@ -131,28 +176,30 @@ class Retargeter:
 
         ``last_stats`` then holds ``iterations`` (Gauss–Newton iterations, 0 for naive or held
         frames), ``seconds``, ``fingertip_error`` ((5,) metres, simulated tip to scaled tracked tip,
-        NaN for held frames), ``active_limits`` (names of DOFs at a limit), ``held`` (tracking loss).
+        NaN for held frames), ``active_limits`` (names of DOFs at a limit), ``out_of_reach`` (names of
+        the digits whose tip stayed farther than ``reach_tolerance`` from its target), ``held``
+        (tracking loss or a glitch: the last good pose was returned), ``glitch`` (held because the
+        joints moved faster than ``max_speed``) and ``tracked_pose`` ((n_dofs,) the tracked hand's own
+        pose in the simulated hand's DOFs: the prior; NaN where not solved).
         """
         if not isinstance(tracked, TrackedHand):
             raise ValueError(f"tracked must be a TrackedHand, got {type(tracked).__name__}")
         q = self._run([tracked], stream_count=1)[0]
         stats = self.last_stats
-        self.last_stats = {
-            "iterations": int(stats["iterations"][0]),
-            "seconds": stats["seconds"],
-            "fingertip_error": stats["fingertip_error"][0],
-            "active_limits": stats["active_limits"][0],
-            "held": bool(stats["held"][0]),
-        }
+        self.last_stats = {key: (value if key == "seconds" else value[0]) for key, value in stats.items()}
+        for key in ("iterations",):
+            self.last_stats[key] = int(self.last_stats[key])
+        for key in ("held", "glitch"):
+            self.last_stats[key] = bool(self.last_stats[key])
         return q
 
     def retarget_batch(self, tracked: Sequence[TrackedHand]) -> np.ndarray:
         """Target poses (n, n_dofs) for the next frame of each of n independent streams at once.
 
-        Element k continues stream k (its warm start and temporal prior are stream k's previous
-        frame), so call it with the same n every frame; with ``strategy="ours"`` all n hands are
-        solved by one kernel launch, one thread per hand. ``last_stats`` holds arrays: iterations
-        (n,), fingertip_error (n, 5), held (n,), active_limits (a list per hand), seconds (total).
+        Element k continues stream k (its warm start, temporal prior and glitch check are stream k's
+        previous frame), so call it with the same n every frame; with ``strategy="ours"`` all n hands
+        are solved by one kernel launch, one thread per hand. ``last_stats`` holds the entries of
+        :meth:`retarget` as arrays (lists of names) over the hands; ``seconds`` is the total.
         """
         if isinstance(tracked, TrackedHand) or not all(isinstance(t, TrackedHand) for t in tracked):
             raise ValueError("tracked must be a sequence of TrackedHand")
@@ -161,7 +208,7 @@ class Retargeter:
         return self._run(list(tracked), stream_count=len(tracked))
 
     def reset(self) -> None:
-        """Forget the previous frames (warm starts, held poses); keep the scale."""
+        """Forget the previous frames (warm starts, held poses, the glitch check); keep the scale."""
         self._streams.clear()
 
     # --- internals ----------------------------------------------------------------------------
@@ -175,41 +222,46 @@ class Retargeter:
         if streams is None:
             streams = self._streams[stream_count] = _Streams(n, self.hand.n_dofs)
         hands = [self._same_side(t) for t in tracked]
+        joints = np.stack([t.joints for t in hands])
         valid = np.array([t.valid for t in hands])
+        glitch = streams.glitches(joints, valid, [t.timestamp for t in hands], self.max_speed, self.frame_dt)
+        valid &= ~glitch
         if self._scale is None and valid.any():
             first = hands[int(np.argmax(valid))]
             self._scale = self._rest.length / first.length
         s = self.scale
-        joints = np.stack([t.joints for t in hands])
         joints[~valid] = self._rest.joints  # keeps the arithmetic finite; those hands are not solved
         frame_rot, wrist = palm_frame(joints[:, 0], joints[:, BASE_ROWS], self.hand.side)
         frame_rot = frame_rot @ self._rest_frame.T
-        targets = wrist[:, None, :] + s * (joints[:, TIP_ROWS] - wrist[:, None, :])
+        scaled = wrist[:, None, :] + s * (joints - wrist[:, None, :])
         iterations = np.zeros(n, dtype=np.int64)
         errors = np.full((n, 5), np.nan)
-        active: list[list[str]] = [[] for _ in range(n)]
+        tracked_pose = np.full((n, self.hand.n_dofs), np.nan)
         if self._solver is None:
             for k in np.flatnonzero(valid):
-                q = naive_pose(self.hand, _scaled(hands[k], s))
-                streams.q[k], streams.good[k] = q, True
-                errors[k] = np.linalg.norm(self.hand.fingertips(q) - targets[k], axis=1)
-                active[k] = self._at_limits(q)
+                q = naive_pose(self.hand, TrackedHand(scaled[k], self.hand.side))
+                streams.q[k] = q
+                errors[k] = np.linalg.norm(self.hand.fingertips(q) - scaled[k, TIP_ROWS], axis=1)
         elif valid.any():
-            warm = streams.good.copy()
-            for k in np.flatnonzero(valid & ~warm):
-                streams.q_local[k] = _to_frame(naive_pose(self.hand, _scaled(hands[k], s)), frame_rot[k], wrist[k])
-            result = self._solver.solve(targets, frame_rot, wrist, streams.q_local, valid, warm)
-            q_world, q_local, iterations[:], errors[:] = result
-            streams.q[valid], streams.q_local[valid], streams.good[valid] = q_world[valid], q_local[valid], True
-            active = [self._at_limits(q) if v else [] for q, v in zip(q_world, valid)]
+            mode = np.where(valid, np.where(streams.good, 2, 1), 0)
+            q_world, q_local, tracked_pose[:], iterations[:], errors[:] = self._solver.solve(
+                scaled, frame_rot, wrist, streams.q_local, mode
+            )
+            streams.q[valid], streams.q_local[valid] = q_world[valid], q_local[valid]
+        streams.good |= valid
+        streams.accept(joints, valid)
         iterations[~valid] = 0
         errors[~valid] = np.nan
+        tracked_pose[~valid] = np.nan
         self.last_stats = {
             "iterations": iterations,
             "seconds": time.perf_counter() - start_time,
             "fingertip_error": errors,
-            "active_limits": active,
+            "active_limits": [self._at_limits(q) if v else [] for q, v in zip(streams.q, valid)],
+            "out_of_reach": [[TIP_ORDER[i] for i in np.flatnonzero(e > self.reach_tolerance)] for e in errors],
             "held": ~valid,
+            "glitch": glitch,
+            "tracked_pose": tracked_pose,
         }
         return streams.q.copy()
 
@@ -220,30 +272,56 @@ class Retargeter:
 
 
 class _Streams:
-    """Per-stream state: last good world pose, its solver-frame twin, whether a good frame was seen."""
+    """Per-stream state: last good world pose, its solver-frame twin, whether a good frame was seen,
+    and the last accepted tracked joints with their time (the glitch check)."""
 
     def __init__(self, n: int, n_dofs: int) -> None:
         self.q = np.zeros((n, n_dofs))  # the rest pose until a first good frame
         self.q_local = np.zeros((n, n_dofs))
         self.good = np.zeros(n, dtype=bool)
+        self.joints = np.full((n, 21, 3), np.nan)  # the last accepted tracked joints (metres)
+        self.joints_time = np.zeros(n)  # s, when they were tracked
+        self.time = np.zeros(n)  # s, the stream's clock: the latest timestamp, or frames x frame_dt
+
+    def glitches(self, joints: np.ndarray, valid: np.ndarray, stamps: list, max_speed: float, frame_dt: float) -> np.ndarray:
+        """Advance the clocks; True where a valid frame's joints moved faster than ``max_speed``
+        (m/s) since the last accepted frame."""
+        stamped = np.array([t is not None for t in stamps])
+        self.time = np.where(stamped, [t if t is not None else 0.0 for t in stamps], self.time + frame_dt)
+        elapsed = np.maximum(self.time - self.joints_time, 1e-3)  # repeated timestamps: one millisecond
+        seen = np.isfinite(self.joints[:, 0, 0])
+        moved = np.zeros(len(valid))
+        moved[seen & valid] = np.linalg.norm(joints[seen & valid] - self.joints[seen & valid], axis=2).max(axis=1)
+        return valid & seen & (moved > max_speed * elapsed)
+
+    def accept(self, joints: np.ndarray, valid: np.ndarray) -> None:
+        self.joints[valid] = joints[valid]
+        self.joints_time[valid] = self.time[valid]
 
 
 class _FitSolver:
     """Device arrays and the recorded launch of the fitting kernel, for a number of hands."""
 
-    def __init__(self, hand: Hand, tip_weights, temporal, spatial, abduction, root_translation, root_rotation,
+    def __init__(self, hand: Hand, tip_weights, pose_prior, shape_prior, temporal, spatial, root_translation, root_rotation,
+                 limit_weight, limit_margin, pinch_weight, reach_tolerance, wrist_margin, palm_margin,
                  max_iterations: int, tolerance: float, device) -> None:  # fmt: skip
         sk = hand.skeleton
         self.device = device
         n_dofs = sk.n_dofs
         starts = np.searchsorted(sk.dof_bones, np.arange(17)).astype(np.int32)
         tip_of_bone = np.full(16, -1)
+        bone_from, bone_to = np.zeros(16, dtype=np.int32), np.zeros(16, dtype=np.int32)
         for k, digit in enumerate(TIP_ORDER):
-            tip_of_bone[FINGER_BONE_START[digit] : FINGER_BONE_START[digit] + 3] = k
+            b = FINGER_BONE_START[digit]
+            tip_of_bone[b : b + 3] = k
+            bone_from[b : b + 3], bone_to[b : b + 3] = DIGIT_JOINTS[digit][:3], DIGIT_JOINTS[digit][1:]
+        directions = hand.bone_ends - sk.joint_positions
+        directions[0] = (0.0, 0.0, -1.0)  # the palm has no tracked bone; any unit vector
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
         smooth = _smoothing_pairs(hand.dof_names)
-        abducts = np.array(["mcp_abduction" in name for name in hand.dof_names])
-        self.fixed_weight = np.r_[[root_translation] * 3, [root_rotation] * 3, np.where(abducts[6:], abduction, 0.0)]
-        self.temporal_weight = np.r_[np.zeros(N_ROOT_DOFS), np.full(n_dofs - N_ROOT_DOFS, temporal)]
+        shape = np.array([name.endswith(SHAPE_DOFS) for name in hand.dof_names[N_ROOT_DOFS:]])
+        pose_weight = np.r_[[root_translation] * 3, [root_rotation] * 3, np.where(shape, shape_prior, pose_prior)]
+        temporal_weight = np.r_[np.zeros(N_ROOT_DOFS), np.full(n_dofs - N_ROOT_DOFS, temporal)]
         rest = sk.joint_positions
         arr = lambda a, dtype: wp.array(np.ascontiguousarray(a), dtype=dtype, device=device)  # noqa: E731
         self.model = [
@@ -257,12 +335,24 @@ class _FitSolver:
             arr(sk.dof_limits[:, 1], wp.float64),
             arr(sk.tip_bones, int),
             arr(sk.tip_local, wp.vec3d),
+            arr(directions, wp.vec3d),
+            arr(bone_from, int),
+            arr(bone_to, int),
+            arr(TIP_ROWS, int),
         ]
         self.objective = [
             arr(tip_weights, wp.float64),
+            arr(pose_weight, wp.float64),
+            arr(temporal_weight, wp.float64),
             arr(smooth[:, 0], int),
             arr(smooth[:, 1], int),
             arr(np.full(len(smooth), spatial), wp.float64),
+            limit_weight,
+            limit_margin,
+            pinch_weight,
+            reach_tolerance,
+            wrist_margin,
+            palm_margin,
             1e-12,  # damping: keeps the normal matrix definite at singular poses (straight fingers)
             max_iterations,
             tolerance,
@@ -273,45 +363,40 @@ class _FitSolver:
     def _allocate(self, n: int) -> None:
         d, nd = self.device, self.n_dofs
         z = lambda shape, dtype=wp.float64: wp.zeros(shape, dtype=dtype, device=d)  # noqa: E731
-        self.target, self.frame_rot, self.frame_pos = z((n, 5), wp.vec3d), z(n, wp.mat33d), z(n, wp.vec3d)
-        self.prior, self.prior_weight, self.start, self.solve_flag = z((n, nd)), z((n, nd)), z((n, nd)), z(n, int)
+        self.joints, self.frame_rot, self.frame_pos = z((n, 21), wp.vec3d), z(n, wp.mat33d), z(n, wp.vec3d)
+        self.previous, self.mode = z((n, nd)), z(n, int)
         scratch = [
-            z((n, 5), wp.vec3d), z((n, 16), wp.mat33d), z((n, 16), wp.vec3d), z((n, nd - N_ROOT_DOFS), wp.vec3d),
+            z((n, 21), wp.vec3d), z((n, 5), wp.vec3d), z((n, nd)), z((n, nd)), z((n, 5)),
+            z((n, 16), wp.mat33d), z((n, 16), wp.vec3d), z((n, nd - N_ROOT_DOFS), wp.vec3d),
             z((n, 5), wp.vec3d), z((n, 15, nd)), z((n, nd, nd)), z((n, nd)), z((n, nd, nd)), z((n, nd + 1, nd)),
             z((n, nd, nd)), z((n, 1, nd)), z((n, nd), int), z((n, nd), int), z((n, nd)),
         ]  # fmt: skip
-        self.q_local, self.q_world = z((n, nd)), z((n, nd))
+        self.q_local, self.q_world, self.tracked = z((n, nd)), z((n, nd)), z((n, nd))
         self.iterations, self.error = z(n, int), z((n, 5))
-        self._inputs = [self.target, self.frame_rot, self.frame_pos, self.prior, self.prior_weight, self.start,
-                        self.solve_flag]  # fmt: skip
-        self._outputs = [self.q_world, self.q_local, self.iterations, self.error]
+        self._inputs = [self.joints, self.frame_rot, self.frame_pos, self.previous, self.mode]
+        self._outputs = [self.q_world, self.q_local, self.tracked, self.iterations, self.error]
         self._input_views = [a.numpy() for a in self._inputs] if d.is_cpu else []
         self._output_views = [a.numpy() for a in self._outputs] if d.is_cpu else []
         self.launch = wp.launch(
             rk.fingertip_fit,
             dim=n,
             inputs=[*self.model, *self.objective, *self._inputs, *scratch],
-            outputs=[self.q_local, self.q_world, self.iterations, self.error],
+            outputs=[self.q_local, self.q_world, self.tracked, self.iterations, self.error],
             device=d,
             record_cmd=True,
         )
         self._n = n
 
-    def solve(self, targets, frame_rot, frame_pos, start, solve, warm) -> tuple[np.ndarray, ...]:
-        """World poses, solver-frame poses, iterations and per-tip errors of n hands.
+    def solve(self, joints, frame_rot, frame_pos, previous, mode) -> tuple[np.ndarray, ...]:
+        """World poses, solver-frame poses, tracked poses (world), iterations and per-tip errors.
 
-        ``start`` (n, n_dofs) in the solver frame; ``warm`` (n,) says that ``start`` is the previous
-        frame's pose, which the temporal term then pulls toward (a first frame has none).
+        ``joints`` (n, 21, 3) scaled tracked joints (world); ``previous`` (n, n_dofs) the last
+        solution in the solver frame; ``mode`` (n,) 0 skip, 1 cold, 2 warm (see the kernel).
         """
-        n = len(targets)
+        n = len(joints)
         if n != self._n:
             self._allocate(n)
-        # The root is tied to the tracked palm frame (the solver frame's origin); the abductions to 0;
-        # the joints, on warm frames, to the previous pose: all one quadratic about a blended prior.
-        temporal = warm[:, None] * self.temporal_weight
-        weight = self.fixed_weight + temporal
-        prior = np.divide(temporal * start, weight, out=start.copy(), where=weight > 0)
-        inputs = (targets, frame_rot, frame_pos, prior, weight, start, solve.astype(np.int32))
+        inputs = (joints, frame_rot, frame_pos, previous, mode.astype(np.int32))
         if self.device.is_cpu:
             for view, src in zip(self._input_views, inputs):
                 view[...] = src  # CPU arrays share memory with their numpy views: no copy through Warp
@@ -320,8 +405,7 @@ class _FitSolver:
                 dst.assign(src)
         self.launch.launch()
         outputs = self._output_views or [a.numpy() for a in self._outputs]
-        q_world, q_local, iterations, error = (a.copy() for a in outputs)
-        return q_world, q_local, iterations, error
+        return tuple(a.copy() for a in outputs)
 
 
 def _smoothing_pairs(dof_names: Sequence[str]) -> np.ndarray:
@@ -340,39 +424,37 @@ def _box_diagonal(tracked: TrackedHand) -> float:
     return float(np.linalg.norm(np.ptp(local, axis=0)))
 
 
-def _scaled(tracked: TrackedHand, s: float) -> TrackedHand:
-    w = tracked.joints[0]
-    return TrackedHand(w + s * (tracked.joints - w), tracked.side)
-
-
-def _to_frame(q: np.ndarray, rot: np.ndarray, origin: np.ndarray) -> np.ndarray:
-    """A world pose expressed in the solver frame (world from solver: ``rot``, ``origin``)."""
-    out = q.copy()
-    out[:3] = rot.T @ (q[:3] - origin)
-    out[3:6] = kinematics.log_so3(rot.T @ kinematics.exp_so3(q[3:6]))
-    return out
-
-
 def naive_pose(hand: Hand, tracked: TrackedHand) -> np.ndarray:
     """The paper's naive retargeting of ``tracked`` (same side as ``hand``, already scaled).
 
     The palm is the rigid fit of the simulated finger MCPs onto the tracked ones (their centroids
     coincide; the wrist joins the rotation fit, since four knuckles on a nearly straight line leave
     the turn about that line undetermined), so the thumb base sits where the simulated hand's own
-    dimensions put it; then, parent before child, each bone's
-    tracked direction is expressed in the simulated parent bone's frame and turned into that joint's
-    angles (two-DOF joints: the first angle about the first axis, the rest about the second), each
-    clamped to its limits.
+    dimensions put it; then the joint angles are :func:`tracked_joint_angles` under that palm.
     """
     sk = hand.skeleton
     sim_bases = sk.joint_positions[[FINGER_BONE_START[f] for f in TIP_ORDER[1:]]]
     rot = _rotation_fit(np.vstack([sim_bases, sk.joint_positions[0]]), np.vstack([tracked.finger_bases, tracked.wrist]))
-    trans = tracked.finger_bases.mean(axis=0) - rot @ sim_bases.mean(axis=0)
+    q = tracked_joint_angles(hand, tracked, rot)
+    q[:3] = tracked.finger_bases.mean(axis=0) - rot @ sim_bases.mean(axis=0)
+    q[3:6] = kinematics.log_so3(rot)
+    return q
+
+
+def tracked_joint_angles(hand: Hand, tracked: TrackedHand, palm_rotation: np.ndarray) -> np.ndarray:
+    """A pose (n_dofs,) of ``hand`` whose joint angles copy ``tracked``'s bones (root entries zero).
+
+    With the simulated palm turned by ``palm_rotation`` (world from hand), parent before child, each
+    tracked bone's direction is expressed in the simulated parent bone's frame and turned into that
+    joint's angles (two-DOF joints: the first angle about the first axis, the rest about the
+    second), each clamped to its limits. The numpy reference of the fit's prior
+    (``kernels.retarget_kernels.tracked_angles``).
+    """
+    sk = hand.skeleton
     q = hand.zero_pose()
-    q[:3], q[3:6] = trans, kinematics.log_so3(rot)
     lo, hi = sk.dof_limits[N_ROOT_DOFS:].T
     rest_dirs = hand.bone_ends - sk.joint_positions
-    bone_rot = {0: rot}
+    bone_rot = {0: np.asarray(palm_rotation, dtype=np.float64)}
     for digit in TIP_ORDER:
         chain = tracked.chain(digit)
         for level in range(3):

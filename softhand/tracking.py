@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 import numpy as np
 
 from .anthropometry import DEFAULT_PROPORTIONS, FINGER_BONE_START, TIP_ORDER
-from .checks import file_path, float_array
+from .checks import file_path, float_array, number
 
 if TYPE_CHECKING:
     from .hand import Hand
@@ -40,6 +40,11 @@ FORMATS = ("leap", "openxr", "mediapipe")
 # base). The long fingers' metacarpal-base joints are not used: the simulated palm is one rigid bone.
 _OPENXR26_ROWS = np.array([1, 2, 3, 4, 5, 7, 8, 9, 10, 12, 13, 14, 15, 17, 18, 19, 20, 22, 23, 24, 25])
 _MM = 1e-3
+MAX_COORDINATE = 1e3
+"""m: a tracked joint farther than this from the tracker's origin is a glitch (the hand is invalid)."""
+HAND_LENGTH_RANGE = (0.08, 0.35)
+"""m: the lengths (wrist to middle fingertip along the bones) a tracked hand may have; a frame
+outside them is a glitch (the hand is invalid)."""
 
 
 def _check_side(side: str, name: str = "side") -> str:
@@ -62,18 +67,33 @@ class TrackedHand:
             no palm: wrist on the knuckles, or the knuckles in one point, as runtimes report unlocated
             joints at zero).
         radii: optional (21,) joint radii, metres.
+        timestamp: optional time of the frame, seconds (any origin; recordings keep theirs).
+
+    A hand is also invalid where it cannot be a hand: joints farther than :data:`MAX_COORDINATE`
+    from the origin, or a length (:attr:`length`) outside :data:`HAND_LENGTH_RANGE` (tracker
+    glitches report such frames as tracked).
     """
 
-    def __init__(self, joints: np.ndarray, side: str = "right", valid: bool = True, radii: np.ndarray | None = None):
+    def __init__(
+        self,
+        joints: np.ndarray,
+        side: str = "right",
+        valid: bool = True,
+        radii: np.ndarray | None = None,
+        timestamp: float | None = None,
+    ):
         arr = float_array("joints", joints, (N_JOINTS, 3), finite=False)
         self.side = _check_side(side)
-        self.valid = bool(_flags("valid", valid).all()) and bool(np.all(np.isfinite(arr))) and _spans_a_palm(arr)
         arr.setflags(write=False)
         self.joints = arr
+        plausible = bool(np.all(np.isfinite(arr))) and bool(np.all(np.abs(arr) <= MAX_COORDINATE))
+        plausible = plausible and HAND_LENGTH_RANGE[0] <= self.length <= HAND_LENGTH_RANGE[1]
+        self.valid = bool(_flags("valid", valid).all()) and plausible and _spans_a_palm(arr)
         if radii is not None:
             radii = float_array("radii", radii, (N_JOINTS,), finite=False)
             radii.setflags(write=False)
         self.radii = radii
+        self.timestamp = None if timestamp is None else number("timestamp", timestamp)
 
     # --- the joint set ------------------------------------------------------------------------
     @property
@@ -111,7 +131,7 @@ class TrackedHand:
     def mirrored(self) -> "TrackedHand":
         """The mirror image x -> -x, with the other side's label."""
         other = "left" if self.side == "right" else "right"
-        return TrackedHand(self.joints * np.array([-1.0, 1.0, 1.0]), other, self.valid, self.radii)
+        return TrackedHand(self.joints * np.array([-1.0, 1.0, 1.0]), other, self.valid, self.radii, self.timestamp)
 
     def palm_frame(self) -> tuple[np.ndarray, np.ndarray]:
         """Rotation (3, 3) and origin (3,) of the palm frame, see :func:`palm_frame`."""

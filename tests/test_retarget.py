@@ -9,11 +9,16 @@ import warp as wp
 
 import softhand as sh
 from kernels import retarget_kernels as rk
+from softhand.anthropometry import TIP_ORDER
 from softhand.kinematics import exp_so3, log_so3
+from softhand.retarget_quality import assess
 from softhand.tracking_synthetic import SyntheticHand, varied_proportions
 from tests.conftest import random_pose
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+V01_WEIGHTS = dict(pinch_weight=0.0, pose_prior=0.0, shape_prior=0.0, limit_weight=0.0, temporal=1e-4,
+                   root_translation=1e-2, root_rotation=1e-4)  # fmt: skip
+"""The first release's objective (benchmarks/retarget.py's v0.1)."""
 
 
 def need(path: Path) -> Path:
@@ -137,15 +142,23 @@ def test_quest_left_poses_drive_the_right_hand(hand):
         rt.reset()
         q = rt.retarget(tracked)
         assert within_limits(hand, q)
-        assert abs(thumb_index(hand.fingertips(q)) - tracked_gap(rt, tracked)) < 1e-3
-        assert rt.last_stats["fingertip_error"].max() < 1e-3
+        gap = tracked_gap(rt, tracked)
+        assert abs(thumb_index(hand.fingertips(q)) - gap) < (1e-4 if gap < 0.03 else 1e-3)  # the pinch term
+        assert rt.last_stats["fingertip_error"][:2].max() < 1.5e-3  # thumb and index (measured <= 1.06 mm)
+        # The other tips within 10 mm; those beyond reach_tolerance are named (measured: up to 8.8 mm,
+        # ring and pinky, with the root held within 5 degrees of the tracked palm).
+        err = rt.last_stats["fingertip_error"]
+        assert err.max() < 10e-3
+        assert rt.last_stats["out_of_reach"] == [d for d, e in zip(TIP_ORDER, err) if e > rt.reach_tolerance]
     rt.reset()
     assert thumb_index(hand.fingertips(rt.retarget(pinch))) < 0.004
     # The right hand reaches the left user's fingertips mirrored x -> -x and scaled about the wrist.
     mirrored = point.mirrored()
     want = mirrored.wrist + rt.scale * (mirrored.fingertips - mirrored.wrist)
     rt.reset()  # static captures, not a sequence: no temporal prior from the pinch
-    np.testing.assert_allclose(hand.fingertips(rt.retarget(point)), want, atol=1e-3)
+    reached = hand.fingertips(rt.retarget(point))
+    np.testing.assert_allclose(reached[:2], want[:2], atol=1.5e-3)
+    np.testing.assert_allclose(reached, want, atol=10e-3)
 
 
 def test_left_tracked_hand_drives_a_right_hand_as_its_mirror_image(hand):
@@ -171,7 +184,7 @@ def pose_steps(q: np.ndarray) -> np.ndarray:
 
 @pytest.mark.parametrize("seed", range(8))
 def test_smooth_input_gives_smooth_output(hand, seed):
-    """Pinch, open, pinch again, on a foreign hand: the output moves no faster than the input."""
+    """Pinch, open, pinch again, on a foreign hand: no branch switch, no jump, tips within reach."""
     rng = np.random.default_rng(seed)
     syn = SyntheticHand(rng.uniform(0.16, 0.205), varied_proportions(rng))
     pinch, other = syn.pinch_pose(0.0, rng), syn.random_pose(rng)
@@ -179,10 +192,17 @@ def test_smooth_input_gives_smooth_output(hand, seed):
     blend = 0.5 - 0.5 * np.cos(np.linspace(0.0, 2 * np.pi, 120))
     poses = np.array([pinch + (other - pinch) * t for t in blend])
     rt = sh.Retargeter(hand)
-    q = np.array([rt.retarget(syn.tracked(p)) for p in poses])
-    assert pose_steps(q).max() < 2.0 * pose_steps(poses).max()
-    # Measured 0.001-0.022 rad for these seeds; a jump between solution branches is 0.2 rad and more.
-    assert np.abs(np.diff(q[:, 6:], 2, axis=0)).max() < 0.05
+    q, prior = [], []
+    for p in poses:
+        q.append(rt.retarget(syn.tracked(p)))
+        prior.append(rt.last_stats["tracked_pose"])
+    step, tracked_step = (np.abs(np.diff(np.array(a)[:, 6:], axis=0)) for a in (q, prior))
+    # A branch switch: a joint turns > 15 degrees in a frame while the tracked one turns < 5.
+    assert not np.any((step > np.radians(15)) & (tracked_step < np.radians(5)))
+    # The input turns its joints <= 1.3 degrees a frame; measured output <= 6.6 (a ring finger out of
+    # reach), else <= 3.9.
+    assert np.degrees(step.max()) < 8.0
+    assert pose_steps(np.array(q)).max() < np.radians(8.0)
 
 
 def test_tracking_loss_holds_the_last_good_pose(hand):
@@ -205,7 +225,8 @@ def test_tracking_loss_holds_the_last_good_pose(hand):
             assert np.all(np.isnan(rt.last_stats["fingertip_error"]))
         else:
             assert not rt.last_stats["held"] and rt.last_stats["iterations"] >= 1
-            assert rt.last_stats["fingertip_error"].max() < 1e-3
+            assert rt.last_stats["fingertip_error"][:2].max() < 1e-3
+            assert rt.last_stats["fingertip_error"].max() < rt.reach_tolerance
         q_prev = q
 
 
@@ -248,6 +269,7 @@ def test_naive_recovers_its_own_poses_exactly(hand):
     rt = sh.Retargeter(hand, "naive")
     for _ in range(4):
         q_true = random_pose(hand, rng)
+        rt.reset()  # unrelated poses, not a sequence (one after another they would be glitches)
         q = rt.retarget(sh.TrackedHand.from_pose(hand, q_true))
         np.testing.assert_allclose(q, q_true, atol=1e-9)
         assert rt.last_stats["fingertip_error"].max() < 1e-9
@@ -265,7 +287,8 @@ def test_bad_input_raises(hand):
     for device in ["tpu"] + ([] if wp.is_cuda_available() else ["cuda"]):  # Warp raises RuntimeError for the second
         with pytest.raises(ValueError, match="device"):
             sh.Retargeter(hand, device=device)
-    for name, bad in [("temporal", None), ("abduction", "x"), ("max_iterations", 2.7), ("max_iterations", np.inf)]:
+    for name, bad in [("temporal", None), ("pose_prior", "x"), ("max_iterations", 2.7), ("max_iterations", np.inf),
+                      ("max_speed", 0.0), ("frame_dt", -1.0), ("pinch_weight", np.nan)]:  # fmt: skip
         with pytest.raises(ValueError, match=name):
             sh.Retargeter(hand, **{name: bad})
     rt = sh.Retargeter(hand)
@@ -296,3 +319,66 @@ def test_a_hand_whose_joints_span_no_palm_is_tracking_loss(hand):
     good = rt.retarget(sh.TrackedHand.from_pose(hand, q_true))
     np.testing.assert_allclose(rt.retarget(zeros), good)
     assert rt.last_stats["held"]
+
+
+def test_prior_kernel_matches_numpy_reference(hand):
+    """The fit's prior (the tracked hand's own angles, root on its palm frame) against numpy."""
+    syn = SyntheticHand(0.19, varied_proportions(np.random.default_rng(3)))
+    rt = sh.Retargeter(hand)
+    rest_frame = sh.TrackedHand.from_pose(hand, hand.zero_pose()).palm_frame()[0]
+    rng = np.random.default_rng(8)
+    for _ in range(4):
+        tracked = syn.tracked(syn.random_pose(rng))
+        rt.reset()
+        rt.retarget(tracked)
+        prior = rt.last_stats["tracked_pose"]
+        w = tracked.wrist
+        scaled = sh.TrackedHand(w + rt.scale * (tracked.joints - w))
+        frame = scaled.palm_frame()[0] @ rest_frame.T
+        want = sh.retarget.tracked_joint_angles(hand, scaled, frame)
+        np.testing.assert_allclose(prior[6:], want[6:], atol=1e-12)
+        np.testing.assert_allclose(prior[:3], w, atol=1e-12)
+        np.testing.assert_allclose(exp_so3(prior[3:6]), frame, atol=1e-12)
+
+
+@pytest.mark.parametrize("name, cold_warm_frames", [("pinch-57fps.json", 0), ("pinch.json", 8)])
+def test_leap_pose_looks_like_the_users(hand, name, cold_warm_frames):
+    """The fit keeps the tips and the look of the user's hand (issue #16's targets), and a cold and a
+    warm solve of one frame agree. Measured here: tip error 0.92 / 0.17 mm, gap 0.00 / 0.01 mm, wrist
+    2.1 / 0.7 mm, palm 3.0 / 0.6 degrees, PIP/DIP/IP 6.0 / 3.9 degrees; cold and warm within 0.5
+    degrees on pinch-57fps and on all but the last 6 frames of pinch.json, where the user's thumb
+    straightens and the warm fit keeps it flexed at the MCP (tip error 0.8 mm; the cold one 1.0 mm)."""
+    frames = sh.read_tracking(need(DATA / "leap" / name), format="leap")
+    rt, cold = sh.Retargeter(hand), sh.Retargeter(hand)
+    s = assess(rt, frames, cold).summary()
+    assert s["tip_mm"] < 1.0 and s["gap_mm"] < 0.1
+    assert s["wrist_mm"] < 5.0 and s["palm_deg"] < 5.0 and s["flexion_deg"] < 8.0
+    assert s["parked_frames"] == 0 and s["switches"] == 0 and s["out_of_reach_frames"] == 0
+    assert s["cold_warm_over_5"] <= cold_warm_frames
+    v01 = assess(sh.Retargeter(hand, **V01_WEIGHTS), frames).summary()
+    assert v01["wrist_mm"] > 1.5 * s["wrist_mm"]  # the first release's fit floats the hand
+
+
+def test_a_splay_beyond_reach_is_reported_and_degrades_smoothly(hand):
+    """The user's index abducts past the simulated hand's 20 degree limit: its tip falls behind
+    steadily, last_stats names it once it is out of reach, and it does not drag the hand along."""
+    rt = sh.Retargeter(hand)
+    j = hand.dof_names.index("index_mcp_abduction")
+    errors, poses, unreached = [], [], []
+    for angle in np.radians(np.linspace(0.0, 60.0, 61)):  # 1 degree a frame
+        q_user = hand.zero_pose()
+        q_user[j] = -angle  # toward the thumb
+        poses.append(rt.retarget(sh.TrackedHand.from_pose(hand, q_user)))
+        errors.append(rt.last_stats["fingertip_error"])
+        unreached.append(rt.last_stats["out_of_reach"])
+    errors, poses = np.array(errors), np.array(poses)
+    index = errors[:, 1]
+    assert index[:21].max() < 1e-6 and index[-1] > 40e-3
+    assert np.diff(index).min() > -0.3e-3 and np.diff(index).max() < 2.5e-3  # falls behind steadily
+    assert unreached == [["index"] if e > rt.reach_tolerance else [] for e in index]
+    # The hand stays: the palm turns at most its 5 degree margin, the other tips stay within 3 mm.
+    assert np.degrees(np.linalg.norm(poses[:, 3:6], axis=1)).max() < 5.5
+    assert np.delete(errors, 1, axis=1).max() < 3e-3
+    # Measured: every joint moves <= 2 degrees a frame, except the index PIP once, 0.4 -> 11 degrees
+    # at 23 degrees of splay, where the straight finger gives way to a bent one (a fold of the fit).
+    assert np.abs(np.diff(poses[:, 6:], axis=0)).max() < np.radians(12.0)
