@@ -8,6 +8,7 @@ from .experiment import run_experiment
 from .hand import FORMAT_VERSION, RESOLUTIONS, Hand, build_hand, load_hand, mirror_hand
 from .objects import Box, Capsule, MeshObject, Sphere
 from .render import render_stage, render_to_png
+from .resampling import resample
 from .retarget import Retargeter
 from .scenario import PickAndDropTask, SyntheticUser, make_task, make_user
 from .sim_model import Material
@@ -18,7 +19,7 @@ from .trial import TrialResult, run_trial
 from .usd import UsdRecorder
 
 __all__ = ["FORMAT_VERSION", "RESOLUTIONS", "Hand", "build_hand", "load_hand", "mirror_hand"]
-__all__ += ["Retargeter", "TrackedHand", "read_tracking"]
+__all__ += ["Retargeter", "TrackedHand", "read_tracking", "resample"]
 __all__ += ["Material", "Simulator", "SolverSettings", "UsdRecorder"]
 __all__ += ["Box", "Capsule", "MeshObject", "Sphere"]
 __all__ += ["render_stage", "render_to_png"]

@@ -37,9 +37,13 @@ def integer(name: str, value, *, minimum: int = 1) -> int:
 
 def float_array(name: str, value, shape: tuple[int, ...] | None = None, *, finite: bool = True) -> np.ndarray:
     """``value`` as a new float64 array of ``shape`` (any shape if None), with finite entries unless
-    ``finite`` is False (tracked joints use NaN for tracking loss)."""
+    ``finite`` is False (tracked joints use NaN for tracking loss). Boolean and complex arrays are
+    refused."""
     if isinstance(value, (str, bytes, dict)) or value is None:
         raise ValueError(f"{name} must be an array of numbers, got {type(value).__name__}")
+    kind = np.asarray(value).dtype.kind if not isinstance(value, np.ndarray) else value.dtype.kind
+    if kind in "bc":  # numpy would turn True into 1.0 and drop an imaginary part with a warning
+        raise ValueError(f"{name} must be an array of real numbers, got a {'boolean' if kind == 'b' else 'complex'} array")
     try:
         arr = np.array(value, dtype=np.float64)
     except (TypeError, ValueError):

@@ -49,6 +49,8 @@ def _cmd_replay(args: argparse.Namespace) -> None:
     import numpy as np
     from tqdm import tqdm
 
+    from .checks import number
+    from .resampling import resample
     from .retarget import Retargeter
     from .simulator import Simulator
     from .tracking import read_tracking
@@ -57,34 +59,45 @@ def _cmd_replay(args: argparse.Namespace) -> None:
 
     if args.frames is not None and args.frames < 1:
         raise ValueError(f"--frames must be a positive number of frames, got {args.frames}")
+    dt = number("--dt", args.dt, positive=True)
     if args.plot:
         from .preview import check_png_path
 
         check_png_path(args.plot, "--plot")
-    frames = read_tracking(args.recording, format=args.format)
+    recorded = read_tracking(args.recording, format=args.format, fps=args.fps)
+    if not any(f.valid for f in recorded):
+        raise ValueError(f"{args.recording}: the recording has no frame with a tracked hand")
+    timing = "the recording's timestamps" if args.fps is None else f"--fps {args.fps:g}"
+    if recorded[0].timestamp is None:  # no timestamps and no --fps: one recorded frame per step
+        timing = f"no timestamps: one frame per {dt * 1e3:.2f} ms step (give --fps)"
+        recorded = [f.at(k * dt) for k, f in enumerate(recorded)]
+    frames = resample(recorded, dt)
+    frames = frames[: args.frames] if args.frames else frames
     valid = [f for f in frames if f.valid]
     if not valid:
-        raise ValueError(f"{args.recording}: the recording has no frame with a tracked hand")
-    frames = frames[: args.frames] if args.frames else frames
+        raise ValueError(f"{args.recording}: no tracked hand in the first {len(frames)} frames")
     hand = load_hand(args.hand)
-    rt = Retargeter(hand, strategy=args.strategy)
+    rt = Retargeter(hand, strategy=args.strategy, frame_dt=dt)
     rt.calibrate(valid[0])
-    sim = Simulator(hand, device=args.device)
+    sim = Simulator(hand, dt=dt, device=args.device)
     sim.reset(rt.retarget(valid[0]))
     rt.reset()
     rt.calibrate(valid[0])
     rec = UsdRecorder(args.out, sim, tetmesh=args.tetmesh)
-    sim_ms, rt_ms, record_ms, inverted, unconverged = [], [], [], 0, 0
+    sim_ms, rt_ms, record_ms, inverted, unconverged, glitches, replaced = [], [], [], 0, 0, 0, 0
     tip_error, pinch = [], []  # for --plot: per frame, and thumb-index distance (tracked, target, simulated)
     for tracked in tqdm(frames, desc="replay", unit="frame", file=sys.stderr):
         start = time.perf_counter()
         q = rt.retarget(tracked)
         rt_ms.append((time.perf_counter() - start) * 1e3)
+        glitches += rt.last_stats["glitch"]
         sim.set_target(q)
         sim.step()
+        replaced += sim.stats["replaced"]
         if args.plot:
-            tip_error.append(rt.last_stats["fingertip_error"] if tracked.valid else np.full(5, np.nan))
-            tips = [rt.scale * tracked.fingertips if tracked.valid else np.full((5, 3), np.nan), hand.fingertips(q), simulated_tips(hand, sim.bone_transforms())]
+            tip_error.append(rt.last_stats["fingertip_error"])
+            good = not rt.last_stats["held"]
+            tips = [rt.scale * tracked.fingertips if good else np.full((5, 3), np.nan), hand.fingertips(q), simulated_tips(hand, sim.bone_transforms())]
             pinch.append([np.linalg.norm(t[0] - t[1]) for t in tips])
         sim_ms.append(sim.stats["seconds"] * 1e3)
         inverted = max(inverted, sim.stats["inverted_tets"])
@@ -98,11 +111,18 @@ def _cmd_replay(args: argparse.Namespace) -> None:
 
         pinch = np.array(pinch)
         save_replay_plot(args.plot, np.arange(1, len(frames) + 1) * sim.dt, np.array(tip_error), *pinch.T)
+    total = np.add(np.add(rt_ms, sim_ms), record_ms)
+    span = recorded[-1].timestamp - recorded[0].timestamp
+    lost = sum(not f.valid for f in frames)
     print(f"softhand replay: {args.recording} ({args.format}, strategy {args.strategy}, device {args.device})")
-    print(f"  frames          {len(frames)} ({len(frames) - sum(f.valid for f in frames)} without a tracked hand)")
-    print(f"  retarget        {np.median(rt_ms):.2f} ms per frame (median)")
-    print(f"  simulate        {np.median(sim_ms):.1f} ms per frame (median), {unconverged} frames at the iteration budget")
-    print(f"  record          {np.median(record_ms):.2f} ms per frame (median)")
+    print(f"  recording       {len(recorded)} frames over {span:.2f} s ({timing})")
+    print(f"  frames          {len(frames)} steps of {dt * 1e3:.2f} ms = {(len(frames) - 1) * dt:.2f} s of USD time")
+    print(f"  tracking        held: {lost} frames without a plausible hand, {glitches} faster than "
+          f"{rt.max_speed:g} m/s; {replaced} re-placed (the hand jumped)")  # fmt: skip
+    print(f"  retarget        {np.mean(rt_ms):.2f} ms per frame (mean)")
+    print(f"  simulate        {np.mean(sim_ms):.1f} ms per frame (mean), {unconverged} frames at the iteration budget")
+    print(f"  record          {np.mean(record_ms):.2f} ms per frame (mean)")
+    print(f"  all             {np.mean(total):.1f} ms per frame (mean; p95 {np.quantile(total, 0.95):.1f}), real time is {dt * 1e3:.1f}")
     print(f"  inverted tets   {inverted} (most in any frame)")
     print(f"  output          {args.out}  (open with usdview, Omniverse or Blender)")
     if args.plot:
@@ -168,7 +188,10 @@ def make_parser() -> argparse.ArgumentParser:
     replay.add_argument("--strategy", choices=("ours", "naive"), default="ours")
     replay.add_argument("--hand", metavar="PATH", help="a hand .npz (default: the shipped one)")
     replay.add_argument("--device", default="cpu", help="Warp device: cpu or cuda")
-    replay.add_argument("--frames", type=int, help="replay only the first N frames")
+    replay.add_argument("--frames", type=int, help="replay only the first N simulated frames")
+    replay.add_argument("--fps", type=float, help="the recording's frame rate, for recordings without timestamps (Hz)")
+    replay.add_argument("--dt", type=float, default=1.0 / 90.0, help="simulation time step, s (default 1/90); "
+                        "the recording is resampled to it")  # fmt: skip
     replay.add_argument("--out", default="softhand_replay.usda", help="output .usda or .usdc")
     replay.add_argument("--tetmesh", action="store_true", help="also write the tetrahedral mesh")
     replay.add_argument("--plot", metavar="PNG", help="also plot fingertip error and thumb-index distance over time (matplotlib)")

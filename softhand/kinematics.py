@@ -66,9 +66,22 @@ def log_so3(R: np.ndarray) -> np.ndarray:
     return theta / (2.0 * np.sin(theta)) * w
 
 
+MAX_ROOT_DISTANCE = 1e3
+"""m: a pose whose root is farther than this from the origin is refused (a glitch, not a hand)."""
+MAX_ANGLE = 1e3
+"""rad: a pose with a larger rotation-vector or joint-angle entry is refused."""
+
+
 def check_pose(skeleton: Skeleton, q: np.ndarray, name: str = "q") -> np.ndarray:
-    """``q`` as a float64 vector of the skeleton's DOF count; ValueError naming ``name`` otherwise."""
-    return float_array(name, q, (skeleton.n_dofs,))
+    """``q`` as a float64 vector of the skeleton's DOF count, finite, real (no booleans), its root
+    within :data:`MAX_ROOT_DISTANCE` and its angles within :data:`MAX_ANGLE`; ValueError naming
+    ``name`` otherwise."""
+    q = float_array(name, q, (skeleton.n_dofs,))
+    if np.linalg.norm(q[:3]) > MAX_ROOT_DISTANCE:
+        raise ValueError(f"{name}: the root is {np.linalg.norm(q[:3]):.3g} m from the origin (at most {MAX_ROOT_DISTANCE:g})")
+    if np.abs(q[3:]).max() > MAX_ANGLE:
+        raise ValueError(f"{name}: an angle of {np.abs(q[3:]).max():.3g} rad (at most {MAX_ANGLE:g})")
+    return q
 
 
 def forward_kinematics(skeleton: Skeleton, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

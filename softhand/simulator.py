@@ -39,7 +39,8 @@ class Simulator:
     ``residual`` (infinity norm of the last accepted Newton step, m), ``converged``, ``energy`` (the
     frame's incremental potential up to a constant, J) and ``energy_history`` (after each Newton
     iteration), ``max_penetration`` (m), ``contacts`` (samples and skin nodes in contact),
-    ``normal_force`` (N, summed over those contacts), ``inverted_tets`` and ``seconds`` (wall time).
+    ``normal_force`` (N, summed over those contacts), ``inverted_tets``, ``replaced`` (the hand was
+    moved onto a target that jumped, see ``replace_distance``) and ``seconds`` (wall time).
 
     Args:
         hand: the hand to simulate (:func:`softhand.load_hand`).
@@ -54,6 +55,11 @@ class Simulator:
         device: Warp device, ``"cpu"`` or ``"cuda"`` (``"cuda:N"``).
         material: skin and skeleton settings (:class:`~softhand.sim_model.Material`).
         settings: iteration budget and tolerances (:class:`~softhand.solver.SolverSettings`).
+        replace_distance: a target whose root is farther than this from the last target's (m) is a
+            jump no hand makes in one frame (a tracker that lost the hand and found it elsewhere):
+            the next :meth:`step` first moves the simulated hand rigidly onto the new root, at rest
+            velocity, instead of dragging the skin through space; objects stay. ``stats["replaced"]``
+            says so.
     """
 
     def __init__(
@@ -67,6 +73,7 @@ class Simulator:
         device: str = "cpu",
         material: Material | None = None,
         settings: SolverSettings | None = None,
+        replace_distance: float = 0.1,
     ) -> None:
         if not isinstance(hand, Hand):
             raise ValueError(f"hand must be a softhand.Hand, got {type(hand).__name__}")
@@ -84,6 +91,7 @@ class Simulator:
         self.dt = number("dt", dt, positive=True)
         self.floor = number("floor", floor)
         self.friction = number("friction", friction, minimum=0.0)
+        self.replace_distance = number("replace_distance", replace_distance, positive=True)
         self.gravity = vector3("gravity", gravity)
         self.material = material or Material()
         self.settings = settings or SolverSettings()
@@ -104,13 +112,22 @@ class Simulator:
         self._graph = None
         self._start_contacts = wp.zeros(N_CONTACT_STATS, dtype=wp.float64, device=self.device)
         self._joint_minus_com = hand.joint_positions - self.model.bodies.rest_com[:16]
+        self._target_root = np.zeros(3)
+        self._replace_at: np.ndarray | None = None  # (4, 4) root frame to move the hand onto
         self.set_target(hand.zero_pose())
 
     # --- driving --------------------------------------------------------------------------------
     def set_target(self, q: np.ndarray) -> None:
-        """Pull the bones toward pose ``q`` (the retargeted intermediate hand) from the next step on."""
+        """Pull the bones toward pose ``q`` (the retargeted intermediate hand) from the next step on.
+
+        A root more than ``replace_distance`` from the last target's re-places the hand at the next
+        step (see the class). ``q`` must be finite, real and plausible (:func:`~softhand.kinematics.check_pose`).
+        """
         q = check_pose(self.hand.skeleton, q)
         T = self.hand.bone_transforms(q)
+        if np.linalg.norm(T[0, :3, 3] - self._target_root) > self.replace_distance:
+            self._replace_at = T[0]
+        self._target_root = T[0, :3, 3].copy()
         R = T[:, :3, :3]
         com = T[:, :3, 3] - np.einsum("bij,bj->bi", R, self._joint_minus_com)
         axes = np.transpose(R, (0, 2, 1)).reshape(-1, 3)  # R e_k for k = 0, 1, 2 (columns of R)
@@ -142,7 +159,30 @@ class Simulator:
         solver.forget_contacts()
         self.frame = 0
         self.stats = {}
+        self._target_root = self.hand.bone_transforms(q)[0, :3, 3]
+        self._replace_at = None
         self.set_target(q)
+
+    def _replace_hand(self, root: np.ndarray) -> None:
+        """Move every skin node and bone rigidly so that the root bone's frame becomes ``root`` (4, 4);
+        zero the hand's velocities and drop its contacts' friction anchors. Objects stay."""
+        solver, d = self._solver, self.device
+        current = self.bone_transforms()[0]
+        turn = root[:3, :3] @ current[:3, :3].T
+        shift = root[:3, 3] - turn @ current[:3, 3]
+        x = self.vertices() @ turn.T + shift
+        com = solver.com.numpy()[:16] @ turn.T + shift
+        rot = np.einsum("ij,bjk->bik", turn, solver.rot.numpy()[:16])
+        for dest, values, dtype in (
+            (solver.x, x, wp.vec3d), (solver.x_prev, x, wp.vec3d), (solver.com, com, wp.vec3d),
+            (solver.com_prev, com, wp.vec3d), (solver.rot, rot, wp.mat33d), (solver.rot_prev, rot, wp.mat33d),
+        ):  # fmt: skip
+            wp.copy(dest, wp.array(values, dtype=dtype, device=d), count=len(values))
+        for dest in (solver.vel, solver.omega, solver.vel_last, solver.omega_last):
+            wp.copy(dest, wp.zeros(16, dtype=wp.vec3d, device=d), count=16)
+        solver.v.zero_()
+        solver.v_last.zero_()
+        solver.forget_contacts()
 
     def step(self) -> None:
         """Advance one frame of ``dt`` seconds. In the first frame (and the first after :meth:`reset`)
@@ -150,6 +190,10 @@ class Simulator:
         start or end: the scene started with an object inside the hand, the floor or another object."""
         solver = self._solver
         start = time.perf_counter()
+        replaced = self._replace_at is not None
+        if replaced:
+            self._replace_hand(self._replace_at)
+            self._replace_at = None
         with wp.ScopedDevice(self.device):
             start_depth = 0.0
             if self.frame == 0:
@@ -182,6 +226,7 @@ class Simulator:
             "contacts": int(contact[1]),
             "normal_force": float(contact[2]),
             "inverted_tets": inverted,
+            "replaced": replaced,
             "seconds": time.perf_counter() - start,
         }
         depth = max(start_depth, float(contact[0]))

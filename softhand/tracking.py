@@ -143,9 +143,13 @@ class TrackedHand:
 
     # --- constructors -------------------------------------------------------------------------
     @classmethod
-    def invalid(cls, side: str = "right") -> "TrackedHand":
+    def invalid(cls, side: str = "right", timestamp: float | None = None) -> "TrackedHand":
         """A frame with no usable hand (tracking loss)."""
-        return cls(np.full((N_JOINTS, 3), np.nan), side, valid=False)
+        return cls(np.full((N_JOINTS, 3), np.nan), side, valid=False, timestamp=timestamp)
+
+    def at(self, timestamp: float | None) -> "TrackedHand":
+        """The same hand with another ``timestamp`` (seconds)."""
+        return TrackedHand(self.joints, self.side, self.valid, self.radii, timestamp)
 
     @classmethod
     def from_openxr(
@@ -154,6 +158,7 @@ class TrackedHand:
         radius: Any = None,
         side: str = "right",
         valid: Any = True,
+        timestamp: float | None = None,
     ) -> "TrackedHand":
         """An OpenXR ``XR_EXT_hand_tracking`` hand (26 joints, PALM first) or a WebXR one (25, no PALM).
 
@@ -166,6 +171,7 @@ class TrackedHand:
             side: ``"right"`` or ``"left"``.
             valid: False, or a (J,) bool array of per-joint position-valid flags; any False joint
                 makes the hand invalid.
+            timestamp: optional time of the frame, seconds (``XrHandJointsLocateInfoEXT::time``).
         """
         _check_side(side)
         name = "transforms_or_positions"
@@ -196,14 +202,14 @@ class TrackedHand:
         if radius is not None:
             r = float_array("radius", radius, (n,), finite=False)
             radii = r[rows]
-        return cls(positions[rows], side, bool(np.all(flags[rows])), radii)
+        return cls(positions[rows], side, bool(np.all(flags[rows])), radii, timestamp)
 
     @classmethod
     def from_leap(cls, frame: dict, side: str | None = None) -> "TrackedHand":
         """One LeapJS / Leap WebSocket frame (protocol 6): millimetres in the device frame -> metres.
 
         The device frame is kept as the world frame (right-handed, +Y up from the device, +Z toward
-        the user). Leap reports true left and right hands (``hands[i].type``); the result carries that
+        the user). The frame's ``timestamp`` (microseconds) becomes the hand's, in seconds. Leap reports true left and right hands (``hands[i].type``); the result carries that
         side. With ``side`` None the first hand of the frame is taken, otherwise the first of that side;
         a frame without one is tracking loss.
 
@@ -217,10 +223,12 @@ class TrackedHand:
             raise ValueError(f"frame must be a dict (one LeapJS frame), got {type(frame).__name__}")
         if side is not None:
             _check_side(side)
+        stamp = frame.get("timestamp")
+        stamp = None if stamp is None else number("frame's timestamp", stamp) * 1e-6
         hands = frame.get("hands") or []
         hands = [h for h in hands if side is None or h.get("type") == side]
         if not hands:
-            return cls.invalid(side or "right")
+            return cls.invalid(side or "right", stamp)
         h = hands[0]
         hand_side = h.get("type", side or "right")
         _check_side(hand_side, "frame's hands[].type")
@@ -240,21 +248,31 @@ class TrackedHand:
             else:
                 wrist = _wrist_from_direction(joints, np.asarray(h["direction"], dtype=np.float64))
         except (KeyError, ValueError, TypeError):
-            return cls.invalid(hand_side)
-        return cls(np.vstack([wrist, joints]), hand_side, valid=float(h.get("confidence", 1.0)) > 0.0)
+            return cls.invalid(hand_side, stamp)
+        confident = float(h.get("confidence", 1.0)) > 0.0
+        return cls(np.vstack([wrist, joints]), hand_side, valid=confident, timestamp=stamp)
 
     @classmethod
-    def from_mediapipe(cls, landmarks: Any, side: str = "right") -> "TrackedHand":
-        """MediaPipe Hands' 21 world landmarks (metres, origin near the hand's centre).
+    def from_mediapipe(cls, landmarks: Any, side: Any = "right", timestamp: float | None = None) -> "TrackedHand":
+        """MediaPipe Hands' 21 world landmarks of one hand (metres, origin near the hand's centre).
+
+        Args:
+            landmarks: a (21, 3) array, or MediaPipe's own result for one hand: a landmark list with
+                ``.landmark`` (Solutions API, ``results.multi_hand_world_landmarks[i]``) or a sequence
+                of 21 landmarks with ``.x .y .z`` (Tasks API, ``result.hand_world_landmarks[i]``).
+            side: ``"right"`` or ``"left"``, or MediaPipe's handedness of that hand: its label
+                (``"Right"``/``"Left"``), a classification list (``results.multi_handedness[i]``) or a
+                category list (``result.handedness[i]``); the top entry's label is taken as is.
+            timestamp: optional time of the frame, seconds.
 
         MediaPipe's world frame follows the image (+X right, +Y down, +Z away from the camera); it is
         turned half a turn about X (y -> -y, z -> -z, a rotation, so a left hand stays a left hand) to
-        give +Y up. ``side`` is the user's real hand (MediaPipe's handedness label assumes a mirrored
-        selfie image: swap it for an unmirrored camera).
+        give +Y up. The label must name the hand as its landmarks show it: the Tasks API labels the
+        subject's hand in an unmirrored image (a mirrored image inverts both); the older Solutions
+        API assumes a mirrored selfie image, so swap its label for an unmirrored camera.
         """
-        _check_side(side)
-        arr = float_array("landmarks", landmarks, (N_JOINTS, 3), finite=False)
-        return cls(arr * np.array([1.0, -1.0, -1.0]), side)
+        arr = float_array("landmarks", _landmark_rows(landmarks), (N_JOINTS, 3), finite=False)
+        return cls(arr * np.array([1.0, -1.0, -1.0]), _mediapipe_side(side), timestamp=timestamp)
 
     @classmethod
     def from_pose(cls, hand: "Hand", q: np.ndarray) -> "TrackedHand":
@@ -266,6 +284,30 @@ class TrackedHand:
             b = FINGER_BONE_START[digit]
             joints += [origins[b], origins[b + 1], origins[b + 2], tips[k]]
         return cls(np.array(joints), hand.side)
+
+
+def _landmark_rows(landmarks: Any) -> Any:
+    """MediaPipe landmark objects (``.landmark`` lists or sequences of ``.x .y .z``) as rows; anything
+    else unchanged (an array)."""
+    points = getattr(landmarks, "landmark", landmarks)
+    if isinstance(points, (str, bytes, dict, np.ndarray)) or not hasattr(points, "__len__"):
+        return landmarks
+    if len(points) and all(hasattr(p, "x") and hasattr(p, "y") and hasattr(p, "z") for p in points):
+        return [[p.x, p.y, p.z] for p in points]
+    return landmarks
+
+
+def _mediapipe_side(side: Any) -> str:
+    """``side`` ("right"/"left", or a MediaPipe handedness label, classification or category list)."""
+    label = side
+    if hasattr(label, "classification"):  # Solutions API ClassificationList
+        label = label.classification[0] if len(label.classification) else None
+    elif isinstance(label, (list, tuple)) and label:  # Tasks API list of Category
+        label = label[0]
+    label = getattr(label, "category_name", getattr(label, "label", label))
+    if isinstance(label, str) and label.lower() in SIDES:
+        return label.lower()
+    raise ValueError(f"side must be 'right', 'left' or a MediaPipe handedness ('Right'/'Left'), got {side!r}")
 
 
 def _flags(name: str, value) -> np.ndarray:
@@ -322,7 +364,9 @@ def _wrist_from_direction(joints20: np.ndarray, direction: np.ndarray) -> np.nda
 
 
 # --- recordings ----------------------------------------------------------------------------------
-def read_tracking(path: str | os.PathLike, format: str, side: str | None = None) -> list[TrackedHand]:
+def read_tracking(
+    path: str | os.PathLike, format: str, side: str | None = None, fps: float | None = None
+) -> list[TrackedHand]:
     """Read a whole recording as one :class:`TrackedHand` per frame (invalid ones for tracking loss).
 
     Layouts:
@@ -341,11 +385,18 @@ def read_tracking(path: str | os.PathLike, format: str, side: str | None = None)
 
     For ``.npy`` files, which carry no side, ``side`` gives it (default ``"right"``); for JSON files
     with a ``"hand"`` entry, ``side`` (if given) must agree with it.
+
+    Timestamps (seconds, :attr:`TrackedHand.timestamp`): Leap frames' ``timestamp`` (microseconds);
+    for OpenXR and MediaPipe JSON, a frame object's ``"timestamp"`` or the file's ``"timestamps"``
+    list (seconds) or ``"fps"``. A recording without them gets frame k at k / ``fps`` (Hz) if
+    ``fps`` is given, else none. ``fps`` does not override timestamps a file has.
     """
     if format not in FORMATS:
         raise ValueError(f"format must be one of {', '.join(map(repr, FORMATS))}, got {format!r}")
     if side is not None:
         _check_side(side)
+    if fps is not None:
+        fps = number("fps", fps, positive=True)
     p = file_path("path", path)
     if not p.is_file():
         raise FileNotFoundError(f"path: no tracking file at {str(p)!r}")
@@ -360,7 +411,7 @@ def read_tracking(path: str | os.PathLike, format: str, side: str | None = None)
             raise ValueError(f"path: {str(p)!r} is not a readable .npy file ({e})") from None
         if not isinstance(data, np.ndarray):  # an .npz renamed .npy loads as an archive
             raise ValueError(f"path: {str(p)!r} holds no array")
-        return _frames_from_array(data, format, side or "right", str(p))
+        return _timed(_frames_from_array(data, format, side or "right", str(p)), None, fps)
     try:
         data = json.loads(p.read_text())
     except (OSError, ValueError) as e:
@@ -370,8 +421,13 @@ def read_tracking(path: str | os.PathLike, format: str, side: str | None = None)
             frames = data.get("frames") if isinstance(data, dict) else data
             if not isinstance(frames, list):
                 raise ValueError(f"path: {str(p)!r} has no list of Leap frames")
-            return [TrackedHand.from_leap(f, side) for f in frames]
-        return _frames_from_json(data, format, side, str(p))
+            return _timed([TrackedHand.from_leap(f, side) for f in frames], None, fps)
+        out = _frames_from_json(data, format, side, str(p))
+        file_fps = data.get("fps")
+        stamps = data.get("timestamps")
+        if stamps is None and file_fps is not None:
+            stamps = np.arange(len(out)) / number("the file's 'fps'", file_fps, positive=True)
+        return _timed(out, stamps, fps)
     except (TypeError, AttributeError, KeyError, IndexError) as e:
         # An entry of the wrong kind somewhere in the file (another format's, or a null).
         raise ValueError(f"path: {str(p)!r} is not a {format!r} recording ({type(e).__name__}: {e})") from e
@@ -379,6 +435,23 @@ def read_tracking(path: str | os.PathLike, format: str, side: str | None = None)
         if str(e).startswith("path:"):
             raise
         raise ValueError(f"path: {str(p)!r}: {e}") from e
+
+
+def _timed(frames: list[TrackedHand], stamps, fps: float | None) -> list[TrackedHand]:
+    """``frames`` with the file's ``stamps`` (seconds, one per frame) where they have none, else
+    with k / ``fps``; frames that carry their own timestamps keep them. Timestamps must not fall."""
+    if stamps is not None:
+        stamps = float_array("the file's 'timestamps'", stamps)
+        if stamps.shape != (len(frames),):
+            raise ValueError(f"the file's 'timestamps' must hold one time per frame ({len(frames)}), got {stamps.shape}")
+    elif fps is not None:
+        stamps = np.arange(len(frames)) / fps
+    if stamps is not None:
+        frames = [f if f.timestamp is not None else f.at(float(t)) for f, t in zip(frames, stamps)]
+    times = [f.timestamp for f in frames if f.timestamp is not None]
+    if np.any(np.diff(times) < 0):
+        raise ValueError("the recording's timestamps go backwards")
+    return frames
 
 
 def _frames_from_array(data: np.ndarray, format: str, side: str, where: str) -> list[TrackedHand]:
@@ -411,7 +484,7 @@ def _frames_from_json(data: Any, format: str, side: str | None, where: str) -> l
             if joints is None:
                 raise ValueError(f"path: {where!r} has a frame without 'transforms', 'poses' or 'positions'")
             radius = f.get("radius", f.get("radii"))
-            out.append(TrackedHand.from_openxr(joints, radius, file_side, f.get("valid", True)))
+            out.append(TrackedHand.from_openxr(joints, radius, file_side, f.get("valid", True), f.get("timestamp")))
         else:
             out.append(TrackedHand.from_openxr(f, side=file_side))
     return out

@@ -1,5 +1,6 @@
 """Saving and loading hands, bad input, and the command line."""
 
+import json
 import os
 import subprocess
 import sys
@@ -175,6 +176,33 @@ def test_cli_replay_writes_a_usd_that_follows_the_recording(tmp_path, capsys):
     # The simulated wrist sits at the tracked hand (within the hand's size), not at the origin.
     assert np.linalg.norm(np.array(wrist.ExtractTranslation()) - tracked[0]) < 0.05
     assert np.linalg.norm(tracked[0]) > 0.1
+
+
+@pytest.mark.skipif(not (DATA / "leap" / "pinch.json").is_file(), reason="../shared/data (real Leap recordings) not beside the checkout")
+def test_cli_replay_keeps_the_recordings_duration_and_counts_glitches(tmp_path, capsys):
+    """A 114 Hz recording, cut to its first 0.3 s and given a frame at 1e30 m and one 1 m away, as
+    MediaPipe JSON with its own rate: the USD lasts 0.3 s at --dt 0.01, the glitches are held."""
+    from pxr import Usd
+
+    leap = sh.read_tracking(DATA / "leap" / "pinch.json", format="leap")[:36]  # 114 Hz: 35 steps of 8.75 ms
+    rows = [(f.joints * np.array([1.0, -1.0, -1.0])).tolist() for f in leap]
+    rows[10] = (np.array(rows[10]) * 1e30).tolist()
+    rows[20] = (np.array(rows[20]) + [1.0, 0.0, 0.0]).tolist()
+    recording = tmp_path / "mp.json"
+    recording.write_text(json.dumps({"hand": "right", "fps": 114, "frames": rows}))
+    out = tmp_path / "r.usda"
+    assert main(["replay", str(recording), "--format", "mediapipe", "--dt", "0.01", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "36 frames over 0.31 s" in text and "31 steps of 10.00 ms = 0.30 s" in text
+    # Resampled, the 1e30 frame and the 1 m jump each touch two of the 100 Hz frames.
+    assert "held: 2 frames without a plausible hand, 2 faster than 10 m/s; 0 re-placed" in text
+    assert "inverted tets   0" in text
+    stage = Usd.Stage.Open(str(out))
+    assert stage.GetTimeCodesPerSecond() == pytest.approx(100.0)
+    seconds = (stage.GetEndTimeCode() - stage.GetStartTimeCode()) / stage.GetTimeCodesPerSecond()
+    assert seconds == pytest.approx(35 / 114, abs=0.01)
+    assert main(["replay", str(recording), "--format", "mediapipe", "--dt", "-1"]) == 2
+    assert "--dt" in capsys.readouterr().err
 
 
 def test_cli_replay_bad_input(tmp_path, capsys):

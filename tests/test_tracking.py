@@ -219,3 +219,112 @@ def test_read_tracking_bad_input(tmp_path):
     (tmp_path / "archive.npz").rename(tmp_path / "archive.npy")
     with pytest.raises(ValueError, match="path"):
         sh.read_tracking(tmp_path / "archive.npy", format="openxr")
+
+
+class _Landmark:
+    """Stand-in for MediaPipe's landmark (``.x .y .z``)."""
+
+    def __init__(self, x, y, z):
+        self.x, self.y, self.z = x, y, z
+
+
+class _LandmarkList:
+    """Stand-in for the Solutions API's LandmarkList (``.landmark``)."""
+
+    def __init__(self, rows):
+        self.landmark = [_Landmark(*r) for r in rows]
+
+
+class _Classification:
+    def __init__(self, label):
+        self.label, self.score = label, 0.98
+
+
+class _ClassificationList:
+    """Stand-in for the Solutions API's handedness (``.classification[0].label``)."""
+
+    def __init__(self, label):
+        self.classification = [_Classification(label)]
+
+
+class _Category:
+    """Stand-in for the Tasks API's handedness entry (``.category_name``)."""
+
+    def __init__(self, name):
+        self.category_name, self.score, self.index = name, 0.98, 0 if name == "Right" else 1
+
+
+def test_mediapipe_results_as_users_get_them(positions26):
+    """``multi_hand_world_landmarks[i]`` / ``hand_world_landmarks[i]`` and the handedness objects."""
+    rows = sh.TrackedHand.from_openxr(positions26).joints * np.array([1.0, -1.0, -1.0])
+    want = sh.TrackedHand.from_mediapipe(rows, side="left")
+    for landmarks in (_LandmarkList(rows), [_Landmark(*r) for r in rows]):
+        for side in ("left", "Left", _ClassificationList("Left"), [_Category("Left")], _Category("Left")):
+            got = sh.TrackedHand.from_mediapipe(landmarks, side=side, timestamp=0.5)
+            np.testing.assert_allclose(got.joints, want.joints)
+            assert got.side == "left" and got.valid and got.timestamp == 0.5
+    assert sh.TrackedHand.from_mediapipe(_LandmarkList(rows), [_Category("Right")]).side == "right"
+    with pytest.raises(ValueError, match="side"):
+        sh.TrackedHand.from_mediapipe(rows, side=_ClassificationList("Up"))
+    with pytest.raises(ValueError, match="landmarks"):
+        sh.TrackedHand.from_mediapipe(_LandmarkList(rows[:20]))
+
+
+def test_implausible_hands_are_tracking_loss(positions26):
+    joints = sh.TrackedHand.from_openxr(positions26).joints
+    assert sh.TrackedHand(joints).valid
+    for bad in (joints * 1e30, joints + [2e3, 0.0, 0.0], joints * 3.0, joints * 0.3):
+        assert not sh.TrackedHand(bad).valid
+    with pytest.raises(ValueError, match="joints"):
+        sh.TrackedHand(np.ones((21, 3), dtype=bool))
+    with pytest.raises(ValueError, match="joints"):
+        sh.TrackedHand(joints.astype(complex))
+
+
+def test_timestamps_from_recordings(tmp_path, positions26):
+    leap = sh.read_tracking(need(LEAP_OLD), format="leap")
+    times = np.array([f.timestamp for f in leap])
+    assert times[-1] - times[0] == pytest.approx(2.688371, abs=1e-6)  # microseconds in the file
+    assert 1.0 / np.median(np.diff(times)) == pytest.approx(114, abs=2)
+    np.save(tmp_path / "xr.npy", np.stack([positions26] * 3))
+    assert [f.timestamp for f in sh.read_tracking(tmp_path / "xr.npy", format="openxr")] == [None] * 3
+    assert [f.timestamp for f in sh.read_tracking(tmp_path / "xr.npy", format="openxr", fps=50)] == [0.0, 0.02, 0.04]
+    rows = sh.TrackedHand.from_openxr(positions26).joints.tolist()
+    (tmp_path / "mp.json").write_text(json.dumps({"fps": 30, "frames": [rows, None, rows]}))
+    got = sh.read_tracking(tmp_path / "mp.json", format="mediapipe", fps=60)  # the file's rate wins
+    assert [f.timestamp for f in got] == pytest.approx([0.0, 1 / 30, 2 / 30])
+    (tmp_path / "xr.json").write_text(json.dumps({"frames": [{"positions": positions26.tolist(), "timestamp": t}
+                                                             for t in (1.0, 0.5)]}))  # fmt: skip
+    with pytest.raises(ValueError, match="backwards"):
+        sh.read_tracking(tmp_path / "xr.json", format="openxr")
+    with pytest.raises(ValueError, match="fps"):
+        sh.read_tracking(tmp_path / "xr.npy", format="openxr", fps=-1)
+
+
+def test_resampling_a_114_hz_recording_keeps_its_duration():
+    leap = sh.read_tracking(need(LEAP_OLD), format="leap")
+    dt = 1.0 / 90.0
+    out = sh.resample(leap, dt)
+    span = leap[-1].timestamp - leap[0].timestamp
+    assert abs((len(out) - 1) * dt - span) < dt
+    assert np.allclose(np.diff([f.timestamp for f in out]), dt)
+    # Joints are interpolated between the recorded frames around each time.
+    k = 37
+    t = out[k].timestamp
+    i = np.searchsorted([f.timestamp for f in leap], t) - 1
+    a = (t - leap[i].timestamp) / (leap[i + 1].timestamp - leap[i].timestamp)
+    np.testing.assert_allclose(out[k].joints, (1 - a) * leap[i].joints + a * leap[i + 1].joints, atol=1e-12)
+
+
+def test_resampling_keeps_tracking_loss_and_needs_timestamps(positions26):
+    h = sh.TrackedHand.from_openxr(positions26)
+    frames = [h.at(0.0), sh.TrackedHand.invalid("right", 0.1), h.at(0.2), h.at(0.3)]
+    out = sh.resample(frames, 0.05)
+    assert len(out) == 7
+    assert [f.valid for f in out] == [True, False, False, False, True, True, True]
+    with pytest.raises(ValueError, match="timestamps"):
+        sh.resample([h, h], 0.01)
+    with pytest.raises(ValueError, match="dt"):
+        sh.resample(frames, 0.0)
+    with pytest.raises(ValueError, match="frames"):
+        sh.resample([], 0.01)
