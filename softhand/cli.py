@@ -44,18 +44,11 @@ def _cmd_build_hand(args: argparse.Namespace) -> None:
 
 
 def _cmd_replay(args: argparse.Namespace) -> None:
-    import time
-
     import numpy as np
-    from tqdm import tqdm
 
     from .checks import number
-    from .resampling import resample
-    from .retarget import Retargeter
-    from .simulator import Simulator
+    from .replay import replay_recording
     from .tracking import read_tracking
-    from .trial import simulated_tips
-    from .usd import UsdRecorder
 
     if args.frames is not None and args.frames < 1:
         raise ValueError(f"--frames must be a positive number of frames, got {args.frames}")
@@ -67,63 +60,25 @@ def _cmd_replay(args: argparse.Namespace) -> None:
     recorded = read_tracking(args.recording, format=args.format, fps=args.fps)
     if not any(f.valid for f in recorded):
         raise ValueError(f"{args.recording}: the recording has no frame with a tracked hand")
-    timing = "the recording's timestamps" if args.fps is None else f"--fps {args.fps:g}"
-    if recorded[0].timestamp is None:  # no timestamps and no --fps: one recorded frame per step
-        timing = f"no timestamps: one frame per {dt * 1e3:.2f} ms step (give --fps)"
-        recorded = [f.at(k * dt) for k, f in enumerate(recorded)]
-    frames = resample(recorded, dt)
-    frames = frames[: args.frames] if args.frames else frames
-    valid = [f for f in frames if f.valid]
-    if not valid:
-        raise ValueError(f"{args.recording}: no tracked hand in the first {len(frames)} frames")
     hand = load_hand(args.hand)
-    rt = Retargeter(hand, strategy=args.strategy, frame_dt=dt)
-    rt.calibrate(valid[0])
-    sim = Simulator(hand, dt=dt, device=args.device)
-    sim.reset(rt.retarget(valid[0]))
-    rt.reset()
-    rt.calibrate(valid[0])
-    rec = UsdRecorder(args.out, sim, tetmesh=args.tetmesh)
-    sim_ms, rt_ms, record_ms, inverted, unconverged, glitches, replaced = [], [], [], 0, 0, 0, 0
-    tip_error, pinch = [], []  # for --plot: per frame, and thumb-index distance (tracked, target, simulated)
-    for tracked in tqdm(frames, desc="replay", unit="frame", file=sys.stderr):
-        start = time.perf_counter()
-        q = rt.retarget(tracked)
-        rt_ms.append((time.perf_counter() - start) * 1e3)
-        glitches += rt.last_stats["glitch"]
-        sim.set_target(q)
-        sim.step()
-        replaced += sim.stats["replaced"]
-        if args.plot:
-            tip_error.append(rt.last_stats["fingertip_error"])
-            good = not rt.last_stats["held"]
-            tips = [rt.scale * tracked.fingertips if good else np.full((5, 3), np.nan), hand.fingertips(q), simulated_tips(hand, sim.bone_transforms())]
-            pinch.append([np.linalg.norm(t[0] - t[1]) for t in tips])
-        sim_ms.append(sim.stats["seconds"] * 1e3)
-        inverted = max(inverted, sim.stats["inverted_tets"])
-        unconverged += not sim.stats["converged"]
-        start = time.perf_counter()
-        rec.record(tracked=tracked, target=q)
-        record_ms.append((time.perf_counter() - start) * 1e3)
-    rec.close()
+    r = replay_recording(recorded, hand, args.out, strategy=args.strategy, dt=dt, device=args.device,
+                         tetmesh=args.tetmesh, frames=args.frames, progress=True, pinch=bool(args.plot))  # fmt: skip
     if args.plot:
         from .preview import save_replay_plot
 
-        pinch = np.array(pinch)
-        save_replay_plot(args.plot, np.arange(1, len(frames) + 1) * sim.dt, np.array(tip_error), *pinch.T)
-    total = np.add(np.add(rt_ms, sim_ms), record_ms)
-    span = recorded[-1].timestamp - recorded[0].timestamp
-    lost = sum(not f.valid for f in frames)
+        save_replay_plot(args.plot, np.arange(1, r.frames + 1) * dt, r.fingertip_error, *r.pinch.T)
+    timing = r.notes[0] + " (give --fps)" if r.notes else "the recording's timestamps" if args.fps is None else f"--fps {args.fps:g}"
+    total = r.total_ms
     print(f"softhand replay: {args.recording} ({args.format}, strategy {args.strategy}, device {args.device})")
-    print(f"  recording       {len(recorded)} frames over {span:.2f} s ({timing})")
-    print(f"  frames          {len(frames)} steps of {dt * 1e3:.2f} ms = {(len(frames) - 1) * dt:.2f} s of USD time")
-    print(f"  tracking        held: {lost} frames without a plausible hand, {glitches} faster than "
-          f"{rt.max_speed:g} m/s; {replaced} re-placed (the hand jumped)")  # fmt: skip
-    print(f"  retarget        {np.mean(rt_ms):.2f} ms per frame (mean)")
-    print(f"  simulate        {np.mean(sim_ms):.1f} ms per frame (mean), {unconverged} frames at the iteration budget")
-    print(f"  record          {np.mean(record_ms):.2f} ms per frame (mean)")
-    print(f"  all             {np.mean(total):.1f} ms per frame (mean; p95 {np.quantile(total, 0.95):.1f}), real time is {dt * 1e3:.1f}")
-    print(f"  inverted tets   {inverted} (most in any frame)")
+    print(f"  recording       {r.recorded_frames} frames over {r.recorded_seconds:.2f} s ({timing})")
+    print(f"  frames          {r.frames} steps of {dt * 1e3:.2f} ms = {(r.frames - 1) * dt:.2f} s of USD time")
+    print(f"  tracking        held: {r.lost} frames without a plausible hand, {r.glitches} faster than {r.max_speed:g} m/s; "
+          f"{r.replaced} re-placed (the hand jumped)")  # fmt: skip
+    print(f"  retarget        {r.retarget_ms.mean():.2f} ms per frame (mean)")
+    print(f"  simulate        {r.simulate_ms.mean():.1f} ms per frame (mean), {r.unconverged} frames at the iteration budget")
+    print(f"  record          {r.record_ms.mean():.2f} ms per frame (mean)")
+    print(f"  all             {total.mean():.1f} ms per frame (mean; p95 {np.quantile(total, 0.95):.1f}), real time is {dt * 1e3:.1f}")
+    print(f"  inverted tets   {r.inverted_tets} (most in any frame)")
     print(f"  output          {args.out}  (open with usdview, Omniverse or Blender)")
     if args.plot:
         print(f"  plot            {args.plot}")

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .files import check_output_path, write_atomically
-from .kinematics import check_pose
+from .kinematics import check_pose, tips_of_bones
 from .simulator import Simulator
 from .tracking import TrackedHand
 
@@ -162,7 +162,8 @@ class UsdRecorder:
         if target is not None:
             hand = self.sim.hand
             target = check_pose(hand.skeleton, target, "target")
-            target_points = np.concatenate([hand.bone_transforms(target)[:, :3, 3], hand.fingertips(target)])
+            T = hand.bone_transforms(target)
+            target_points = np.concatenate([T[:, :3, 3], tips_of_bones(hand.skeleton, T[:, :3, :3], T[:, :3, 3])])
         t = float(self.sim.frame)
         x = self.sim.vertices()
         skin = x[self._skin_ids]

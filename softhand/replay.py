@@ -1,0 +1,154 @@
+"""A tracked recording replayed through retargeting and simulation into USD, at the recording's speed.
+
+:func:`replay_recording` resamples the recording to the simulator's step (so the USD lasts as long as
+the recording), retargets and simulates every step and records it; it reports per-frame times and
+what it held or re-placed. ``softhand replay`` and ``benchmarks/replay.py`` are built on it.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .checks import number
+from .hand import Hand
+from .resampling import resample
+from .retarget import Retargeter
+from .simulator import Simulator
+from .tracking import TrackedHand
+from .trial import simulated_tips
+from .usd import UsdRecorder
+
+
+@dataclass
+class ReplayResult:
+    """What a replay did. Times per simulated frame in ms; distances in m."""
+
+    dt: float  # s, the simulator's step
+    recorded_frames: int
+    recorded_seconds: float
+    frames: int  # simulated frames
+    lost: int  # frames without a plausible tracked hand (held)
+    glitches: int  # frames held because the joints moved faster than max_speed
+    max_speed: float  # m/s, the retargeter's
+    replaced: int  # frames where the simulated hand was moved onto a jumped target
+    unconverged: int
+    inverted_tets: int  # most in any frame
+    retarget_ms: np.ndarray
+    simulate_ms: np.ndarray
+    record_ms: np.ndarray
+    newton_iterations: np.ndarray
+    fingertip_error: np.ndarray  # (F, 5) retargeting, NaN where held
+    pinch: np.ndarray  # (F, 3) thumb-index distance: scaled tracked (NaN where held), target, simulated
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def total_ms(self) -> np.ndarray:
+        return self.retarget_ms + self.simulate_ms + self.record_ms
+
+
+def replay_recording(
+    recorded: Sequence[TrackedHand],
+    hand: Hand,
+    out: str | Path | None,
+    *,
+    strategy: str = "ours",
+    dt: float = 1.0 / 90.0,
+    device: str = "cpu",
+    tetmesh: bool = False,
+    frames: int | None = None,
+    progress: bool = False,
+    pinch: bool = False,
+) -> ReplayResult:
+    """Replay ``recorded`` (frames with timestamps, or one per ``dt`` if they have none) on ``hand``.
+
+    Args:
+        recorded: the tracked frames (:func:`~softhand.read_tracking`).
+        hand: the simulated hand.
+        out: the ``.usda``/``.usdc`` file to write (atomically), or None for none.
+        strategy: the retargeting strategy, ``"ours"`` or ``"naive"``.
+        dt: the simulator's step, s; the recording is resampled to it (:func:`~softhand.resample`).
+        device: Warp device.
+        tetmesh: also record the tetrahedral mesh.
+        frames: simulate only the first this many frames.
+        progress: show a progress bar on stderr.
+        pinch: also log the thumb–index distances (``ReplayResult.pinch``; else NaN), for plots.
+    """
+    dt = number("dt", dt, positive=True)
+    if frames is not None and (isinstance(frames, bool) or not isinstance(frames, int) or frames < 1):
+        raise ValueError(f"frames must be a positive number of frames, got {frames!r}")
+    recorded = list(recorded)
+    if not any(f.valid for f in recorded):
+        raise ValueError("recorded: the recording has no frame with a tracked hand")
+    notes = []
+    if recorded[0].timestamp is None:
+        notes.append(f"no timestamps: one recorded frame per {dt * 1e3:.2f} ms step")
+        recorded = [f.at(k * dt) for k, f in enumerate(recorded)]
+    steps = resample(recorded, dt)[:frames]
+    valid = [f for f in steps if f.valid]
+    if not valid:
+        raise ValueError(f"recorded: no tracked hand in the first {len(steps)} frames")
+    rt = Retargeter(hand, strategy=strategy, frame_dt=dt)
+    rt.calibrate(valid[0])
+    sim = Simulator(hand, dt=dt, device=device)
+    sim.reset(rt.retarget(valid[0]))
+    rt.reset()
+    rec = UsdRecorder(out, sim, tetmesh=tetmesh) if out is not None else None
+    log: dict[str, list] = {k: [] for k in ("rt", "sim", "rec", "newton", "tips", "pinch")}
+    glitches = replaced = unconverged = inverted = 0
+    if progress:
+        from tqdm import tqdm
+
+        steps_iter = tqdm(steps, desc="replay", unit="frame", file=sys.stderr)
+    else:
+        steps_iter = steps
+    for tracked in steps_iter:
+        start = time.perf_counter()
+        q = rt.retarget(tracked)
+        log["rt"].append((time.perf_counter() - start) * 1e3)
+        st = rt.last_stats
+        glitches += st["glitch"]
+        sim.set_target(q)
+        sim.step()
+        replaced += sim.stats["replaced"]
+        unconverged += not sim.stats["converged"]
+        inverted = max(inverted, sim.stats["inverted_tets"])
+        log["sim"].append(sim.stats["seconds"] * 1e3)
+        log["newton"].append(sim.stats["newton_iterations"])
+        start = time.perf_counter()
+        if rec is not None:
+            rec.record(tracked=tracked, target=q)
+        log["rec"].append((time.perf_counter() - start) * 1e3)
+        log["tips"].append(st["fingertip_error"])
+        if pinch:
+            user = rt.scale * tracked.fingertips if not st["held"] else np.full((5, 3), np.nan)
+            tips = (user, hand.fingertips(q), simulated_tips(hand, sim.bone_transforms()))
+            log["pinch"].append([np.linalg.norm(t[0] - t[1]) for t in tips])
+        else:
+            log["pinch"].append([np.nan] * 3)
+    if rec is not None:
+        rec.close()
+    return ReplayResult(
+        dt=dt,
+        recorded_frames=len(recorded),
+        recorded_seconds=recorded[-1].timestamp - recorded[0].timestamp,
+        frames=len(steps),
+        lost=sum(not f.valid for f in steps),
+        glitches=int(glitches),
+        max_speed=rt.max_speed,
+        replaced=int(replaced),
+        unconverged=int(unconverged),
+        inverted_tets=int(inverted),
+        retarget_ms=np.array(log["rt"]),
+        simulate_ms=np.array(log["sim"]),
+        record_ms=np.array(log["rec"]),
+        newton_iterations=np.array(log["newton"]),
+        fingertip_error=np.array(log["tips"]),
+        pinch=np.array(log["pinch"]),
+        notes=notes,
+    )
