@@ -6,12 +6,14 @@ Data: synthetic tracked hands of other sizes and skeletons (softhand.tracking_sy
 varied proportions, mobile metacarpals, oblique flexion axes) doing pinch / open motions, and, where
 ``../shared/data`` is beside the checkout, the real Leap Motion pinch recordings and the Quest poses.
 Strategies: ``ours`` (the default Retargeter), ``naive`` (joint copy), and ``v0.1`` (ours with the
-first release's weights: no pose prior, limit margins or pinch term, the root loosely tied).
+first release's weights: no pose prior, limit or root margins, pinch term or robust tip loss, the root
+loosely tied; its abduction-to-zero term is gone, and a cold frame starts from the tracked pose).
 Figures (softhand.retarget_quality): fingertip error (simulated tip to scaled tracked tip), gap error
 (|simulated - scaled tracked thumb-index distance| where the tracked one is < 30 mm), wrist offset and
-palm angle (for ours and v0.1 over the frames with every tip within reach), PIP/DIP/IP angle error against the tracked hand's own
-angles, frames with a joint parked at a limit the tracked joint is not near, branch switches, frames
-where a warm and a cold solve differ by > 5 degrees, frames with a tip out of reach.
+palm angle (for ours and v0.1 over the frames with every tip within reach), PIP/DIP/IP angle error
+against the tracked hand's own angles, frames with a joint parked at a limit the tracked joint is not
+near, branch switches, frames where a warm and a cold solve differ by > 5 degrees, frames with a tip
+out of reach (> 3 mm).
 """
 
 from __future__ import annotations
@@ -31,7 +33,8 @@ from softhand.tracking_synthetic import SyntheticHand, varied_proportions
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 V01_WEIGHTS = dict(pinch_weight=0.0, pose_prior=0.0, shape_prior=0.0, limit_weight=0.0, temporal=1e-4,
-                   root_translation=1e-2, root_rotation=1e-4)  # fmt: skip
+                   root_translation=1e-2, root_rotation=1e-4, reach_tolerance=1e3, wrist_margin=1e3,
+                   palm_margin=1e3)  # fmt: skip
 STRATEGIES = {"ours": ("ours", {}), "naive": ("naive", {}), "v0.1": ("ours", V01_WEIGHTS)}
 
 

@@ -389,6 +389,8 @@ def normal_equations(
     # rotation columns, the thumb's and the index's DOFs; zero elsewhere).
     rp = pinch_residual(tid, tips, target)
     pinch = pinch_strength(tid, target, pinch_weight) * huber_weight(wp.dot(rp, rp), reach)
+    if pinch == wp.float64(0.0):
+        return
     for j in range(n):
         dj = wp.vec3d(jac[tid, 0, j] - jac[tid, 3, j], jac[tid, 1, j] - jac[tid, 4, j], jac[tid, 2, j] - jac[tid, 5, j])
         if wp.length_sq(dj) > wp.float64(0.0):
@@ -474,6 +476,19 @@ def constrained_step(
 
 
 @wp.func
+def palm_frame(
+    wrist: wp.vec3d, index: wp.vec3d, middle: wp.vec3d, ring: wp.vec3d, pinky: wp.vec3d, side_sign: wp.float64
+) -> wp.mat33d:
+    """The palm frame of ``softhand.tracking.palm_frame`` (axes as columns): +Z from the finger MCPs'
+    centre to the wrist, +X across the knuckles (index to pinky times ``side_sign``, +1 for a right
+    hand), +Y = Z x X."""
+    z = wp.normalize(wrist - wp.float64(0.25) * (index + middle + ring + pinky))
+    across = side_sign * (pinky - index)
+    x = wp.normalize(across - wp.dot(across, z) * z)
+    return wp.matrix_from_cols(x, wp.cross(z, x), z)
+
+
+@wp.func
 def tracked_angles(
     tid: int,
     joints: wp.array2d(dtype=wp.vec3d),
@@ -545,13 +560,16 @@ def fingertip_fit(
     damping: wp.float64,
     max_iterations: int,
     tip_tolerance: wp.float64,
+    side_sign: wp.float64,
+    rest_frame_t: wp.mat33d,
     # per hand, in
     joints_in: wp.array2d(dtype=wp.vec3d),
-    frame_rot_in: wp.array(dtype=wp.mat33d),
-    frame_pos_in: wp.array(dtype=wp.vec3d),
+    scale_in: wp.array(dtype=wp.float64),
     previous_in: wp.array2d(dtype=wp.float64),
     solve_in: wp.array(dtype=int),
     # per hand, scratch
+    frame_rot: wp.array(dtype=wp.mat33d),
+    frame_pos: wp.array(dtype=wp.vec3d),
     joints: wp.array2d(dtype=wp.vec3d),
     target: wp.array2d(dtype=wp.vec3d),
     prior: wp.array2d(dtype=wp.float64),
@@ -581,8 +599,10 @@ def fingertip_fit(
     """Fit pose row ``tid`` to its tracked hand; ``solve_in[tid]``: 0 leaves it alone, 1 starts cold,
     2 warm (from ``previous_in``, which the temporal term then pulls toward).
 
-    ``joints_in`` are the 21 scaled tracked joints in the world; the fit runs in the hand's frame ``F``
-    (``frame_rot_in``, ``frame_pos_in``: world from solver coordinates, the tracked palm frame), where
+    ``joints_in`` are the 21 tracked joints in the world (of the simulated hand's side), scaled by
+    ``scale_in`` about the wrist; the fit runs in the hand's frame ``F`` (``frame_rot``, ``frame_pos``:
+    world from solver coordinates, the tracked palm frame turned by the simulated hand's rest palm
+    frame ``rest_frame_t`` transposed, its origin the wrist), where
     the root prior is the identity. The prior on the joints is the tracked hand's own angles
     (:func:`tracked_angles`, written to ``tracked_out``, also the cold start), blended with the previous
     pose on warm frames. ``previous_in`` and ``q_out`` are in ``F``, ``q_world_out`` is ``q_out`` with
@@ -595,9 +615,13 @@ def fingertip_fit(
     n = q_out.shape[1]
     one = wp.float64(1.0)
     tiny = wp.float64(1.0e-9)
-    frame_t = wp.transpose(frame_rot_in[tid])
+    wrist = joints_in[tid, 0]
+    frame_rot[tid] = palm_frame(wrist, joints_in[tid, 5], joints_in[tid, 9], joints_in[tid, 13], joints_in[tid, 17],
+                                side_sign) @ rest_frame_t  # fmt: skip
+    frame_pos[tid] = wrist
+    frame_t = wp.transpose(frame_rot[tid])
     for r in range(joints_in.shape[1]):
-        joints[tid, r] = frame_t @ (joints_in[tid, r] - frame_pos_in[tid])
+        joints[tid, r] = scale_in[tid] * (frame_t @ (joints_in[tid, r] - wrist))
     for i in range(N_TIPS):
         target[tid, i] = joints[tid, tip_row[i]]
     tracked_angles(tid, joints, parent, bone_dof_start, dof_axis, bone_direction, bone_from, bone_to, lower, upper,
@@ -692,13 +716,13 @@ def fingertip_fit(
     iterations_out[tid] = it
     for j in range(N_ROOT, n):
         q_world_out[tid, j] = q_out[tid, j]
-    p = frame_rot_in[tid] @ wp.vec3d(q_out[tid, 0], q_out[tid, 1], q_out[tid, 2]) + frame_pos_in[tid]
-    rv = log_so3(frame_rot_in[tid] @ rot[tid, 0])
-    frame_rv = log_so3(frame_rot_in[tid])
+    p = frame_rot[tid] @ wp.vec3d(q_out[tid, 0], q_out[tid, 1], q_out[tid, 2]) + frame_pos[tid]
+    rv = log_so3(frame_rot[tid] @ rot[tid, 0])
+    frame_rv = log_so3(frame_rot[tid])
     for c in range(3):
         q_world_out[tid, c] = p[c]
         q_world_out[tid, 3 + c] = rv[c]
-        tracked_out[tid, c] = frame_pos_in[tid][c]
+        tracked_out[tid, c] = frame_pos[tid][c]
         tracked_out[tid, 3 + c] = frame_rv[c]
     for i in range(N_TIPS):
         error_out[tid, i] = wp.length(tips[tid, i] - target[tid, i])

@@ -31,7 +31,7 @@ from .anthropometry import FINGER_BONE_START, TIP_ORDER
 from .checks import float_array, integer, number, warp_device
 from .hand import Hand
 from .skeleton import N_ROOT_DOFS, PARENTS
-from .tracking import BASE_ROWS, DIGIT_JOINTS, TIP_ROWS, TrackedHand, palm_frame
+from .tracking import DIGIT_JOINTS, TIP_ROWS, TrackedHand
 
 STRATEGIES = ("ours", "naive")
 DISTAL_FLEXIONS = ("pip_flexion", "dip_flexion", "thumb_ip_flexion")
@@ -140,7 +140,6 @@ class Retargeter:
         self.device = warp_device("device", device)
         self._scale: float | None = None
         self._rest = TrackedHand.from_pose(hand, hand.zero_pose())
-        self._rest_frame = self._rest.palm_frame()[0]
         self._solver = None
         if strategy == "ours":
             self._solver = _FitSolver(hand, w, pose_prior, shape_prior, temporal, spatial, root_translation, root_rotation,
@@ -231,21 +230,20 @@ class Retargeter:
             self._scale = self._rest.length / first.length
         s = self.scale
         joints[~valid] = self._rest.joints  # keeps the arithmetic finite; those hands are not solved
-        frame_rot, wrist = palm_frame(joints[:, 0], joints[:, BASE_ROWS], self.hand.side)
-        frame_rot = frame_rot @ self._rest_frame.T
-        scaled = wrist[:, None, :] + s * (joints - wrist[:, None, :])
         iterations = np.zeros(n, dtype=np.int64)
         errors = np.full((n, 5), np.nan)
         tracked_pose = np.full((n, self.hand.n_dofs), np.nan)
         if self._solver is None:
             for k in np.flatnonzero(valid):
-                q = naive_pose(self.hand, TrackedHand(scaled[k], self.hand.side))
+                wrist = joints[k, 0]
+                scaled = wrist + s * (joints[k] - wrist)
+                q = naive_pose(self.hand, TrackedHand(scaled, self.hand.side))
                 streams.q[k] = q
-                errors[k] = np.linalg.norm(self.hand.fingertips(q) - scaled[k, TIP_ROWS], axis=1)
+                errors[k] = np.linalg.norm(self.hand.fingertips(q) - scaled[TIP_ROWS], axis=1)
         elif valid.any():
             mode = np.where(valid, np.where(streams.good, 2, 1), 0)
             q_world, q_local, tracked_pose[:], iterations[:], errors[:] = self._solver.solve(
-                scaled, frame_rot, wrist, streams.q_local, mode
+                joints, s, streams.q_local, mode
             )
             streams.q[valid], streams.q_local[valid] = q_world[valid], q_local[valid]
         streams.good |= valid
@@ -356,6 +354,8 @@ class _FitSolver:
             1e-12,  # damping: keeps the normal matrix definite at singular poses (straight fingers)
             max_iterations,
             tolerance,
+            1.0 if hand.side == "right" else -1.0,
+            wp.mat33d(TrackedHand.from_pose(hand, hand.zero_pose()).palm_frame()[0].T),
         ]
         self.n_dofs = n_dofs
         self._n = 0
@@ -363,47 +363,51 @@ class _FitSolver:
     def _allocate(self, n: int) -> None:
         d, nd = self.device, self.n_dofs
         z = lambda shape, dtype=wp.float64: wp.zeros(shape, dtype=dtype, device=d)  # noqa: E731
-        self.joints, self.frame_rot, self.frame_pos = z((n, 21), wp.vec3d), z(n, wp.mat33d), z(n, wp.vec3d)
+        self.joints, self.scale = z((n, 21), wp.vec3d), z(n)
         self.previous, self.mode = z((n, nd)), z(n, int)
         scratch = [
-            z((n, 21), wp.vec3d), z((n, 5), wp.vec3d), z((n, nd)), z((n, nd)), z((n, 5)),
-            z((n, 16), wp.mat33d), z((n, 16), wp.vec3d), z((n, nd - N_ROOT_DOFS), wp.vec3d),
+            z(n, wp.mat33d), z(n, wp.vec3d), z((n, 21), wp.vec3d), z((n, 5), wp.vec3d), z((n, nd)), z((n, nd)),
+            z((n, 5)), z((n, 16), wp.mat33d), z((n, 16), wp.vec3d), z((n, nd - N_ROOT_DOFS), wp.vec3d),
             z((n, 5), wp.vec3d), z((n, 15, nd)), z((n, nd, nd)), z((n, nd)), z((n, nd, nd)), z((n, nd + 1, nd)),
             z((n, nd, nd)), z((n, 1, nd)), z((n, nd), int), z((n, nd), int), z((n, nd)),
         ]  # fmt: skip
         self.q_local, self.q_world, self.tracked = z((n, nd)), z((n, nd)), z((n, nd))
         self.iterations, self.error = z(n, int), z((n, 5))
-        self._inputs = [self.joints, self.frame_rot, self.frame_pos, self.previous, self.mode]
+        self._inputs = [self.joints, self.scale, self.previous, self.mode]
         self._outputs = [self.q_world, self.q_local, self.tracked, self.iterations, self.error]
         self._input_views = [a.numpy() for a in self._inputs] if d.is_cpu else []
         self._output_views = [a.numpy() for a in self._outputs] if d.is_cpu else []
-        self.launch = wp.launch(
-            rk.fingertip_fit,
-            dim=n,
-            inputs=[*self.model, *self.objective, *self._inputs, *scratch],
-            outputs=[self.q_local, self.q_world, self.tracked, self.iterations, self.error],
-            device=d,
-            record_cmd=True,
-        )
+        # One launch captured as a graph: replaying it skips packing the kernel's 70 arguments
+        # (measured ~0.1 ms of a 0.3 ms frame on the CPU). Inputs are refilled in place.
+        with wp.ScopedCapture(device=d) as capture:
+            wp.launch(
+                rk.fingertip_fit,
+                dim=n,
+                inputs=[*self.model, *self.objective, *self._inputs, *scratch],
+                outputs=[self.q_local, self.q_world, self.tracked, self.iterations, self.error],
+                device=d,
+            )
+        self.graph = capture.graph
         self._n = n
 
-    def solve(self, joints, frame_rot, frame_pos, previous, mode) -> tuple[np.ndarray, ...]:
+    def solve(self, joints, scale, previous, mode) -> tuple[np.ndarray, ...]:
         """World poses, solver-frame poses, tracked poses (world), iterations and per-tip errors.
 
-        ``joints`` (n, 21, 3) scaled tracked joints (world); ``previous`` (n, n_dofs) the last
-        solution in the solver frame; ``mode`` (n,) 0 skip, 1 cold, 2 warm (see the kernel).
+        ``joints`` (n, 21, 3) tracked joints (world, of the simulated hand's side), scaled by
+        ``scale`` about the wrist; ``previous`` (n, n_dofs) the last solution in the solver frame;
+        ``mode`` (n,) 0 skip, 1 cold, 2 warm (see the kernel).
         """
         n = len(joints)
         if n != self._n:
             self._allocate(n)
-        inputs = (joints, frame_rot, frame_pos, previous, mode.astype(np.int32))
+        inputs = (joints, np.full(n, scale), previous, mode.astype(np.int32))
         if self.device.is_cpu:
             for view, src in zip(self._input_views, inputs):
                 view[...] = src  # CPU arrays share memory with their numpy views: no copy through Warp
         else:
             for dst, src in zip(self._inputs, inputs):
                 dst.assign(src)
-        self.launch.launch()
+        wp.capture_launch(self.graph)
         outputs = self._output_views or [a.numpy() for a in self._outputs]
         return tuple(a.copy() for a in outputs)
 

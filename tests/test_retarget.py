@@ -17,7 +17,8 @@ from tests.conftest import random_pose
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 V01_WEIGHTS = dict(pinch_weight=0.0, pose_prior=0.0, shape_prior=0.0, limit_weight=0.0, temporal=1e-4,
-                   root_translation=1e-2, root_rotation=1e-4)  # fmt: skip
+                   root_translation=1e-2, root_rotation=1e-4, reach_tolerance=1e3, wrist_margin=1e3,
+                   palm_margin=1e3)  # fmt: skip
 """The first release's objective (benchmarks/retarget.py's v0.1)."""
 
 
