@@ -31,6 +31,30 @@ MU_START, MU_MIN, MU_UP, MU_DOWN = 1.0e-3, 1.0e-7, 8.0, 0.2
 rejected step and shrink after an accepted one."""
 
 
+@wp.struct
+class Objective:
+    """The fit's weights and settings, shared by every hand (``softhand.retarget.Retargeter``'s
+    arguments): per-tip weights, per-DOF prior and temporal weights, the smoothness pairs, and the
+    scalars of the limit margins, the pinch term, the robust tip loss, the root margins and the
+    iteration."""
+
+    tip_weight: wp.array(dtype=wp.float64)
+    pose_weight: wp.array(dtype=wp.float64)
+    temporal_weight: wp.array(dtype=wp.float64)
+    smooth_a: wp.array(dtype=int)
+    smooth_b: wp.array(dtype=int)
+    smooth_weight: wp.array(dtype=wp.float64)
+    limit_weight: wp.float64
+    limit_margin: wp.float64
+    pinch_weight: wp.float64
+    reach: wp.float64
+    wrist_margin: wp.float64
+    palm_margin: wp.float64
+    damping: wp.float64
+    max_iterations: int
+    tip_tolerance: wp.float64
+
+
 @wp.func
 def rodrigues(axis: wp.vec3d, angle: wp.float64) -> wp.mat33d:
     """Rotation by ``angle`` about the unit ``axis``."""
@@ -229,44 +253,35 @@ def objective(
     q: wp.array2d(dtype=wp.float64),
     tips: wp.array2d(dtype=wp.vec3d),
     target: wp.array2d(dtype=wp.vec3d),
-    tip_weight: wp.array(dtype=wp.float64),
+    obj: Objective,
     prior_weight: wp.array2d(dtype=wp.float64),
     prior: wp.array2d(dtype=wp.float64),
-    smooth_a: wp.array(dtype=int),
-    smooth_b: wp.array(dtype=int),
-    smooth_weight: wp.array(dtype=wp.float64),
     tracked: wp.array2d(dtype=wp.float64),
     lower: wp.array(dtype=wp.float64),
     upper: wp.array(dtype=wp.float64),
-    limit_weight: wp.float64,
-    limit_margin: wp.float64,
-    pinch_weight: wp.float64,
-    reach: wp.float64,
-    wrist_margin: wp.float64,
-    palm_margin: wp.float64,
 ) -> wp.float64:
     """Eq. 1: weighted fingertip misfit, the thumb–index offset's misfit, and the regulariser R
-    (prior, smoothness, joint-limit and root margins). The misfits are Huber losses, quadratic up to ``reach``
-    (m) and linear beyond: a tip out of reach pulls with a bounded force and does not drag the hand."""
+    (prior, smoothness, joint-limit and root margins). The misfits are Huber losses, quadratic up to
+    ``obj.reach`` (m) and linear beyond: a tip out of reach pulls with a bounded force."""
     half = wp.float64(0.5)
     e = wp.float64(0.0)
     for i in range(N_TIPS):
         r = tips[tid, i] - target[tid, i]
-        e += tip_weight[i] * huber(wp.dot(r, r), reach)
+        e += obj.tip_weight[i] * huber(wp.dot(r, r), obj.reach)
     rp = pinch_residual(tid, tips, target)
-    e += pinch_strength(tid, target, pinch_weight) * huber(wp.dot(rp, rp), reach)
+    e += pinch_strength(tid, target, obj.pinch_weight) * huber(wp.dot(rp, rp), obj.reach)
     for j in range(q.shape[1]):
         d = q[tid, j] - prior[tid, j]
         e += half * prior_weight[tid, j] * d * d
-    for k in range(smooth_a.shape[0]):
-        d = q[tid, smooth_a[k]] - q[tid, smooth_b[k]]
-        e += half * smooth_weight[k] * d * d
+    for k in range(obj.smooth_a.shape[0]):
+        d = q[tid, obj.smooth_a[k]] - q[tid, obj.smooth_b[k]]
+        e += half * obj.smooth_weight[k] * d * d
     for j in range(N_ROOT, q.shape[1]):
-        d = limit_margin_excess(q[tid, j], lower[j], upper[j], tracked[tid, j], limit_margin)
-        e += half * limit_weight * d * d
-    d = beyond_margin(wp.vec3d(q[tid, 0], q[tid, 1], q[tid, 2]), wrist_margin)
+        d = limit_margin_excess(q[tid, j], lower[j], upper[j], tracked[tid, j], obj.limit_margin)
+        e += half * obj.limit_weight * d * d
+    d = beyond_margin(wp.vec3d(q[tid, 0], q[tid, 1], q[tid, 2]), obj.wrist_margin)
     e += half * wp.float64(WRIST_STIFFNESS) * d * d
-    d = beyond_margin(wp.vec3d(q[tid, 3], q[tid, 4], q[tid, 5]), palm_margin)
+    d = beyond_margin(wp.vec3d(q[tid, 3], q[tid, 4], q[tid, 5]), obj.palm_margin)
     e += half * wp.float64(PALM_STIFFNESS) * d * d
     return e
 
@@ -311,21 +326,12 @@ def normal_equations(
     target: wp.array2d(dtype=wp.vec3d),
     jac: wp.array3d(dtype=wp.float64),
     dof_tip: wp.array(dtype=int),
-    tip_weight: wp.array(dtype=wp.float64),
+    obj: Objective,
     prior_weight: wp.array2d(dtype=wp.float64),
     prior: wp.array2d(dtype=wp.float64),
-    smooth_a: wp.array(dtype=int),
-    smooth_b: wp.array(dtype=int),
-    smooth_weight: wp.array(dtype=wp.float64),
     tracked: wp.array2d(dtype=wp.float64),
     lower: wp.array(dtype=wp.float64),
     upper: wp.array(dtype=wp.float64),
-    limit_weight: wp.float64,
-    limit_margin: wp.float64,
-    pinch_weight: wp.float64,
-    reach: wp.float64,
-    wrist_margin: wp.float64,
-    palm_margin: wp.float64,
     tip_scale: wp.array2d(dtype=wp.float64),
     normal: wp.array3d(dtype=wp.float64),
     gradient: wp.array2d(dtype=wp.float64),
@@ -335,7 +341,7 @@ def normal_equations(
     n = q.shape[1]
     for i in range(N_TIPS):
         miss = tips[tid, i] - target[tid, i]
-        tip_scale[tid, i] = tip_weight[i] * huber_weight(wp.dot(miss, miss), reach)
+        tip_scale[tid, i] = obj.tip_weight[i] * huber_weight(wp.dot(miss, miss), obj.reach)
     # A joint DOF moves one tip: only that tip's three rows of J enter its entries.
     for j in range(n):
         tj = int(-1)
@@ -366,10 +372,10 @@ def normal_equations(
                     h += tip_scale[tid, r // 3] * jac[tid, r, j] * jac[tid, r, k]
             normal[tid, j, k] = h
         normal[tid, j, j] += prior_weight[tid, j]
-    for k in range(smooth_a.shape[0]):
-        a = smooth_a[k]
-        b = smooth_b[k]
-        w = smooth_weight[k]
+    for k in range(obj.smooth_a.shape[0]):
+        a = obj.smooth_a[k]
+        b = obj.smooth_b[k]
+        w = obj.smooth_weight[k]
         diff = w * (q[tid, a] - q[tid, b])
         gradient[tid, a] += diff
         gradient[tid, b] -= diff
@@ -377,18 +383,18 @@ def normal_equations(
         normal[tid, b, b] += w
         normal[tid, wp.max(a, b), wp.min(a, b)] -= w
     for j in range(N_ROOT, n):
-        d = limit_margin_excess(q[tid, j], lower[j], upper[j], tracked[tid, j], limit_margin)
+        d = limit_margin_excess(q[tid, j], lower[j], upper[j], tracked[tid, j], obj.limit_margin)
         if d != wp.float64(0.0):
-            gradient[tid, j] += limit_weight * d
-            normal[tid, j, j] += limit_weight
-    add_margin_terms(tid, 0, wp.vec3d(q[tid, 0], q[tid, 1], q[tid, 2]), wrist_margin, wp.float64(WRIST_STIFFNESS),
+            gradient[tid, j] += obj.limit_weight * d
+            normal[tid, j, j] += obj.limit_weight
+    add_margin_terms(tid, 0, wp.vec3d(q[tid, 0], q[tid, 1], q[tid, 2]), obj.wrist_margin, wp.float64(WRIST_STIFFNESS),
                      normal, gradient)  # fmt: skip
-    add_margin_terms(tid, 3, wp.vec3d(q[tid, 3], q[tid, 4], q[tid, 5]), palm_margin, wp.float64(PALM_STIFFNESS),
+    add_margin_terms(tid, 3, wp.vec3d(q[tid, 3], q[tid, 4], q[tid, 5]), obj.palm_margin, wp.float64(PALM_STIFFNESS),
                      normal, gradient)  # fmt: skip
     # The thumb–index offset: its Jacobian is the thumb's rows minus the index's (the root's
     # rotation columns, the thumb's and the index's DOFs; zero elsewhere).
     rp = pinch_residual(tid, tips, target)
-    pinch = pinch_strength(tid, target, pinch_weight) * huber_weight(wp.dot(rp, rp), reach)
+    pinch = pinch_strength(tid, target, obj.pinch_weight) * huber_weight(wp.dot(rp, rp), obj.reach)
     if pinch == wp.float64(0.0):
         return
     for j in range(n):
@@ -545,21 +551,7 @@ def fingertip_fit(
     bone_to: wp.array(dtype=int),
     tip_row: wp.array(dtype=int),
     # objective (shared)
-    tip_weight: wp.array(dtype=wp.float64),
-    pose_weight: wp.array(dtype=wp.float64),
-    temporal_weight: wp.array(dtype=wp.float64),
-    smooth_a: wp.array(dtype=int),
-    smooth_b: wp.array(dtype=int),
-    smooth_weight: wp.array(dtype=wp.float64),
-    limit_weight: wp.float64,
-    limit_margin: wp.float64,
-    pinch_weight: wp.float64,
-    reach: wp.float64,
-    wrist_margin: wp.float64,
-    palm_margin: wp.float64,
-    damping: wp.float64,
-    max_iterations: int,
-    tip_tolerance: wp.float64,
+    obj: Objective,
     side_sign: wp.float64,
     rest_frame_t: wp.mat33d,
     # per hand, in
@@ -628,11 +620,11 @@ def fingertip_fit(
                    rot, tracked_out)  # fmt: skip
     warm = solve_in[tid] == 2
     for j in range(n):
-        w_pose = pose_weight[j]
+        w_pose = obj.pose_weight[j]
         w_time = wp.float64(0.0)
         q_out[tid, j] = tracked_out[tid, j]
         if warm:
-            w_time = temporal_weight[j]
+            w_time = obj.temporal_weight[j]
             q_out[tid, j] = previous_in[tid, j]
         prior_weight[tid, j] = w_pose + w_time
         prior[tid, j] = tracked_out[tid, j]
@@ -645,19 +637,14 @@ def fingertip_fit(
             elif q_out[tid, j] >= upper[j] - tiny:
                 active[tid, j] = -1
     forward(tid, q_out, parent, rest_offset, bone_dof_start, dof_axis, tip_bone, tip_local, rot, pos, axis_world, tips)
-    energy = objective(
-        tid, q_out, tips, target, tip_weight, prior_weight, prior, smooth_a, smooth_b, smooth_weight,
-        tracked_out, lower, upper, limit_weight, limit_margin, pinch_weight, reach,
-        wrist_margin, palm_margin
-    )
+    energy = objective(tid, q_out, tips, target, obj, prior_weight, prior, tracked_out, lower, upper)
     it = int(0)
     mu = wp.float64(MU_START)
-    while it < max_iterations:
+    while it < obj.max_iterations:
         it += 1
         jacobian(tid, q_out, dof_bone, dof_tip, pos, axis_world, tips, jac)
-        normal_equations(tid, q_out, tips, target, jac, dof_tip, tip_weight, prior_weight, prior,
-                         smooth_a, smooth_b, smooth_weight, tracked_out, lower, upper, limit_weight, limit_margin,
-                         pinch_weight, reach, wrist_margin, palm_margin, tip_scale, normal, gradient)  # fmt: skip
+        normal_equations(tid, q_out, tips, target, jac, dof_tip, obj, prior_weight, prior, tracked_out, lower, upper,
+                         tip_scale, normal, gradient)  # fmt: skip
         # Levenberg–Marquardt: a step that raises the objective is retried with more damping
         # (Gauss–Newton alone overshoots where targets are out of reach and residuals are large).
         accepted = int(0)
@@ -666,7 +653,7 @@ def fingertip_fit(
             for j in range(n):
                 for k in range(j + 1):
                     hess[tid, j, k] = normal[tid, j, k]
-                hess[tid, j, j] = normal[tid, j, j] * (one + mu) + damping
+                hess[tid, j, j] = normal[tid, j, j] * (one + mu) + obj.damping
                 solves[tid, n, j] = -gradient[tid, j]
             cholesky(tid, hess, n)
             cholesky_solve(tid, hess, n, solves, n)
@@ -693,11 +680,7 @@ def fingertip_fit(
             forward(
                 tid, q_trial, parent, rest_offset, bone_dof_start, dof_axis, tip_bone, tip_local, rot, pos, axis_world, tips
             )
-            e = objective(
-                tid, q_trial, tips, target, tip_weight, prior_weight, prior, smooth_a, smooth_b, smooth_weight,
-        tracked_out, lower, upper, limit_weight, limit_margin, pinch_weight, reach,
-        wrist_margin, palm_margin
-            )
+            e = objective(tid, q_trial, tips, target, obj, prior_weight, prior, tracked_out, lower, upper)
             if e <= energy:
                 energy = e
                 accepted = 1
@@ -711,7 +694,7 @@ def fingertip_fit(
             break
         for j in range(n):
             q_out[tid, j] = q_trial[tid, j]
-        if predicted < tip_tolerance:
+        if predicted < obj.tip_tolerance:
             break
     iterations_out[tid] = it
     for j in range(N_ROOT, n):

@@ -338,25 +338,17 @@ class _FitSolver:
             arr(bone_to, int),
             arr(TIP_ROWS, int),
         ]
-        self.objective = [
-            arr(tip_weights, wp.float64),
-            arr(pose_weight, wp.float64),
-            arr(temporal_weight, wp.float64),
-            arr(smooth[:, 0], int),
-            arr(smooth[:, 1], int),
-            arr(np.full(len(smooth), spatial), wp.float64),
-            limit_weight,
-            limit_margin,
-            pinch_weight,
-            reach_tolerance,
-            wrist_margin,
-            palm_margin,
-            1e-12,  # damping: keeps the normal matrix definite at singular poses (straight fingers)
-            max_iterations,
-            tolerance,
-            1.0 if hand.side == "right" else -1.0,
-            wp.mat33d(TrackedHand.from_pose(hand, hand.zero_pose()).palm_frame()[0].T),
-        ]
+        obj = rk.Objective()
+        obj.tip_weight, obj.pose_weight = arr(tip_weights, wp.float64), arr(pose_weight, wp.float64)
+        obj.temporal_weight = arr(temporal_weight, wp.float64)
+        obj.smooth_a, obj.smooth_b = arr(smooth[:, 0], int), arr(smooth[:, 1], int)
+        obj.smooth_weight = arr(np.full(len(smooth), spatial), wp.float64)
+        obj.limit_weight, obj.limit_margin, obj.pinch_weight = limit_weight, limit_margin, pinch_weight
+        obj.reach, obj.wrist_margin, obj.palm_margin = reach_tolerance, wrist_margin, palm_margin
+        obj.damping = 1e-12  # keeps the normal matrix definite at singular poses (straight fingers)
+        obj.max_iterations, obj.tip_tolerance = max_iterations, tolerance
+        rest_frame = TrackedHand.from_pose(hand, hand.zero_pose()).palm_frame()[0]
+        self.objective = [obj, 1.0 if hand.side == "right" else -1.0, wp.mat33d(rest_frame.T)]
         self.n_dofs = n_dofs
         self._n = 0
 
