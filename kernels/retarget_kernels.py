@@ -1,12 +1,14 @@
 """Constrained Gauss–Newton fingertip fit (paper §3.1, eq. 1–3): one thread solves one hand.
 
-Each thread runs the whole per-frame solve of its hand: forward kinematics and the analytic fingertip
+Each thread runs the whole per-frame solve of its hand: the tracked palm frame and the tracked hand's
+own joint angles (the prior, :func:`tracked_angles`), forward kinematics and the analytic fingertip
 Jacobian (tangent-space rotation derivatives, as ``softhand.kinematics``), the normal matrix
 ``J^T W J + d2R`` and its Cholesky factor, then joint limits as active constraints whose Lagrange
 multipliers come from the Schur complement ``C H^-1 C^T`` (paper eq. 2). A step that does not lower
 the objective is retried with Marquardt damping (Levenberg–Marquardt): plain Gauss–Newton overshoots
-when targets are out of reach. Skeleton arrays are shared by all threads; per-hand arrays have the hand as
-their first index. Lengths in metres, angles in radians, float64 throughout.
+when targets are out of reach. The energy's terms are in :func:`objective`; their weights in
+:class:`Objective`. Skeleton arrays are shared by all threads; per-hand arrays have the hand as their
+first index. Lengths in metres, angles in radians, float64 throughout.
 
 A pose row holds root translation (3), root rotation vector (3), then the joint DOFs; ``dof_*`` arrays
 are indexed by joint DOF (pose index minus 6), bones in MANO order with ``parent[b] < b``.

@@ -1,8 +1,10 @@
 """Pose retargeting from a tracked hand to the simulated hand (paper §3.1), and the naive baseline.
 
 ``Retargeter(hand, strategy="ours")`` fits the simulated hand's pose so that its fingertips reach the
-tracked fingertips scaled about the tracked wrist (paper eq. 1): weighted fingertip misfit (heavier on
-thumb and index) plus a small regulariser, under the joint limits, by constrained Gauss–Newton with
+tracked fingertips scaled about the tracked wrist (paper eq. 1: weighted fingertip misfit, heavier on
+thumb and index, plus a thumb–index offset term for pinches) while it keeps the look of the user's
+hand (a prior toward the tracked hand's own joint angles, the root tied to the tracked palm, joints
+kept off limits the user's are not near), under the joint limits, by constrained Gauss–Newton with
 active limits, Lagrange multipliers and a Schur complement (eq. 2). The whole per-frame solve of a
 hand is one thread of the Warp kernel ``kernels.retarget_kernels.fingertip_fit``, so the same code
 retargets one hand per frame (:meth:`Retargeter.retarget`) or many at once
