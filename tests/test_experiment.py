@@ -111,8 +111,9 @@ def test_bad_input_raises_naming_the_argument(tmp_path):
 @pytest.mark.slow
 def test_quick_experiment_table_shape_and_ours_succeeds_on_the_fine_task(tmp_path):
     """The issue's acceptance check (a few minutes on the CPU: 12 trials with full contact). Ours
-    succeeds on the fine task and the gross one, except two trials. The 0.205 m user's fine trial: its
-    retargeted pads never close on the cube (a positive grasp gap, both attempts not_gripped). The
+    succeeds on the fine task and the gross one, except two trials. The 0.205 m user's fine trial:
+    both attempts not_gripped (before #16 its pads stayed apart, grasp gap > 0; since, they close to
+    -0.52 mm, 70 degrees from facing each other, and still do not lift the cube). The
     0.182 m user's gross trial (since issue #16 ties the simulated root to the user's palm): the cube
     is set down at B and released, then rides up with the retreating hand (not_released); with the
     root tied as loosely as before #16 (weights 1e-2 / 1e-4, no margins) the same trial succeeds."""
@@ -129,5 +130,5 @@ def test_quick_experiment_table_shape_and_ours_succeeds_on_the_fine_task(tmp_pat
     unclosed, carried_off = ("fine", 0.205), ("gross", 0.182)
     outcomes = [(k, r["outcomes"]) for k, r in ours.items()]
     assert all(r["success"] == "1" for k, r in ours.items() if k not in (unclosed, carried_off)), outcomes
-    assert ours[unclosed]["outcomes"] == "not_gripped+not_gripped" and float(ours[unclosed]["grasp_gap_mm"]) > 0.0
+    assert ours[unclosed]["outcomes"] == "not_gripped+not_gripped", outcomes
     assert ours[carried_off]["outcomes"] == "not_released", outcomes
