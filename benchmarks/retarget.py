@@ -28,14 +28,11 @@ import warp as wp
 
 import softhand as sh
 from kernels import retarget_kernels as rk
-from softhand.retarget_quality import assess
+from softhand.retarget_quality import FIRST_RELEASE_WEIGHTS, assess
 from softhand.tracking_synthetic import SyntheticHand, varied_proportions
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
-V01_WEIGHTS = dict(pinch_weight=0.0, pose_prior=0.0, shape_prior=0.0, limit_weight=0.0, temporal=1e-4,
-                   root_translation=1e-2, root_rotation=1e-4, reach_tolerance=1e3, wrist_margin=1e3,
-                   palm_margin=1e3)  # fmt: skip
-STRATEGIES = {"ours": ("ours", {}), "naive": ("naive", {}), "v0.1": ("ours", V01_WEIGHTS)}
+STRATEGIES = {"ours": ("ours", {}), "naive": ("naive", {}), "v0.1": ("ours", FIRST_RELEASE_WEIGHTS)}
 
 
 def synthetic_recordings(count: int, frames: int = 120, seed: int = 0) -> list[tuple[str, list, sh.TrackedHand]]:

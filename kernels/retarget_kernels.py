@@ -241,6 +241,12 @@ def pinch_residual(tid: int, tips: wp.array2d(dtype=wp.vec3d), target: wp.array2
 
 
 @wp.func
+def pinch_column(tid: int, jac: wp.array3d(dtype=wp.float64), j: int) -> wp.vec3d:
+    """Column ``j`` of the pinch residual's Jacobian: the thumb tip's rows minus the index tip's."""
+    return wp.vec3d(jac[tid, 0, j] - jac[tid, 3, j], jac[tid, 1, j] - jac[tid, 4, j], jac[tid, 2, j] - jac[tid, 5, j])
+
+
+@wp.func
 def pinch_strength(tid: int, target: wp.array2d(dtype=wp.vec3d), pinch_weight: wp.float64) -> wp.float64:
     """The pinch term's weight: ``pinch_weight`` while the targets' thumb–index gap is below
     ``PINCH_RANGE``, fading linearly to zero at twice that (an open hand is no pinch to keep)."""
@@ -400,12 +406,11 @@ def normal_equations(
     if pinch == wp.float64(0.0):
         return
     for j in range(n):
-        dj = wp.vec3d(jac[tid, 0, j] - jac[tid, 3, j], jac[tid, 1, j] - jac[tid, 4, j], jac[tid, 2, j] - jac[tid, 5, j])
+        dj = pinch_column(tid, jac, j)
         if wp.length_sq(dj) > wp.float64(0.0):
             gradient[tid, j] += pinch * wp.dot(dj, rp)
             for k in range(j + 1):
-                dk = wp.vec3d(jac[tid, 0, k] - jac[tid, 3, k], jac[tid, 1, k] - jac[tid, 4, k], jac[tid, 2, k] - jac[tid, 5, k])
-                normal[tid, j, k] += pinch * wp.dot(dj, dk)
+                normal[tid, j, k] += pinch * wp.dot(dj, pinch_column(tid, jac, k))
 
 
 @wp.func
@@ -610,6 +615,7 @@ def fingertip_fit(
     one = wp.float64(1.0)
     tiny = wp.float64(1.0e-9)
     wrist = joints_in[tid, 0]
+    # Rows 5, 9, 13, 17: the index..pinky MCPs of the 21-joint layout (softhand.tracking.BASE_ROWS).
     frame_rot[tid] = palm_frame(wrist, joints_in[tid, 5], joints_in[tid, 9], joints_in[tid, 13], joints_in[tid, 17],
                                 side_sign) @ rest_frame_t  # fmt: skip
     frame_pos[tid] = wrist

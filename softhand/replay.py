@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .checks import number
+from .checks import integer, number
 from .hand import Hand
 from .resampling import resample
 from .retarget import Retargeter
@@ -80,8 +80,8 @@ def replay_recording(
         pinch: also log the thumb–index distances (``ReplayResult.pinch``; else NaN), for plots.
     """
     dt = number("dt", dt, positive=True)
-    if frames is not None and (isinstance(frames, bool) or not isinstance(frames, int) or frames < 1):
-        raise ValueError(f"frames must be a positive number of frames, got {frames!r}")
+    if frames is not None:
+        integer("frames", frames)
     recorded = list(recorded)
     if not any(f.valid for f in recorded):
         raise ValueError("recorded: the recording has no frame with a tracked hand")

@@ -186,12 +186,9 @@ class Retargeter:
         if not isinstance(tracked, TrackedHand):
             raise ValueError(f"tracked must be a TrackedHand, got {type(tracked).__name__}")
         q = self._run([tracked], stream_count=1)[0]
-        stats = self.last_stats
-        self.last_stats = {key: (value if key == "seconds" else value[0]) for key, value in stats.items()}
-        for key in ("iterations",):
-            self.last_stats[key] = int(self.last_stats[key])
-        for key in ("held", "glitch"):
-            self.last_stats[key] = bool(self.last_stats[key])
+        stats = {key: (value if key == "seconds" else value[0]) for key, value in self.last_stats.items()}
+        stats["iterations"], stats["held"], stats["glitch"] = int(stats["iterations"]), bool(stats["held"]), bool(stats["glitch"])
+        self.last_stats = stats
         return q
 
     def retarget_batch(self, tracked: Sequence[TrackedHand]) -> np.ndarray:
@@ -237,11 +234,10 @@ class Retargeter:
         tracked_pose = np.full((n, self.hand.n_dofs), np.nan)
         if self._solver is None:
             for k in np.flatnonzero(valid):
-                wrist = joints[k, 0]
-                scaled = wrist + s * (joints[k] - wrist)
-                q = naive_pose(self.hand, TrackedHand(scaled, self.hand.side))
+                scaled = hands[k].scaled(s)
+                q = naive_pose(self.hand, scaled)
                 streams.q[k] = q
-                errors[k] = np.linalg.norm(self.hand.fingertips(q) - scaled[TIP_ROWS], axis=1)
+                errors[k] = np.linalg.norm(self.hand.fingertips(q) - scaled.fingertips, axis=1)
         elif valid.any():
             mode = np.where(valid, np.where(streams.good, 2, 1), 0)
             q_world, q_local, tracked_pose[:], iterations[:], errors[:] = self._solver.solve(

@@ -20,6 +20,12 @@ from .retarget import DISTAL_FLEXIONS, Retargeter, tracked_joint_angles
 from .skeleton import N_ROOT_DOFS
 from .tracking import TrackedHand
 
+FIRST_RELEASE_WEIGHTS = dict(pinch_weight=0.0, pose_prior=0.0, shape_prior=0.0, limit_weight=0.0, temporal=1e-4,
+                             root_translation=1e-2, root_rotation=1e-4, reach_tolerance=1e3, wrist_margin=1e3,
+                             palm_margin=1e3)  # fmt: skip
+"""``Retargeter`` arguments that give the first release's objective (the comparison of issue #16): no
+pose prior, limit or root margins, pinch term or robust tip loss, the root loosely tied. Its
+abduction-to-zero term is gone, and its cold frames start from the tracked pose."""
 PINCH_GAP = 0.03
 """m: the tracked thumb–index distances (scaled) below which the gap error is measured."""
 LIMIT_MARGIN = np.radians(10.0)
@@ -94,7 +100,7 @@ def assess(rt: Retargeter, frames: list[TrackedHand], cold: Retargeter | None = 
         seconds.append(elapsed)
         tracked = f if f.side == hand.side else f.mirrored()
         w = tracked.wrist
-        scaled = TrackedHand(w + rt.scale * (tracked.joints - w), hand.side)
+        scaled = tracked.scaled(rt.scale)
         frame, _ = scaled.palm_frame()
         want = tracked_joint_angles(hand, scaled, frame @ rest_frame.T)
         tips.append(st["fingertip_error"])

@@ -142,44 +142,37 @@ class Simulator:
         q = self.hand.zero_pose() if q is None else check_pose(self.hand.skeleton, q)
         R = exp_so3(q[3:6])
         t = q[0:3]
-        solver, d = self._solver, self.device
-        x = self.model.rest_positions @ R.T + t
-        com = self.model.bodies.rest_com[:16] @ R.T + t
-        rot = np.broadcast_to(R, (16, 3, 3))
-        for dest, values, dtype in (
-            (solver.x, x, wp.vec3d), (solver.x_prev, x, wp.vec3d), (solver.com, com, wp.vec3d),
-            (solver.com_prev, com, wp.vec3d), (solver.rot, rot, wp.mat33d), (solver.rot_prev, rot, wp.mat33d),
-            (solver.vel, np.zeros((16, 3)), wp.vec3d), (solver.omega, np.zeros((16, 3)), wp.vec3d),
-            (solver.vel_last, np.zeros((16, 3)), wp.vec3d), (solver.omega_last, np.zeros((16, 3)), wp.vec3d),
-        ):  # fmt: skip
-            wp.copy(dest, wp.array(values, dtype=dtype, device=d), count=len(values))
-        solver.v.zero_()
-        solver.v_last.zero_()
-        solver.assume_contact()
-        solver.forget_contacts()
+        self._place_hand(self.model.rest_positions @ R.T + t, self.model.bodies.rest_com[:16] @ R.T + t,
+                         np.broadcast_to(R, (16, 3, 3)))  # fmt: skip
+        self._solver.assume_contact()
         self.frame = 0
         self.stats = {}
-        self._target_root = self.hand.bone_transforms(q)[0, :3, 3]
-        self._replace_at = None
         self.set_target(q)
+        self._replace_at = None  # the hand is at q's root already
 
     def _replace_hand(self, root: np.ndarray) -> None:
-        """Move every skin node and bone rigidly so that the root bone's frame becomes ``root`` (4, 4);
-        zero the hand's velocities and drop its contacts' friction anchors. Objects stay."""
-        solver, d = self._solver, self.device
+        """Move every skin node and bone rigidly so that the root bone's frame becomes ``root`` (4, 4),
+        at rest velocity (:meth:`_place_hand`). Objects stay."""
         current = self.bone_transforms()[0]
         turn = root[:3, :3] @ current[:3, :3].T
         shift = root[:3, 3] - turn @ current[:3, 3]
-        x = self.vertices() @ turn.T + shift
-        com = solver.com.numpy()[:16] @ turn.T + shift
-        rot = np.einsum("ij,bjk->bik", turn, solver.rot.numpy()[:16])
+        solver = self._solver
+        self._place_hand(self.vertices() @ turn.T + shift, solver.com.numpy()[:16] @ turn.T + shift,
+                         np.einsum("ij,bjk->bik", turn, solver.rot.numpy()[:16]))  # fmt: skip
+
+    def _place_hand(self, x: np.ndarray, com: np.ndarray, rot: np.ndarray) -> None:
+        """Put the skin nodes at ``x`` (N, 3) and the 16 bones' centres and rotations at ``com`` (16, 3)
+        and ``rot`` (16, 3, 3), as this frame and the last (zero velocity); drop the contacts' friction
+        anchors. Objects stay."""
+        solver, d = self._solver, self.device
+        zero = np.zeros((16, 3))
         for dest, values, dtype in (
             (solver.x, x, wp.vec3d), (solver.x_prev, x, wp.vec3d), (solver.com, com, wp.vec3d),
             (solver.com_prev, com, wp.vec3d), (solver.rot, rot, wp.mat33d), (solver.rot_prev, rot, wp.mat33d),
+            (solver.vel, zero, wp.vec3d), (solver.omega, zero, wp.vec3d),
+            (solver.vel_last, zero, wp.vec3d), (solver.omega_last, zero, wp.vec3d),
         ):  # fmt: skip
             wp.copy(dest, wp.array(values, dtype=dtype, device=d), count=len(values))
-        for dest in (solver.vel, solver.omega, solver.vel_last, solver.omega_last):
-            wp.copy(dest, wp.zeros(16, dtype=wp.vec3d, device=d), count=16)
         solver.v.zero_()
         solver.v_last.zero_()
         solver.forget_contacts()

@@ -147,6 +147,11 @@ class TrackedHand:
         """A frame with no usable hand (tracking loss)."""
         return cls(np.full((N_JOINTS, 3), np.nan), side, valid=False, timestamp=timestamp)
 
+    def scaled(self, scale: float) -> "TrackedHand":
+        """The hand scaled by ``scale`` about its wrist (what the retargeter fits to)."""
+        w = self.joints[0]
+        return TrackedHand(w + scale * (self.joints - w), self.side, self.valid, self.radii, self.timestamp)
+
     def at(self, timestamp: float | None) -> "TrackedHand":
         """The same hand with another ``timestamp`` (seconds)."""
         return TrackedHand(self.joints, self.side, self.valid, self.radii, timestamp)
@@ -209,9 +214,10 @@ class TrackedHand:
         """One LeapJS / Leap WebSocket frame (protocol 6): millimetres in the device frame -> metres.
 
         The device frame is kept as the world frame (right-handed, +Y up from the device, +Z toward
-        the user). The frame's ``timestamp`` (microseconds) becomes the hand's, in seconds. Leap reports true left and right hands (``hands[i].type``); the result carries that
-        side. With ``side`` None the first hand of the frame is taken, otherwise the first of that side;
-        a frame without one is tracking loss.
+        the user). The frame's ``timestamp`` (microseconds) becomes the hand's, in seconds. Leap
+        reports true left and right hands (``hands[i].type``); the result carries that side. With
+        ``side`` None the first hand of the frame is taken, otherwise the first of that side; a frame
+        without one is tracking loss.
 
         Leap's thumb metacarpal has zero length (``carpPosition == mcpPosition``): its thumb "MCP",
         "PIP" and "DIP" are the anatomical CMC, MCP and IP. Tips are ``btipPosition`` (the end of the

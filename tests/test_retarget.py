@@ -11,15 +11,11 @@ import softhand as sh
 from kernels import retarget_kernels as rk
 from softhand.anthropometry import TIP_ORDER
 from softhand.kinematics import exp_so3, log_so3
-from softhand.retarget_quality import assess
+from softhand.retarget_quality import FIRST_RELEASE_WEIGHTS, assess
 from softhand.tracking_synthetic import SyntheticHand, varied_proportions
 from tests.conftest import random_pose
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
-V01_WEIGHTS = dict(pinch_weight=0.0, pose_prior=0.0, shape_prior=0.0, limit_weight=0.0, temporal=1e-4,
-                   root_translation=1e-2, root_rotation=1e-4, reach_tolerance=1e3, wrist_margin=1e3,
-                   palm_margin=1e3)  # fmt: skip
-"""The first release's objective (benchmarks/retarget.py's v0.1)."""
 
 
 def need(path: Path) -> Path:
@@ -334,7 +330,7 @@ def test_prior_kernel_matches_numpy_reference(hand):
         rt.retarget(tracked)
         prior = rt.last_stats["tracked_pose"]
         w = tracked.wrist
-        scaled = sh.TrackedHand(w + rt.scale * (tracked.joints - w))
+        scaled = tracked.scaled(rt.scale)
         frame = scaled.palm_frame()[0] @ rest_frame.T
         want = sh.retarget.tracked_joint_angles(hand, scaled, frame)
         np.testing.assert_allclose(prior[6:], want[6:], atol=1e-12)
@@ -356,7 +352,7 @@ def test_leap_pose_looks_like_the_users(hand, name, cold_warm_frames):
     assert s["wrist_mm"] < 5.0 and s["palm_deg"] < 5.0 and s["flexion_deg"] < 8.0
     assert s["parked_frames"] == 0 and s["switches"] == 0 and s["out_of_reach_frames"] == 0
     assert s["cold_warm_over_5"] <= cold_warm_frames
-    v01 = assess(sh.Retargeter(hand, **V01_WEIGHTS), frames).summary()
+    v01 = assess(sh.Retargeter(hand, **FIRST_RELEASE_WEIGHTS), frames).summary()
     assert v01["wrist_mm"] > 1.5 * s["wrist_mm"]  # the first release's fit floats the hand
 
 
