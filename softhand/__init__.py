@@ -7,7 +7,7 @@ from .demo import run_demo
 from .experiment import run_experiment
 from .hand import FORMAT_VERSION, RESOLUTIONS, Hand, build_hand, load_hand, mirror_hand
 from .objects import Box, Capsule, MeshObject, Sphere
-from .render import render_stage, render_to_png
+from .render import render_stage, render_to_png, render_video
 from .resampling import resample
 from .retarget import Retargeter
 from .scenario import PickAndDropTask, SyntheticUser, make_task, make_user
@@ -22,7 +22,7 @@ __all__ = ["FORMAT_VERSION", "RESOLUTIONS", "Hand", "build_hand", "load_hand", "
 __all__ += ["Retargeter", "TrackedHand", "read_tracking", "resample"]
 __all__ += ["Material", "Simulator", "SolverSettings", "UsdRecorder"]
 __all__ += ["Box", "Capsule", "MeshObject", "Sphere"]
-__all__ += ["render_stage", "render_to_png"]
+__all__ += ["render_stage", "render_to_png", "render_video"]
 __all__ += ["PickAndDropTask", "SyntheticUser", "TrialResult", "make_task", "make_user", "run_demo", "run_trial"]
 __all__ += ["run_experiment"]
 __version__ = "0.1.0"

@@ -1,19 +1,24 @@
-"""Headless shaded pictures of one frame of a USD recording (a ray caster over ``wp.Mesh``, CPU or CUDA).
+"""Headless shaded pictures and videos of a USD recording (a ray caster over ``wp.Mesh``, CPU or CUDA).
 
 :func:`load_scene` reads a stage written by :class:`~softhand.usd.UsdRecorder` at one time code: the skin
 mesh (``/World/Hand/Skin``), every object under ``/World/Objects`` (its Cube, Sphere, Capsule or Mesh shape
 tessellated into triangles and placed by its transforms at that time) and the floor (``/World/Floor``).
-:func:`frame_camera` places a pinhole camera that looks at the hand and objects from the front and above;
+:func:`frame_camera` places a pinhole camera that looks at the hand and objects from a chosen direction
+(by default from low in front of the fingertips and thumb, the side a pinch happens on); :func:`key_light`
+is the light that comes with it;
 :func:`scene_camera` is the one :func:`render_stage` uses, and :meth:`Camera.project` maps world points
 to the pixels that camera renders them at. :func:`render_scene` casts one ray per pixel
 (kernels/raycast.py); :func:`save_png` writes the picture atomically.
-:func:`render_stage` and :func:`render_to_png` do all of it in one call. Metres, radians, +Y up.
+:func:`render_stage` and :func:`render_to_png` do all of it in one call; :func:`render_video` renders a
+range of frames into an MP4 or GIF with one camera. Metres, radians, +Y up.
 """
 
 from __future__ import annotations
 
+import math
 import numbers
 import os
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,9 +27,10 @@ import warp as wp
 
 from kernels.raycast import render_image
 
-from .checks import warp_device
-from .files import write_atomically
+from .checks import number, warp_device
+from .files import check_output_path, write_atomically
 from .preview import check_png_path
+from .surface import vertex_normals
 
 SKIN_PATH = "/World/Hand/Skin"
 OBJECTS_PATH = "/World/Objects"
@@ -38,8 +44,10 @@ FLOOR_COLORS = ((0.78, 0.78, 0.78), (0.62, 0.62, 0.62))
 """The two greys of the floor's checkerboard."""
 BACKGROUND_COLOR = (0.86, 0.89, 0.94)
 """What rays that hit nothing see."""
-LIGHT_DIRECTION = (0.35, 1.0, 0.55)
-"""Direction toward the directional light (normalised when used)."""
+KEY_LIGHT = (0.4, 0.6, 1.0)
+"""Direction toward the directional light in the camera's (right, up, back toward the eye) basis
+(normalised when used): over the camera's right shoulder, about 35 degrees off the view, so that what
+the camera sees is lit and the shadows fall behind and below what casts them (see :func:`key_light`)."""
 AMBIENT = 0.3
 """Fraction of the light that reaches every surface, shadowed or not."""
 CHECKER_SIZE = 0.02
@@ -48,6 +56,12 @@ CREASE_ANGLE = np.radians(40.0)
 """Where the vertex normals differ more from a face's normal, the face is shaded flat (a box's edges)."""
 MAX_IMAGE_SIDE = 16384
 """Largest width or height in pixels."""
+VIDEO_SUFFIXES = (".mp4", ".gif")
+"""What :func:`render_video` writes: H.264 MP4 (through imageio-ffmpeg) or an animated GIF (Pillow)."""
+GIF_MAX_FPS = 50.0
+"""Most frames per second of a GIF: its delays are whole 10 ms and players slow down shorter ones."""
+CAMERA_SAMPLES = 9
+"""Frames of a clip (evenly spaced, first and last included) whose bounds frame its one camera."""
 
 
 @dataclass(frozen=True)
@@ -95,10 +109,13 @@ class Camera:
         return pixels
 
 
-DEFAULT_ELEVATION = float(np.radians(35.0))
-"""rad: the default camera looks down on the scene from 35 degrees above the horizontal..."""
-DEFAULT_AZIMUTH = float(np.radians(30.0))
-"""rad: ...and from 30 degrees off the front (+Z) toward +X."""
+DEFAULT_ELEVATION = float(np.radians(20.0))
+"""rad: the default camera looks down on the scene from 20 degrees above the horizontal, low enough to
+see under the fingers of a hand held palm down..."""
+DEFAULT_AZIMUTH = float(np.radians(210.0))
+"""rad: ...from 210 degrees about +Y from +Z toward +X: the eye is on the -Z, -X side, where the shipped
+right hand's fingertips (rest direction -Z) and thumb (-X) point, facing the thumb-index pinch and the
+object in it (from +Z, behind the wrist, the back of the hand hides a 1 cm cube)."""
 
 
 def frame_camera(
@@ -111,8 +128,8 @@ def frame_camera(
     fov_y: float = np.radians(40.0),
     fill: float = 0.85,
 ) -> Camera:
-    """A camera looking at the centre of the box ``[lo, hi]`` (m) from the front (+Z) and above, far
-    enough that the box's corners fill at most ``fill`` of the image's width and height.
+    """A camera looking at the centre of the box ``[lo, hi]`` (m) from the direction given by ``elevation``
+    and ``azimuth``, far enough that the box's corners fill at most ``fill`` of the image's width and height.
 
     Args:
         elevation: angle of the eye above the horizontal plane through the centre, rad, in (-pi/2, pi/2).
@@ -171,24 +188,8 @@ class Scene:
 def load_scene(path: str | os.PathLike, frame: float | None = None) -> Scene:
     """The triangles of a softhand USD recording at time code ``frame`` (the simulated frame; None: the
     last recorded one)."""
-    from pxr import Usd, UsdGeom
-
     stage = _open_stage(path)
-    skin = UsdGeom.Mesh(stage.GetPrimAtPath(SKIN_PATH))
-    time = Usd.TimeCode(_time_code(skin, frame, path))
-    parts = [_mesh_triangles(skin, time)]
-    objects = stage.GetPrimAtPath(OBJECTS_PATH)
-    if objects.IsValid():
-        parts += [_shape_triangles(prim, time) for prim in Usd.PrimRange(objects) if _is_shape(prim)]
-    offsets = np.cumsum([0] + [len(v) for v, _ in parts])
-    return Scene(
-        vertices=np.concatenate([v for v, _ in parts]),
-        faces=np.concatenate([f + o for (_, f), o in zip(parts, offsets)]).astype(np.int32),
-        face_material=np.concatenate([np.full(len(f), k, dtype=np.int32) for k, (_, f) in enumerate(parts)]),
-        n_objects=len(parts) - 1,
-        floor=_floor(stage, time),
-        frame=time.GetValue(),
-    )
+    return _stage_scene(stage, _time_code(stage, frame, path))
 
 
 def render_scene(scene: Scene, camera: Camera, device: str = "cpu") -> np.ndarray:
@@ -201,14 +202,13 @@ def render_scene(scene: Scene, camera: Camera, device: str = "cpu") -> np.ndarra
         indices = wp.array(scene.faces.reshape(-1), dtype=wp.int32)
         mesh = wp.Mesh(points=points, indices=indices)
         image = wp.empty((camera.height, camera.width), dtype=wp.vec3)
-        light = np.asarray(LIGHT_DIRECTION) / np.linalg.norm(LIGHT_DIRECTION)
         wp.launch(
             render_image,
             dim=(camera.height, camera.width),
             inputs=[
                 mesh.id,
                 indices,
-                wp.array(_vertex_normals(scene.vertices, scene.faces), dtype=wp.vec3),
+                wp.array(vertex_normals(scene.vertices, scene.faces), dtype=wp.vec3),
                 wp.array(scene.face_material, dtype=wp.int32),
                 wp.array(scene.material_colors(), dtype=wp.vec3),
                 float(np.cos(CREASE_ANGLE)),
@@ -220,7 +220,7 @@ def render_scene(scene: Scene, camera: Camera, device: str = "cpu") -> np.ndarra
                 wp.vec3(FLOOR_COLORS[0]),
                 wp.vec3(FLOOR_COLORS[1]),
                 wp.vec3(BACKGROUND_COLOR),
-                wp.vec3(light),
+                wp.vec3(key_light(camera)),
                 AMBIENT,
                 1e-4 * max(1.0, float(np.abs(scene.vertices).max())),
                 wp.vec3(camera.eye),
@@ -233,6 +233,13 @@ def render_scene(scene: Scene, camera: Camera, device: str = "cpu") -> np.ndarra
         )
         rgb = image.numpy()
     return np.clip(rgb * 255.0 + 0.5, 0.0, 255.0).astype(np.uint8)
+
+
+def key_light(camera: Camera) -> np.ndarray:
+    """(3,) unit world direction toward the light :func:`render_scene` shades with for ``camera``:
+    :data:`KEY_LIGHT` turned with the camera, so the light comes from the viewer's side whatever the view."""
+    light = np.array([camera.right, camera.up, -camera.forward]).T @ np.asarray(KEY_LIGHT, dtype=np.float64)
+    return light / np.linalg.norm(light)
 
 
 def scene_camera(
@@ -287,6 +294,94 @@ def render_to_png(
     return scene.frame
 
 
+def render_video(
+    path: str | os.PathLike,
+    out: str | os.PathLike,
+    frames: tuple[float | None, float | None] | None = None,
+    width: int = 640,
+    height: int = 480,
+    device: str = "cpu",
+    elevation: float = DEFAULT_ELEVATION,
+    azimuth: float = DEFAULT_AZIMUTH,
+    fps: float | None = None,
+    progress: bool = False,
+) -> int:
+    """Render the recorded frames of ``path`` with time codes in ``frames = (A, B)`` (inclusive; None:
+    all of them; an end None: from the first or to the last) into the video ``out`` (``.mp4``: H.264;
+    ``.gif``: looping), and return how many frames it holds. The stage is opened once; one camera,
+    :func:`frame_camera` of the hand and objects over the clip (the union of their bounds at
+    :data:`CAMERA_SAMPLES` of its frames), sees every frame, so the picture does not jitter. Writing is
+    atomic: a temporary file beside ``out`` that any failure (an interrupt too) removes. ``out`` is
+    checked before rendering.
+
+    Args:
+        fps: frames per second (default: the stage's timeCodesPerSecond, 1/dt of the simulation, which
+            plays a recording of one frame per time code in real time). A GIF keeps every k-th frame,
+            k the least that plays at most :data:`GIF_MAX_FPS`, with delays rounded to 10 ms along the
+            clip so that it keeps real time (90 fps: every 2nd frame, 20 or 30 ms each).
+        width, height: pixels; an MP4's are rounded up to even numbers (H.264 in yuv420p needs them).
+        elevation, azimuth: the camera's direction, rad, as in :func:`frame_camera`.
+        progress: show a progress bar of the frames (tqdm, on stderr).
+    """
+    import sys
+
+    from tqdm import tqdm
+
+    out = check_output_path(out, "out", VIDEO_SUFFIXES)
+    width, height = _image_size(width, height)
+    device = warp_device("device", device)
+    gif = out.suffix.lower() == ".gif"
+    if not gif:
+        width, height = width + width % 2, height + height % 2
+    stage = _open_stage(path)
+    times = _clip_frames(stage, frames, path)
+    fps = stage.GetTimeCodesPerSecond() if fps is None else number("fps", fps, positive=True)
+    step = math.ceil(fps / GIF_MAX_FPS - 1e-9) if gif else 1
+    times = times[::step]
+    camera = frame_camera(*_clip_bounds(stage, times), width, height, elevation=elevation, azimuth=azimuth)
+    with tqdm(total=len(times), desc="render", unit="frame", file=sys.stderr, disable=not progress) as bar:
+
+        def images() -> Iterator[np.ndarray]:
+            for t in times:
+                yield render_scene(_stage_scene(stage, t), camera, device)
+                bar.update()
+
+        if gif:
+            write_atomically(out, lambda tmp: _write_gif(tmp, images(), fps / step))
+        else:
+            write_atomically(out, lambda tmp: _write_mp4(tmp, images(), (width, height), fps))
+    return len(times)
+
+
+# Writing videos --------------------------------------------------------------------------------------
+
+
+def _write_mp4(path: Path, images: Iterable[np.ndarray], size: tuple[int, int], fps: float) -> None:
+    """H.264 (yuv420p) of (H, W, 3) uint8 pictures of ``size`` (W, H, even) at ``fps`` frames per second."""
+    import imageio_ffmpeg
+
+    writer = imageio_ffmpeg.write_frames(
+        str(path), size, fps=fps, codec="libx264", pix_fmt_out="yuv420p", macro_block_size=1, ffmpeg_log_level="error"
+    )
+    writer.send(None)  # starts ffmpeg
+    try:
+        for image in images:
+            writer.send(image)
+    finally:
+        writer.close()
+
+
+def _write_gif(path: Path, images: Iterable[np.ndarray], fps: float) -> None:
+    """A looping GIF of (H, W, 3) uint8 pictures shown at ``fps`` per second, each frame's delay the
+    whole 10 ms that keep the clip on real time (an adaptive 256-colour palette per frame)."""
+    from PIL import Image
+
+    pictures = [Image.fromarray(image).quantize() for image in images]
+    shown_at = np.round(np.arange(len(pictures) + 1) / fps * 100.0) * 10.0  # ms, in whole 10 ms
+    delays = np.diff(shown_at).astype(int).tolist()
+    pictures[0].save(path, format="GIF", save_all=True, append_images=pictures[1:], duration=delays, loop=0)
+
+
 # Reading the stage -----------------------------------------------------------------------------------
 
 
@@ -308,17 +403,76 @@ def _open_stage(path: str | os.PathLike):
     return stage
 
 
-def _time_code(skin, frame: float | None, path) -> float:
-    """The time code to read: ``frame`` checked against the skin's recorded samples."""
-    samples = skin.GetPointsAttr().GetTimeSamples()
+def _stage_scene(stage, frame: float) -> Scene:
+    """The triangles of an open recording at time code ``frame`` (read through the composed stage, so
+    samples from value clips count)."""
+    from pxr import Usd, UsdGeom
+
+    time = Usd.TimeCode(frame)
+    parts = [_mesh_triangles(UsdGeom.Mesh(stage.GetPrimAtPath(SKIN_PATH)), time)]
+    objects = stage.GetPrimAtPath(OBJECTS_PATH)
+    if objects.IsValid():
+        parts += [_shape_triangles(prim, time) for prim in Usd.PrimRange(objects) if _is_shape(prim)]
+    offsets = np.cumsum([0] + [len(v) for v, _ in parts])
+    return Scene(
+        vertices=np.concatenate([v for v, _ in parts]),
+        faces=np.concatenate([f + o for (_, f), o in zip(parts, offsets)]).astype(np.int32),
+        face_material=np.concatenate([np.full(len(f), k, dtype=np.int32) for k, (_, f) in enumerate(parts)]),
+        n_objects=len(parts) - 1,
+        floor=_floor(stage, time),
+        frame=time.GetValue(),
+    )
+
+
+def _recorded_frames(stage, path) -> list[float]:
+    """The time codes of the skin's samples (the recorded frames), in order; none is an error."""
+    from pxr import UsdGeom
+
+    samples = UsdGeom.Mesh(stage.GetPrimAtPath(SKIN_PATH)).GetPointsAttr().GetTimeSamples()
     if not samples:
         raise ValueError(f"path: {str(path)!r} has no recorded frames (the skin's points have no time samples)")
+    return [float(t) for t in samples]
+
+
+def _time_code(stage, frame: float | None, path) -> float:
+    """The time code to read: ``frame`` checked against the recorded frames."""
+    samples = _recorded_frames(stage, path)
     first, last = samples[0], samples[-1]
     if frame is None:
         return float(last)
     if isinstance(frame, bool) or not isinstance(frame, numbers.Real) or not first <= frame <= last:
         raise ValueError(f"frame must be a number in [{first:g}, {last:g}] (the recording's frames), got {frame!r}")
     return float(frame)
+
+
+def _clip_frames(stage, frames: tuple[float | None, float | None] | None, path) -> list[float]:
+    """The recorded frames with time codes in ``frames = (A, B)`` (None: all; an end None: the first or
+    last recorded frame), checked."""
+    samples = _recorded_frames(stage, path)
+    if frames is None:
+        return samples
+    first, last = samples[0], samples[-1]
+    try:
+        a, b = (end if value is None else value for value, end in zip(frames, (first, last), strict=True))
+        ok = all(not isinstance(t, bool) and isinstance(t, numbers.Real) for t in (a, b)) and first <= a <= b <= last
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(
+            f"frames must be (A, B) in [{first:g}, {last:g}] (the recording's frames; None: its end), got {frames!r}"
+        )
+    chosen = [t for t in samples if a <= t <= b]
+    if not chosen:
+        raise ValueError(f"frames {frames!r} holds no recorded frame")
+    return chosen
+
+
+def _clip_bounds(stage, times: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) corners of the box around the hand and objects at :data:`CAMERA_SAMPLES` of ``times``
+    (evenly spaced, first and last included), m."""
+    picked = np.unique(np.linspace(0, len(times) - 1, min(CAMERA_SAMPLES, len(times))).round().astype(int))
+    bounds = [_stage_scene(stage, times[k]).bounds() for k in picked]
+    return np.min([lo for lo, _ in bounds], axis=0), np.max([hi for _, hi in bounds], axis=0)
 
 
 def _to_world(prim, time, points: np.ndarray) -> np.ndarray:
@@ -382,17 +536,6 @@ def _floor(stage, time) -> Floor | None:
 
 
 # Helpers ---------------------------------------------------------------------------------------------
-
-
-def _vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted unit normals at the vertices (zero where no face touches)."""
-    tri = vertices[faces]
-    face_normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    normals = np.zeros_like(vertices)
-    for k in range(3):
-        np.add.at(normals, faces[:, k], face_normals)
-    length = np.linalg.norm(normals, axis=1, keepdims=True)
-    return np.divide(normals, length, out=np.zeros_like(normals), where=length > 0.0)
 
 
 def _image_size(width, height) -> tuple[int, int]:

@@ -7,6 +7,7 @@ what it held or re-placed. ``softhand replay`` and ``benchmarks/replay.py`` are 
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
 from dataclasses import dataclass, field
@@ -70,7 +71,7 @@ def replay_recording(
     Args:
         recorded: the tracked frames (:func:`~softhand.read_tracking`).
         hand: the simulated hand.
-        out: the ``.usda``/``.usdc`` file to write (atomically), or None for none.
+        out: the ``.usda``/``.usdc`` file to stream the replay to (:class:`~softhand.usd.UsdRecorder`), or None.
         strategy: the retargeting strategy, ``"ours"`` or ``"naive"``.
         dt: the simulator's step, s; the recording is resampled to it (:func:`~softhand.resample`).
         device: Warp device.
@@ -98,7 +99,6 @@ def replay_recording(
     sim = Simulator(hand, dt=dt, device=device)
     sim.reset(rt.retarget(valid[0]))
     rt.reset()
-    rec = UsdRecorder(out, sim, tetmesh=tetmesh) if out is not None else None
     log: dict[str, list] = {k: [] for k in ("rt", "sim", "rec", "newton", "tips", "pinch")}
     glitches = replaced = unconverged = inverted = 0
     if progress:
@@ -107,32 +107,32 @@ def replay_recording(
         steps_iter = tqdm(steps, desc="replay", unit="frame", file=sys.stderr)
     else:
         steps_iter = steps
-    for tracked in steps_iter:
-        start = time.perf_counter()
-        q = rt.retarget(tracked)
-        log["rt"].append((time.perf_counter() - start) * 1e3)
-        st = rt.last_stats
-        glitches += st["glitch"]
-        sim.set_target(q)
-        sim.step()
-        replaced += sim.stats["replaced"]
-        unconverged += not sim.stats["converged"]
-        inverted = max(inverted, sim.stats["inverted_tets"])
-        log["sim"].append(sim.stats["seconds"] * 1e3)
-        log["newton"].append(sim.stats["newton_iterations"])
-        start = time.perf_counter()
-        if rec is not None:
-            rec.record(tracked=tracked, target=q)
-        log["rec"].append((time.perf_counter() - start) * 1e3)
-        log["tips"].append(st["fingertip_error"])
-        if pinch:
-            user = rt.scale * tracked.fingertips if not st["held"] else np.full((5, 3), np.nan)
-            tips = (user, hand.fingertips(q), simulated_tips(hand, sim.bone_transforms()))
-            log["pinch"].append([np.linalg.norm(t[0] - t[1]) for t in tips])
-        else:
-            log["pinch"].append([np.nan] * 3)
-    if rec is not None:
-        rec.close()
+    recording = UsdRecorder(out, sim, tetmesh=tetmesh) if out is not None else contextlib.nullcontext()
+    with recording as rec:  # closed on an error or Ctrl-C too: what was recorded is kept
+        for tracked in steps_iter:
+            start = time.perf_counter()
+            q = rt.retarget(tracked)
+            log["rt"].append((time.perf_counter() - start) * 1e3)
+            st = rt.last_stats
+            glitches += st["glitch"]
+            sim.set_target(q)
+            sim.step()
+            replaced += sim.stats["replaced"]
+            unconverged += not sim.stats["converged"]
+            inverted = max(inverted, sim.stats["inverted_tets"])
+            log["sim"].append(sim.stats["seconds"] * 1e3)
+            log["newton"].append(sim.stats["newton_iterations"])
+            start = time.perf_counter()
+            if rec is not None:
+                rec.record(tracked=tracked, target=q)
+            log["rec"].append((time.perf_counter() - start) * 1e3)
+            log["tips"].append(st["fingertip_error"])
+            if pinch:
+                user = rt.scale * tracked.fingertips if not st["held"] else np.full((5, 3), np.nan)
+                tips = (user, hand.fingertips(q), simulated_tips(hand, sim.bone_transforms()))
+                log["pinch"].append([np.linalg.norm(t[0] - t[1]) for t in tips])
+            else:
+                log["pinch"].append([np.nan] * 3)
     return ReplayResult(
         dt=dt,
         recorded_frames=len(recorded),

@@ -6,10 +6,12 @@ are retargeted, simulated with full contact and optionally recorded to USD; each
 from __future__ import annotations
 
 import contextlib
+import sys
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from tqdm import tqdm
 
 from .hand import Hand
 from .kinematics import log_so3, tips_of_bones
@@ -202,6 +204,7 @@ def run_trial(
     max_attempts: int = 2,
     grip: UserGrip | None = None,
     max_frames: int | None = None,
+    progress: bool = False,
 ) -> TrialResult:
     """Simulate one pick-and-drop trial of ``user`` with the retargeting ``strategy`` (full contact).
 
@@ -212,7 +215,8 @@ def run_trial(
     ``rng`` draws the user's timing, tracker noise and jitter (seed it for a reproducible trial).
     ``grip`` is the user's :class:`UserGrip` for this task and hand (None: fitted here, a few seconds;
     pass it to reuse it across strategies and trials). ``max_frames`` cuts the trial short after that
-    many frames (a quick look; the cut attempt is judged as it stands).
+    many frames (a quick look; the cut attempt is judged as it stands). ``progress`` shows a bar of
+    the frames simulated (tqdm, on stderr).
     """
     if not isinstance(hand, Hand):
         raise ValueError(f"hand must be a softhand.Hand, got {type(hand).__name__}")
@@ -245,11 +249,14 @@ def run_trial(
     reviews: list[_AttemptReview] = []
     start_point, start_time = None, 0.0
     recording = UsdRecorder(recorder_path, sim) if recorder_path is not None else contextlib.nullcontext()
-    with recording as recorder:  # a failed trial writes no USD file
+    bar = tqdm(total=0, desc="simulate", unit="frame", file=sys.stderr, disable=not progress)
+    with recording as recorder, bar:  # the recording is closed on an error or Ctrl-C too: the frames so far are kept
         for attempt in range(int(max_attempts)):
             cube_pose = sim.object_transforms()[0]
             plan = plan_attempt(user, grip, task, cube_pose[:3, 3], cube_pose[:3, :3], rng, start_point)
             times, frames = tracked_frames(user, plan, sim.dt, rng, start_time)
+            bar.total += len(times) if max_frames is None else min(len(times), max_frames - len(log))
+            bar.refresh()
             first = len(log)
             for t, tracked in zip(times, frames):
                 if max_frames is not None and len(log) >= max_frames:
@@ -261,6 +268,7 @@ def run_trial(
                 sim.step()
                 if recorder is not None:
                     recorder.record(tracked=tracked, target=q)
+                bar.update()
                 bones = sim.bone_transforms()
                 cube_pose = sim.object_transforms()[0]
                 pads, normals = carried_pads(hand, bones)

@@ -1,207 +1,366 @@
-"""``UsdRecorder``: a simulation written to a USD stage anyone can open (usdview, Omniverse, Blender).
+"""``UsdRecorder``: a simulation streamed to a USD stage anyone can open, safe against crashes.
 
-Layout of the stage (Y up, metres, ``timeCodesPerSecond = 1/dt``, time code = simulated frame):
+A recording at ``out.usda`` (or ``.usdc``) is the file itself and a folder beside it,
+``out.usda.frames/``: ``scene.usdc`` holds every prim with its topology and schemas (the layout is in
+:mod:`softhand.usd_scene`), ``manifest.usdc`` names the time-varying attributes, and each flush adds one
+value clip ``00000.usdc``, ``00001.usdc``... with the time samples of its frames. ``out.usda`` is a small
+root layer: the stage's settings, ``scene.usdc`` as its sublayer, and the clips written so far (USD value
+clips, openusd.org "Sequencable, Re-timable Animated Value Clips"). Move or copy the file together with
+its folder.
 
-- ``/World/Hand/Skin``: the skin surface, a ``UsdGeom.Mesh`` with time-sampled points (topology once);
-- ``/World/Hand/Tets``: optionally the tetrahedral mesh, a ``UsdGeom.TetMesh``;
-- ``/World/Hand/Bones/<bone>``: one Xform per bone, its frame at the bone's proximal joint;
-- ``/World/Objects/object<k>``: one Xform per rigid object, with its shape (Cube, Sphere, Capsule or
-  Mesh) as the child ``Shape``;
-- ``/World/Tracked``, ``/World/Target``: the tracked joints and the target (intermediate) hand's joints
-  and fingertips as points, when given to :meth:`UsdRecorder.record`;
-- ``/World/Floor``: a 1 m square at the floor height.
-
-The stage is built in memory and written by :meth:`UsdRecorder.close` to a temporary file beside the
-destination, then renamed over it: a failed run leaves no half-written file.
+Frames wait in memory until ``flush_frames`` of them (one simulated second by default) are recorded,
+then the clip is written and the root rewritten to name it, each to a temporary name inside the folder
+and renamed into place (POSIX rename is atomic). So memory stays bounded whatever the length, and a
+process killed at any moment leaves at ``out.usda`` a stage that opens and holds every frame up to the
+last flush; nothing is written beside the output but the file and its folder. A temporary inside the
+folder survives a kill only within a write (milliseconds per flush) and is removed by the next recorder
+of that path. The files are not fsync'ed: a kill cannot lose them, a power cut can.
 """
 
 from __future__ import annotations
 
+import errno
 import os
+import re
+import shutil
 from pathlib import Path
 
 import numpy as np
 
-from .files import check_output_path, write_atomically
-from .kinematics import check_pose, tips_of_bones
+from .files import check_output_path
+from .hand import Hand
+from .kinematics import check_pose
 from .simulator import Simulator
+from .surface import vertex_normals
 from .tracking import TrackedHand
+from .usd_scene import (
+    define_static_scene,
+    hand_skeleton_layout,
+    local_transforms,
+    matrix_quaternions,
+    tracked_skeleton_layout,
+    with_tips,
+)
 
 SUFFIXES = (".usda", ".usdc")
+FOLDER_SUFFIX = ".frames"
+CLIP_NAME = re.compile(r"^(\d{5,}|scene|manifest)\.usdc$|^tmp-")
+TEMPORARY_PREFIX = "tmp-"
 
 
-def _usd_matrix(T: np.ndarray):
-    """A 4x4 column-vector transform as USD's row-vector Gf.Matrix4d."""
-    from pxr import Gf
+def frames_folder(path: str | os.PathLike) -> Path:
+    """The folder of a recording's value clips: ``out.usda`` -> ``out.usda.frames``."""
+    path = Path(path)
+    return path.with_name(path.name + FOLDER_SUFFIX)
 
-    return Gf.Matrix4d(*np.asarray(T, dtype=np.float64).T.ravel().tolist())
 
-
-def _define_shape(stage, path: str, obj) -> None:
-    """The USD prim of a rigid object's shape in its frame."""
-    from pxr import Gf, UsdGeom, Vt
-
-    from .objects import Box, Capsule, MeshObject, Sphere
-
-    if isinstance(obj, Box):
-        cube = UsdGeom.Cube.Define(stage, path)
-        cube.CreateSizeAttr(2.0)
-        cube.AddScaleOp().Set(Gf.Vec3f(*obj.half_extents.tolist()))
-        cube.CreateExtentAttr(Vt.Vec3fArray([(-1.0, -1.0, -1.0), (1.0, 1.0, 1.0)]))
-    elif isinstance(obj, Sphere):
-        sphere = UsdGeom.Sphere.Define(stage, path)
-        sphere.CreateRadiusAttr(obj.radius)
-        sphere.CreateExtentAttr(Vt.Vec3fArray([(-obj.radius,) * 3, (obj.radius,) * 3]))
-    elif isinstance(obj, Capsule):
-        capsule = UsdGeom.Capsule.Define(stage, path)
-        capsule.CreateRadiusAttr(obj.radius)
-        capsule.CreateHeightAttr(2.0 * obj.half_height)
-        capsule.CreateAxisAttr(UsdGeom.Tokens.y)
-        r, h = obj.radius, obj.half_height + obj.radius
-        capsule.CreateExtentAttr(Vt.Vec3fArray([(-r, -h, -r), (r, h, r)]))
-    elif isinstance(obj, MeshObject):
-        mesh = UsdGeom.Mesh.Define(stage, path)
-        mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(obj.mesh.vertices, dtype=np.float32)))
-        mesh.CreateFaceVertexCountsAttr(Vt.IntArray([3] * len(obj.mesh.faces)))
-        mesh.CreateFaceVertexIndicesAttr(Vt.IntArray(np.asarray(obj.mesh.faces).reshape(-1).astype(int).tolist()))
-        lo, hi = obj.mesh.bounds
-        mesh.CreateExtentAttr(Vt.Vec3fArray([tuple(lo), tuple(hi)]))
-    UsdGeom.Gprim(stage.GetPrimAtPath(path)).CreateDisplayColorAttr(Vt.Vec3fArray([(0.3, 0.5, 0.9)]))
+def check_recording_path(path: str | os.PathLike, name: str, hand: Hand, dt: float, tetmesh: bool = False) -> Path:
+    """``path`` as a Path if a recording of ``hand`` (step ``dt``, s) can start there: a ``.usda`` or
+    ``.usdc`` that can be written, with twice its first clip's size free; errors name ``name``."""
+    frames = max(1, round(1.0 / dt))
+    values_per_frame = 2 * len(np.unique(hand.surface_faces)) + (len(hand.rest_vertices) if tetmesh else 0) + 3 * 21
+    return check_output_path(path, name, SUFFIXES, needed_bytes=2 * 16 * 3 * values_per_frame * frames)
 
 
 class UsdRecorder:
-    """Records a :class:`~softhand.simulator.Simulator` frame by frame into a ``.usda`` / ``.usdc`` file.
+    """Streams a :class:`~softhand.simulator.Simulator` frame by frame into a ``.usda`` / ``.usdc`` file.
 
     Args:
-        path: the output file; its folder must exist and be writable.
+        path: the output file; its folder must exist and be writable. The frames go to a folder beside
+            it (:func:`frames_folder`); an earlier recording at the same path is replaced.
         sim: the simulator to record.
         tetmesh: also write the tetrahedral mesh (time-sampled points of every node).
+        flush_frames: frames per value clip (default one simulated second, ``round(1 / sim.dt)``): a
+            crash loses at most the frames recorded since the last flush.
+
+    Raises:
+        OSError: from :meth:`record` or :meth:`close` when a clip cannot be written (a full disk, say);
+            the frames flushed before stay readable at ``path``.
     """
 
-    def __init__(self, path: str | os.PathLike, sim: Simulator, tetmesh: bool = False) -> None:
-        from pxr import Usd, UsdGeom, Vt
+    def __init__(self, path: str | os.PathLike, sim: Simulator, tetmesh: bool = False, flush_frames: int | None = None) -> None:
+        from pxr import Usd
+
+        from .checks import integer
 
         if not isinstance(sim, Simulator):
             raise ValueError(f"sim must be a softhand.Simulator, got {type(sim).__name__}")
-        self.path = check_output_path(path, "path", SUFFIXES)
+        self.path = check_recording_path(path, "path", sim.hand, sim.dt, tetmesh)
+        if "@" in self.path.name:
+            raise ValueError(f"path: USD asset paths cannot hold '@', got {str(self.path)!r}")
+        self.flush_frames = max(1, round(1.0 / sim.dt)) if flush_frames is None else integer("flush_frames", flush_frames, minimum=1)
+        self.folder = frames_folder(self.path)
+        if self.folder.exists() and not self.folder.is_dir():
+            raise ValueError(f"path: {str(self.folder)!r} (the recording's frames) exists and is not a folder")
         self.sim = sim
         self._closed = False
-        self._first = None
-        self._last = None
+        self._clips: list[tuple[float, str]] = []  # (first time code, file name) of each written clip
+        self._first: float | None = None
+        self._last_flushed: float | None = None
+        self._pending: dict[str, list[tuple[float, object]]] = {}
+        self._pending_frames = 0
+
         hand = sim.hand
+        self._skin_ids, compact = np.unique(hand.surface_faces, return_inverse=True)
+        self._skin_faces = compact.reshape(-1, 3)
+        self._tip_bones = np.asarray(hand.skeleton.tip_bones)
+        self._tetmesh = bool(tetmesh)
         stage = Usd.Stage.CreateInMemory()
-        UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
-        UsdGeom.SetStageMetersPerUnit(stage, 1.0)
-        stage.SetTimeCodesPerSecond(1.0 / sim.dt)
-        stage.SetFramesPerSecond(1.0 / sim.dt)
-        world = UsdGeom.Xform.Define(stage, "/World")
-        stage.SetDefaultPrim(world.GetPrim())
-        UsdGeom.Xform.Define(stage, "/World/Hand")
+        self._paths = define_static_scene(stage, sim, hand.bone_transforms(hand.zero_pose()), self._tetmesh)
+        self._hand_parents = hand_skeleton_layout(hand.skeleton.tip_bones).parents
+        self._tracked_parents = tracked_skeleton_layout().parents
+        self._varying = _varying_attributes(self._paths, len(sim.objects), self._tetmesh)
 
-        faces = hand.surface_faces
-        self._skin_ids, compact = np.unique(faces, return_inverse=True)
-        skin = UsdGeom.Mesh.Define(stage, "/World/Hand/Skin")
-        skin.CreateFaceVertexCountsAttr(Vt.IntArray([3] * len(faces)))
-        skin.CreateFaceVertexIndicesAttr(Vt.IntArray(compact.reshape(-1).astype(int).tolist()))
-        skin.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
-        skin.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-        skin.CreateDisplayColorAttr(Vt.Vec3fArray([(0.93, 0.72, 0.6)]))
-        self._skin_points = skin.CreatePointsAttr()
-        self._skin_extent = skin.CreateExtentAttr()
+        self.folder.mkdir(exist_ok=True)
+        self._remove_clips()
+        self._export(stage.GetRootLayer(), "scene.usdc")
+        self._export(_attribute_layer(self._varying), "manifest.usdc")
+        self._write_root()
 
-        self._tet_points = None
-        if tetmesh:
-            tets = UsdGeom.TetMesh.Define(stage, "/World/Hand/Tets")
-            tets.CreateTetVertexIndicesAttr(Vt.Vec4iArray.FromNumpy(np.ascontiguousarray(hand.tets, dtype=np.int32)))
-            tets.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
-            tets.CreateSurfaceFaceVertexIndicesAttr(Vt.Vec3iArray.FromNumpy(np.ascontiguousarray(faces, dtype=np.int32)))
-            tets.CreateVisibilityAttr(UsdGeom.Tokens.invisible)
-            self._tet_points = tets.CreatePointsAttr()
-            self._tet_extent = tets.CreateExtentAttr()
-
-        UsdGeom.Scope.Define(stage, "/World/Hand/Bones")
-        self._bone_ops = []
-        for name in hand.bone_names:
-            xf = UsdGeom.Xform.Define(stage, f"/World/Hand/Bones/{name}")
-            self._bone_ops.append(xf.AddTransformOp())
-
-        self._object_ops = []
-        if sim.objects:
-            UsdGeom.Scope.Define(stage, "/World/Objects")
-        for k, obj in enumerate(sim.objects):
-            xf = UsdGeom.Xform.Define(stage, f"/World/Objects/object{k}")
-            self._object_ops.append(xf.AddTransformOp())
-            _define_shape(stage, f"/World/Objects/object{k}/Shape", obj)
-
-        self._tracked = UsdGeom.Points.Define(stage, "/World/Tracked")
-        self._tracked.CreateDisplayColorAttr(Vt.Vec3fArray([(0.1, 0.4, 0.9)]))
-        self._tracked.CreateWidthsAttr(Vt.FloatArray([0.006]))
-        self._target = UsdGeom.Points.Define(stage, "/World/Target")
-        self._target.CreateDisplayColorAttr(Vt.Vec3fArray([(0.2, 0.8, 0.3)]))
-        self._target.CreateWidthsAttr(Vt.FloatArray([0.006]))
-
-        floor = UsdGeom.Mesh.Define(stage, "/World/Floor")
-        y = sim.floor
-        floor.CreatePointsAttr(Vt.Vec3fArray([(-0.5, y, -0.5), (-0.5, y, 0.5), (0.5, y, 0.5), (0.5, y, -0.5)]))
-        floor.CreateFaceVertexCountsAttr(Vt.IntArray([4]))
-        floor.CreateFaceVertexIndicesAttr(Vt.IntArray([0, 1, 2, 3]))
-        floor.CreateExtentAttr(Vt.Vec3fArray([(-0.5, y, -0.5), (0.5, y, 0.5)]))
-        floor.CreateDisplayColorAttr(Vt.Vec3fArray([(0.6, 0.6, 0.6)]))
-        self.stage = stage
+    # Recording ------------------------------------------------------------------------------------
 
     def record(self, tracked: TrackedHand | None = None, target: np.ndarray | None = None) -> None:
-        """Write one time sample (at time code ``sim.frame``) of the skin, bones and, if given, the
-        tracked hand's joints and the target pose ``target`` (the simulated hand's DOF vector)."""
-        from pxr import Vt
+        """Add one time sample (at time code ``sim.frame``) of the skin, bones and objects and, if
+        given, the tracked hand's joints and the target pose ``target`` (the simulated hand's DOF
+        vector; the target and tracked skeletons are hidden at frames without them)."""
+        from pxr import Gf, UsdGeom, Vt
 
         if self._closed:
             raise ValueError("record: this recorder is closed")
         if tracked is not None and not isinstance(tracked, TrackedHand):
             raise ValueError(f"tracked must be a softhand.TrackedHand or None, got {type(tracked).__name__}")
-        target_points = None
+        hand = self.sim.hand
         if target is not None:
-            hand = self.sim.hand
             target = check_pose(hand.skeleton, target, "target")
-            T = hand.bone_transforms(target)
-            target_points = np.concatenate([T[:, :3, 3], tips_of_bones(hand.skeleton, T[:, :3, :3], T[:, :3, 3])])
         t = float(self.sim.frame)
         x = self.sim.vertices()
         skin = x[self._skin_ids]
-        self._skin_points.Set(Vt.Vec3fArray.FromNumpy(skin.astype(np.float32)), t)
-        self._skin_extent.Set(Vt.Vec3fArray([tuple(skin.min(axis=0)), tuple(skin.max(axis=0))]), t)
-        if self._tet_points is not None:
-            self._tet_points.Set(Vt.Vec3fArray.FromNumpy(x.astype(np.float32)), t)
-            self._tet_extent.Set(Vt.Vec3fArray([tuple(x.min(axis=0)), tuple(x.max(axis=0))]), t)
-        for op, T in zip(self._bone_ops, self.sim.bone_transforms()):
-            op.Set(_usd_matrix(T), t)
-        for op, T in zip(self._object_ops, self.sim.object_transforms()):
-            op.Set(_usd_matrix(T), t)
-        if tracked is not None and tracked.valid:
-            self._tracked.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(np.asarray(tracked.joints, dtype=np.float32)), t)
-        if target_points is not None:
-            self._target.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(target_points.astype(np.float32)), t)
+        values = {
+            "skin.points": _points(skin),
+            "skin.normals": Vt.Vec3fArray.FromNumpy(vertex_normals(skin, self._skin_faces).astype(np.float32)),
+            "skin.extent": _extent(skin),
+        }
+        if self._tetmesh:
+            values["tets.points"] = _points(x)
+            values["tets.extent"] = _extent(x)
+        self._add_animation(values, "hand_animation", with_tips(self.sim.bone_transforms(), hand.skeleton), self._hand_parents)
+        if target is not None:
+            self._add_animation(values, "target_animation", with_tips(hand.bone_transforms(target), hand.skeleton), self._hand_parents)
+        values["target.visibility"] = UsdGeom.Tokens.inherited if target is not None else UsdGeom.Tokens.invisible
+        shown = tracked is not None and tracked.valid
+        if shown:
+            joints = np.repeat(np.eye(4)[None], len(tracked.joints), axis=0)
+            joints[:, :3, 3] = tracked.joints
+            self._add_animation(values, "tracked_animation", joints, self._tracked_parents)
+        values["tracked.visibility"] = UsdGeom.Tokens.inherited if shown else UsdGeom.Tokens.invisible
+        for k, T in enumerate(self.sim.object_transforms()):
+            values[f"object{k}.translate"] = Gf.Vec3d(*T[:3, 3].tolist())
+            qx, qy, qz, qw = matrix_quaternions(T[None, :3, :3])[0]
+            values[f"object{k}.orient"] = Gf.Quatd(float(qw), float(qx), float(qy), float(qz))
+        for key, value in values.items():
+            self._pending.setdefault(key, []).append((t, value))
         self._first = t if self._first is None else self._first
-        self._last = t
+        self._pending_frames += 1
+        if self._pending_frames >= self.flush_frames:
+            self.flush()
+
+    def _add_animation(self, values: dict, name: str, world: np.ndarray, parents: np.ndarray) -> None:
+        from pxr import Vt
+
+        translations, rotations = local_transforms(world, parents)
+        values[f"{name}.translations"] = Vt.Vec3fArray.FromNumpy(translations.astype(np.float32))
+        values[f"{name}.rotations"] = Vt.QuatfArray.FromNumpy(rotations.astype(np.float32))
+
+    # Files ----------------------------------------------------------------------------------------
+
+    def flush(self) -> None:
+        """Write the frames recorded since the last flush as one value clip and name it in the root
+        layer: after this, a crash cannot lose them."""
+        if not self._pending_frames:
+            return
+        clip = _attribute_layer(self._varying)
+        last, size = None, 0
+        for key, samples in self._pending.items():
+            attribute = self._varying[key][0]
+            for t, value in samples:
+                clip.SetTimeSample(attribute, t, value)
+                size += 16 * len(value) if hasattr(value, "__len__") else 32
+                last = t
+        name = f"{len(self._clips):05d}.usdc"
+        first = self._pending[next(iter(self._pending))][0][0]
+        self._export(clip, name, size)
+        self._pending = {}
+        self._pending_frames = 0
+        self._clips.append((first, name))
+        self._last_flushed = last
+        self._write_root()
 
     def close(self) -> None:
-        """Write the file (atomically: a temporary file beside it, then a rename)."""
+        """Flush the last frames and leave the recording complete (safe to call twice)."""
         if self._closed:
             return
         self._closed = True
-        self.stage.SetStartTimeCode(self._first or 0.0)
-        self.stage.SetEndTimeCode(self._last or 0.0)
-
-        def export(tmp: Path) -> None:
-            if not self.stage.GetRootLayer().Export(str(tmp)):
-                raise OSError(f"path: USD could not write {str(tmp)!r}")
-
-        write_atomically(self.path, export)
+        self.flush()
 
     def __enter__(self) -> "UsdRecorder":
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
+        """Close on success and on failure alike: what was recorded before an error or Ctrl-C is kept."""
         if exc_type is None:
             self.close()
-        else:
-            self._closed = True  # a failed run writes nothing
+            return
+        try:
+            self.close()
+        except OSError:
+            pass  # the run's own error is the one to report
+
+    def _write_root(self) -> None:
+        from pxr import Sdf
+
+        text = _root_text(self.sim.dt, self.folder.name, self._clips, self._first, self._last_flushed)
+        layer = Sdf.Layer.CreateAnonymous(".usda")
+        layer.ImportFromString(text)
+        tmp = self.folder / f"{TEMPORARY_PREFIX}root{self.path.suffix.lower()}"
+        self._export(layer, tmp.name, final=self.path)
+
+    def _export(self, layer, name: str, size: int = 0, final: Path | None = None) -> None:
+        """``layer`` (about ``size`` bytes of samples) to ``folder/name`` (or ``final``) by way of a
+        temporary in the folder; a failure (no space, say) is an ``OSError`` of one line and leaves the
+        files as they were."""
+        destination = final if final is not None else self.folder / name
+        tmp = self.folder / (name if name.startswith(TEMPORARY_PREFIX) else TEMPORARY_PREFIX + name)
+        needed = 2 * size + (1 << 20)
+        free = shutil.disk_usage(self.folder).free
+        if free < needed:
+            raise OSError(errno.ENOSPC, f"no space left for the recording's next frames in {str(self.folder)!r} "
+                          f"({free / 1e6:.1f} MB free, {needed / 1e6:.1f} MB needed); {self._kept()}")  # fmt: skip
+        try:
+            if not layer.Export(str(tmp)):
+                raise OSError(errno.EIO, "USD refused the write")
+            os.replace(tmp, destination)
+        except Exception as e:
+            tmp.unlink(missing_ok=True)
+            raise OSError(getattr(e, "errno", None) or errno.EIO, f"could not write {str(destination)!r} ({_reason(e)}); {self._kept()}") from None
+
+    def _kept(self) -> str:
+        if self._last_flushed is None:
+            return "no frame was written"
+        return f"frames {self._first:g}-{self._last_flushed:g} are kept in {str(self.path)!r}"
+
+    def _remove_clips(self) -> None:
+        """Delete the clips and temporaries of an earlier recording at this path (nothing else)."""
+        for entry in self.folder.iterdir():
+            if entry.is_file() and CLIP_NAME.match(entry.name):
+                entry.unlink()
+
+
+def read_joint_transforms(stage, root: str, time: float) -> np.ndarray:
+    """World transforms (J, 4, 4), column-vector convention, of the joints of the skeleton under the
+    ``SkelRoot`` ``root`` (``"/World/Hand"``, ``"/World/Target"``, ``"/World/Tracked"``) of a recording
+    at time code ``time``, as UsdSkel computes them."""
+    from pxr import Usd, UsdGeom, UsdSkel
+
+    skel_root = UsdSkel.Root(stage.GetPrimAtPath(root))
+    if not skel_root:
+        raise ValueError(f"root: no SkelRoot at {root!r}")
+    cache = UsdSkel.Cache()
+    cache.Populate(skel_root, Usd.TraverseInstanceProxies())
+    query = cache.GetSkelQuery(UsdSkel.Skeleton(stage.GetPrimAtPath(f"{root}/Skeleton")))
+    in_skeleton = np.array(query.ComputeJointSkelTransforms(Usd.TimeCode(time)), dtype=np.float64)
+    to_world = np.array(UsdGeom.XformCache(Usd.TimeCode(time)).GetLocalToWorldTransform(skel_root.GetPrim()), dtype=np.float64)
+    return np.transpose(in_skeleton @ to_world, (0, 2, 1))
+
+
+def _reason(error: Exception) -> str:
+    """The gist of a failed write: the OS's reason, or the quoted message at the end of a USD error."""
+    if isinstance(error, OSError) and error.strerror:
+        return error.strerror
+    quoted = re.findall(r"'([^']*)'", str(error))
+    return quoted[-1] if quoted else (str(error).strip().splitlines() or [type(error).__name__])[-1]
+
+
+def _points(x: np.ndarray):
+    from pxr import Vt
+
+    return Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(x, dtype=np.float32))
+
+
+def _extent(x: np.ndarray):
+    from pxr import Vt
+
+    return Vt.Vec3fArray([tuple(x.min(axis=0).tolist()), tuple(x.max(axis=0).tolist())])
+
+
+def _varying_attributes(paths: dict[str, str], n_objects: int, tetmesh: bool) -> dict[str, tuple]:
+    """key -> (attribute path, value type) of every time-sampled attribute of the recording."""
+    from pxr import Sdf
+
+    T = Sdf.ValueTypeNames
+    out = {
+        "skin.points": (f"{paths['skin']}.points", T.Point3fArray),
+        "skin.normals": (f"{paths['skin']}.normals", T.Normal3fArray),
+        "skin.extent": (f"{paths['skin']}.extent", T.Float3Array),
+        "target.visibility": ("/World/Target.visibility", T.Token),
+        "tracked.visibility": ("/World/Tracked.visibility", T.Token),
+    }
+    if tetmesh:
+        out["tets.points"] = (f"{paths['tets']}.points", T.Point3fArray)
+        out["tets.extent"] = (f"{paths['tets']}.extent", T.Float3Array)
+    for name in ("hand_animation", "target_animation", "tracked_animation"):
+        out[f"{name}.translations"] = (f"{paths[name]}.translations", T.Float3Array)
+        out[f"{name}.rotations"] = (f"{paths[name]}.rotations", T.QuatfArray)
+    for k in range(n_objects):
+        out[f"object{k}.translate"] = (f"/World/Objects/object{k}.xformOp:translate", T.Double3)
+        out[f"object{k}.orient"] = (f"/World/Objects/object{k}.xformOp:orient", T.Quatd)
+    return {key: (Sdf.Path(path), type_name) for key, (path, type_name) in out.items()}
+
+
+def _attribute_layer(varying: dict[str, tuple]):
+    """An anonymous layer declaring the time-varying attributes (the manifest, or a clip to fill)."""
+    from pxr import Sdf
+
+    layer = Sdf.Layer.CreateAnonymous(".usdc")
+    for path, type_name in varying.values():
+        prim = Sdf.CreatePrimInLayer(layer, path.GetPrimPath())
+        if not prim.attributes.get(path.name):
+            Sdf.AttributeSpec(prim, path.name, type_name)
+    return layer
+
+
+def _root_text(dt: float, folder: str, clips: list[tuple[float, str]], first: float | None, last: float | None) -> str:
+    """The root layer: stage settings, the scene as sublayer, and the value clips written so far."""
+    rate = 1.0 / dt
+    start = 0.0 if first is None else first
+    end = start if last is None else last
+    clip_metadata = ""
+    if clips:
+        assets = ", ".join(f"@./{folder}/{name}@" for _, name in clips)
+        active = ", ".join(f"({t:.17g}, {k})" for k, (t, _) in enumerate(clips))
+        clip_metadata = f"""(
+    clips = {{
+        dictionary default = {{
+            double2[] active = [{active}]
+            asset[] assetPaths = [{assets}]
+            asset manifestAssetPath = @./{folder}/manifest.usdc@
+            string primPath = "/World"
+        }}
+    }}
+)"""
+    return f"""#usda 1.0
+(
+    defaultPrim = "World"
+    doc = "softhand recording: the prims are in {folder}/scene.usdc, the frames in the value clips beside it"
+    endTimeCode = {end:.17g}
+    framesPerSecond = {rate:.17g}
+    metersPerUnit = 1
+    startTimeCode = {start:.17g}
+    subLayers = [@./{folder}/scene.usdc@]
+    timeCodesPerSecond = {rate:.17g}
+    upAxis = "Y"
+)
+
+over "World" {clip_metadata}
+{{
+}}
+"""

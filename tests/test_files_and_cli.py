@@ -160,7 +160,9 @@ DATA = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" / "d
 
 @pytest.mark.skipif(not (DATA / "leap" / "pinch-57fps.json").is_file(), reason="../shared/data (real Leap recordings) not beside the checkout")
 def test_cli_replay_writes_a_usd_that_follows_the_recording(tmp_path, capsys):
-    from pxr import Usd, UsdGeom
+    from pxr import Usd
+
+    from softhand.usd import read_joint_transforms
 
     out, plot = tmp_path / "replay.usda", tmp_path / "replay.png"
     recording = str(DATA / "leap" / "pinch-57fps.json")
@@ -171,10 +173,10 @@ def test_cli_replay_writes_a_usd_that_follows_the_recording(tmp_path, capsys):
     assert "--plot" in capsys.readouterr().err and not (tmp_path / "b.usda").exists()
     stage = Usd.Stage.Open(str(out))
     assert stage.GetEndTimeCode() == 12.0
-    tracked = np.array(UsdGeom.Points(stage.GetPrimAtPath("/World/Tracked")).GetPointsAttr().Get(12))
-    wrist = UsdGeom.Xformable(stage.GetPrimAtPath("/World/Hand/Bones/wrist")).ComputeLocalToWorldTransform(12)
+    tracked = read_joint_transforms(stage, "/World/Tracked", 12)[:, :3, 3]
+    wrist = read_joint_transforms(stage, "/World/Hand", 12)[0, :3, 3]
     # The simulated wrist sits at the tracked hand (within the hand's size), not at the origin.
-    assert np.linalg.norm(np.array(wrist.ExtractTranslation()) - tracked[0]) < 0.05
+    assert np.linalg.norm(wrist - tracked[0]) < 0.05
     assert np.linalg.norm(tracked[0]) > 0.1
 
 
