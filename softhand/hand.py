@@ -8,10 +8,14 @@ right hand of 0.214 m (the paper's simulated hand).
 from __future__ import annotations
 
 import os
+import textwrap
 import time
+import tokenize
 import zipfile
+import zlib
 from dataclasses import dataclass
 from importlib import resources
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -311,12 +315,14 @@ def build_hand(
     side: str = "right",
     resolution: str = "default",
     proportions: HandProportions = DEFAULT_PROPORTIONS,
+    progress: Callable[[str], None] | None = None,
 ) -> Hand:
     """Build a hand ``length`` metres long (wrist crease to middle fingertip).
 
     The skin is meshed from the skeleton and tetrahedralised with fTetWild, whose output differs from
     run to run (the shipped asset, not a rebuild, is the reference hand). ``side="left"`` is the exact
-    mirror image of the right hand built in the same call.
+    mirror image of the right hand built in the same call. ``progress`` is called with the name of each
+    stage as it starts (e.g. :class:`softhand.progress.StageBar`).
     """
     from .skin import skin_field
     from .tetmesh import boundary_faces, tetrahedralize
@@ -325,7 +331,9 @@ def build_hand(
     _check_choice("side", side, SIDES)
     _check_choice("resolution", resolution, tuple(RESOLUTIONS))
     settings = RESOLUTIONS[resolution]
+    stage = progress or (lambda name: None)
     start = time.perf_counter()
+    stage("skin surface")
     geometry = rest_geometry(length, proportions)
     field = skin_field(geometry, proportions, length)
     design = field.surface()
@@ -335,6 +343,7 @@ def build_hand(
     # coarse hands with 2.5-3x the usual tets, a non-manifold boundary or a sliver of skin); check each
     # result and run it again if need be.
     edge_length = settings.edge_length_fac * float(np.linalg.norm(np.ptp(surface.vertices, axis=0)))
+    stage("tetrahedra (fTetWild)")
     for _ in range(TETWILD_ATTEMPTS):
         vertices, tets = tetrahedralize(surface.vertices, surface.faces, settings.edge_length_fac, settings.epsilon)
         faces = boundary_faces(tets)
@@ -343,6 +352,7 @@ def build_hand(
             break
     else:
         raise RuntimeError(f"fTetWild gave no usable tet mesh in {TETWILD_ATTEMPTS} attempts (last: {defect})")
+    stage("skeleton and skin attachment")
     tips = _skin_tips(vertices, faces, geometry)
     skeleton = build_skeleton(geometry, tips)
     attachment = attach_skin(vertices, np.unique(faces), geometry, length)
@@ -397,17 +407,29 @@ def _skin_tips(vertices: np.ndarray, faces: np.ndarray, geometry) -> np.ndarray:
     return tips
 
 
-_REQUIRED_KEYS = (
-    "format_version", "length", "side", "resolution", "joint_positions", "dof_names", "dof_limits",
-    "dof_bones", "dof_axes", "tip_bones", "tip_local", "rest_vertices", "tets", "surface_faces",
-    "attachment_nodes", "attachment_bones", "attachment_local", "bone_ends", "bone_radii",
-    "design_volume", "build_seconds",
-)  # fmt: skip
+_RANKS = {
+    "format_version": 0, "length": 0, "side": 0, "resolution": 0, "joint_positions": 2, "dof_names": 1,
+    "dof_limits": 2, "dof_bones": 1, "dof_axes": 2, "tip_bones": 1, "tip_local": 2, "rest_vertices": 2,
+    "tets": 2, "surface_faces": 2, "attachment_nodes": 1, "attachment_bones": 1, "attachment_local": 2,
+    "bone_ends": 2, "bone_radii": 1, "design_volume": 0, "build_seconds": 0,
+}  # fmt: skip
+"""The arrays of a hand file and their numbers of dimensions."""
+_TEXT_KEYS = ("side", "resolution", "dof_names")
+"""The arrays of a hand file that hold text; the others hold real numbers."""
+_UNREADABLE = (OSError, EOFError, ValueError, TypeError, RuntimeError, MemoryError, zipfile.BadZipFile,
+               zlib.error, tokenize.TokenError)  # fmt: skip
+"""What reading a damaged or hand-made .npz raises: zipfile's errors (RuntimeError for an encrypted or
+unsupported member), zlib's, numpy's .npy header parser letting ast's and tokenize's through, and
+a MemoryError for a member whose header claims more data than memory holds."""
 
 
 def load_hand(path: str | os.PathLike | None = None, *, resolution: str = "default") -> Hand:
     """Read a hand saved by :meth:`Hand.save`; with no ``path``, the shipped right hand of 0.214 m
-    at ``resolution`` ("coarse", "default" or "fine")."""
+    at ``resolution`` ("coarse", "default" or "fine").
+
+    A missing file is a ``FileNotFoundError``, one that may not be read a ``PermissionError``, and
+    one that holds no softhand hand (empty, truncated, not an ``.npz``, arrays missing, of the wrong
+    type or not fitting together) a one-line ``ValueError``; all name the path."""
     if path is None:
         _check_choice("resolution", resolution, tuple(SHIPPED_ASSETS))
         try:
@@ -423,16 +445,41 @@ def load_hand(path: str | os.PathLike | None = None, *, resolution: str = "defau
     return _read(p)
 
 
-def _read(path: Path) -> Hand:
+def _hand_arrays(path: Path) -> dict:
+    """The members of the ``.npz`` file ``path`` that a hand is made of (others are ignored, nothing is
+    unpickled); a file that is no readable ``.npz`` archive is a ``ValueError`` naming it."""
     try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
-        raise ValueError(f"path: {str(path)!r} is not a softhand .npz hand file ({e})") from None
-    missing = [k for k in _REQUIRED_KEYS if k not in data]
+        with open(path, "rb") as f:
+            if zipfile.is_zipfile(f):
+                with np.load(f, allow_pickle=False) as z:
+                    return {k: z[k] for k in _RANKS if k in z.files}
+            empty = path.stat().st_size == 0
+            problem = "the file is empty" if empty else "not a zip archive: truncated, or another kind of file"
+    except PermissionError:
+        raise PermissionError(f"path: {str(path)!r} is not readable (permission denied)") from None
+    except _UNREADABLE as e:
+        problem = textwrap.shorten(str(e), 120, placeholder=" ...")  # a member's header can be 10 kB
+    raise ValueError(f"path: {str(path)!r} is not a softhand .npz hand file ({problem})")
+
+
+def _mistyped(data: dict) -> list[str]:
+    """The members of a hand file that are not arrays of text (:data:`_TEXT_KEYS`) or real numbers
+    with the numbers of dimensions of :data:`_RANKS`."""
+    return [k for k, v in data.items() if not (isinstance(v, np.ndarray) and v.ndim == _RANKS[k]
+                                               and v.dtype.kind in ("U" if k in _TEXT_KEYS else "fiu"))]  # fmt: skip
+
+
+def _listed(names: list[str]) -> str:
+    """``names`` comma-separated, shortened to about a line's third."""
+    return textwrap.shorten(", ".join(names), 60, placeholder=", ...")
+
+
+def _read(path: Path) -> Hand:
+    data = _hand_arrays(path)
+    missing = [k for k in _RANKS if k not in data]
     if "format_version" in data:
         version = data["format_version"]
-        if version.shape != () or not np.issubdtype(version.dtype, np.integer):
+        if not isinstance(version, np.ndarray) or version.shape != () or not np.issubdtype(version.dtype, np.integer):
             raise ValueError(f"path: {str(path)!r} has no integer format_version")
         if int(version) != FORMAT_VERSION:
             raise ValueError(
@@ -440,7 +487,10 @@ def _read(path: Path) -> Hand:
                 f"this softhand reads version {FORMAT_VERSION}; rebuild it with softhand build-hand"
             )
     if missing:
-        raise ValueError(f"path: {str(path)!r} is not a softhand hand file (missing {', '.join(missing)})")
+        raise ValueError(f"path: {str(path)!r} is not a softhand hand file (missing {_listed(missing)})")
+    mistyped = _mistyped(data)
+    if mistyped:
+        raise ValueError(f"path: {str(path)!r} is not a softhand hand file (wrong type or rank: {_listed(mistyped)})")
     skeleton = Skeleton(
         joint_positions=data["joint_positions"],
         dof_names=tuple(str(s) for s in data["dof_names"]),

@@ -18,7 +18,10 @@ from __future__ import annotations
 
 import json
 import os
-from typing import TYPE_CHECKING, Any, Sequence
+import textwrap
+import tokenize
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -370,12 +373,27 @@ def _wrist_from_direction(joints20: np.ndarray, direction: np.ndarray) -> np.nda
 
 
 # --- recordings ----------------------------------------------------------------------------------
+TRACKING_FORMATS = (*FORMATS, "auto")
+"""The ``format`` values of :func:`read_tracking`: a tracker's, or ``"auto"`` to tell it from the content."""
+_FORMAT_NAMES = {"leap": "a Leap", "openxr": "an OpenXR", "mediapipe": "a MediaPipe"}
+_OPENXR_FRAME_KEYS = ("transforms", "poses", "positions")
+_PROBLEM_WIDTH = 120
+"""characters: the most of a problem that an error of :func:`read_tracking` quotes (an entry's repr
+can be a whole array)."""
+_UNREADABLE = (OSError, ValueError, TypeError, RecursionError, tokenize.TokenError)
+"""What reading a damaged file raises: numpy's ``.npy`` header parser lets ``ast``'s and
+``tokenize``'s errors through, and mapping a truncated file is a ValueError."""
+_MALFORMED = (ValueError, TypeError, AttributeError, KeyError, IndexError, OverflowError, RecursionError)
+"""What reading a recording's entries raises where they are of the wrong kind: another format's, a
+null, text for numbers, a number too large for an id, nesting too deep for a repr."""
+
+
 def read_tracking(
     path: str | os.PathLike, format: str, side: str | None = None, fps: float | None = None
 ) -> list[TrackedHand]:
     """Read a whole recording as one :class:`TrackedHand` per frame (invalid ones for tracking loss).
 
-    Layouts:
+    Layouts (``format``):
         ``"leap"``: JSON ``{"frames": [frame, ...]}`` (LeapJS playback recordings, decoded) or a bare
         list of frames; each frame as :meth:`TrackedHand.from_leap`. ``side`` picks the hand
         (None: the first hand of each frame).
@@ -389,6 +407,12 @@ def read_tracking(
         ``"mediapipe"``: ``.npy`` of shape (F, 21, 3) world landmarks, or ``.json``
         ``{"hand": ..., "frames": [(21, 3) list or null, ...]}``; as :meth:`TrackedHand.from_mediapipe`.
 
+        ``"auto"``: the format the content shows. A ``.npy`` of (F, 26|25, ...) joints as above is
+        OpenXR, one of (F, 21, 3) MediaPipe. In JSON the first frame that is not null decides: an
+        object with ``"hands"`` or ``"pointables"`` is a Leap frame; in a ``"frames"``/``"poses"``
+        object, an object with ``"transforms"``, ``"poses"`` or ``"positions"`` or a list of 25 or 26
+        joints is an OpenXR frame, a list of 21 a MediaPipe one.
+
     For ``.npy`` files, which carry no side, ``side`` gives it (default ``"right"``); for JSON files
     with a ``"hand"`` entry, ``side`` (if given) must agree with it.
 
@@ -396,9 +420,17 @@ def read_tracking(
     for OpenXR and MediaPipe JSON, a frame object's ``"timestamp"`` or the file's ``"timestamps"``
     list (seconds) or ``"fps"``. A recording without them gets frame k at k / ``fps`` (Hz) if
     ``fps`` is given, else none. ``fps`` does not override timestamps a file has.
+
+    Errors: a missing file is a ``FileNotFoundError`` and one that may not be read a
+    ``PermissionError``, both naming the path. A file that holds no recording of ``format`` (empty,
+    truncated, not UTF-8, JSON nested too deeply, an array of text or of another shape, no frames,
+    another tracker's entries) is a one-line ``ValueError`` ``path: '<path>': <problem>`` that never
+    quotes more than a line of the content. A file whose content looks like another format's (by
+    the rules of ``"auto"``) is refused with ``path: '<path>': not an OpenXR recording; this looks
+    like a Leap recording; use format 'leap' (or 'auto')``.
     """
-    if format not in FORMATS:
-        raise ValueError(f"format must be one of {', '.join(map(repr, FORMATS))}, got {format!r}")
+    if format not in TRACKING_FORMATS:
+        raise ValueError(f"format must be one of {', '.join(map(repr, TRACKING_FORMATS))}, got {format!r}")
     if side is not None:
         _check_side(side)
     if fps is not None:
@@ -406,41 +438,118 @@ def read_tracking(
     p = file_path("path", path)
     if not p.is_file():
         raise FileNotFoundError(f"path: no tracking file at {str(p)!r}")
+    data = _load_recording(p)
+    detected = _detect_format(data)
+    if format == "auto" and detected is None:
+        raise _file_error(p, "no Leap, OpenXR or MediaPipe frames found; "
+                             "name the format ('leap', 'openxr', 'mediapipe') to see why")  # fmt: skip
+    if detected is not None and format not in ("auto", detected):
+        hint = f"; this looks like {_FORMAT_NAMES[detected]} recording; use format {detected!r} (or 'auto')"
+        raise _file_error(p, f"not {_FORMAT_NAMES[format]} recording", hint)
+    try:
+        return _frames_of(data, detected or format, side, fps)
+    except _MALFORMED as e:
+        name = _FORMAT_NAMES[detected or format]
+        problem = e if isinstance(e, ValueError) else f"not {name} recording ({type(e).__name__}: {e})"
+        note = f" (format 'auto' took it for {name} recording)" if format == "auto" else ""
+        raise _file_error(p, problem, note) from None
+
+
+def _file_error(p: Path, problem: object, note: str = "") -> ValueError:
+    """The one-line ``ValueError`` ``path: '<p>': <problem><note>``, the problem with its whitespace
+    collapsed and shortened to :data:`_PROBLEM_WIDTH` characters."""
+    return ValueError(f"path: {str(p)!r}: {textwrap.shorten(str(problem), _PROBLEM_WIDTH, placeholder=' ...')}{note}")
+
+
+def _load_recording(p: Path) -> Any:
+    """The array of the ``.npy`` file ``p`` or the value of the JSON one; a file that cannot be read
+    or parsed is a ``ValueError`` naming it (a ``PermissionError`` where it may not be read). The
+    ``.npy`` is memory-mapped first, so a header that promises more data than the file holds is
+    refused before anything is allocated, and object arrays (pickles) are refused."""
     suffix = p.suffix.lower()
-    if suffix not in (".json", ".npy") or (format == "leap" and suffix != ".json"):
-        kinds = ".json" if format == "leap" else ".json or .npy"
-        raise ValueError(f"path: a {format!r} recording must be a {kinds} file, got {str(p)!r}")
-    if suffix == ".npy":
-        try:
-            data = np.load(p, allow_pickle=False)
-        except (OSError, ValueError) as e:
-            raise ValueError(f"path: {str(p)!r} is not a readable .npy file ({e})") from None
-        if not isinstance(data, np.ndarray):  # an .npz renamed .npy loads as an archive
-            raise ValueError(f"path: {str(p)!r} holds no array")
-        return _timed(_frames_from_array(data, format, side or "right", str(p)), None, fps)
+    if suffix not in (".json", ".npy"):
+        raise _file_error(p, "a recording must be a .json or .npy file")
+    if p.stat().st_size == 0:
+        raise _file_error(p, "the file is empty")
     try:
-        data = json.loads(p.read_text())
-    except (OSError, ValueError) as e:
-        raise ValueError(f"path: {str(p)!r} is not a readable JSON file ({e})") from None
+        if suffix == ".npy":
+            return np.array(np.lib.format.open_memmap(p, mode="r"))
+        with open(p, "rb") as f:
+            raw = f.read()
+    except PermissionError:
+        raise PermissionError(f"path: {str(p)!r}: not readable (permission denied)") from None
+    except _UNREADABLE as e:
+        raise _file_error(p, f"not a readable {suffix} file, damaged or truncated ({e})") from None
     try:
+        return json.loads(raw.decode("utf-8-sig"))
+    except UnicodeDecodeError as e:
+        raise _file_error(p, f"not UTF-8 text, so not JSON ({e})") from None
+    except RecursionError:
+        raise _file_error(p, "JSON nested too deeply to be a recording") from None
+    except ValueError as e:  # json.JSONDecodeError, or an integer of over 4300 digits
+        raise _file_error(p, f"not valid JSON, damaged or truncated ({e})") from None
+
+
+def _detect_format(data: Any) -> str | None:
+    """The format whose recording ``data`` (a ``.npy`` array or a JSON value) looks like, or None;
+    the rules are ``"auto"``'s in :func:`read_tracking`."""
+    if isinstance(data, np.ndarray):
+        return _array_format(data.shape)
+    leap = _first_frame(_leap_frames(data))
+    if isinstance(leap, dict) and ("hands" in leap or "pointables" in leap):
+        return "leap"
+    first = _first_frame(_json_frames(data))
+    if isinstance(first, dict) and any(k in first for k in _OPENXR_FRAME_KEYS):
+        return "openxr"
+    return {N_JOINTS: "mediapipe", 25: "openxr", 26: "openxr"}.get(len(first)) if isinstance(first, list) else None
+
+
+def _array_format(shape: tuple[int, ...]) -> str | None:
+    """The format whose ``.npy`` layout an array of ``shape`` has (see :func:`read_tracking`), or None."""
+    if len(shape) >= 3 and shape[1] in (25, 26) and shape[2:] in ((4, 4), (7,), (3,)):
+        return "openxr"
+    return "mediapipe" if shape[1:] == (N_JOINTS, 3) else None
+
+
+def _leap_frames(data: Any) -> list | None:
+    """The frames of a Leap JSON recording: the bare list or the object's ``"frames"``; else None."""
+    frames = data.get("frames") if isinstance(data, dict) else data
+    return frames if isinstance(frames, list) else None
+
+
+def _json_frames(data: Any) -> list | None:
+    """The frames of an OpenXR or MediaPipe JSON recording: the object's ``"frames"`` list or the
+    values of its ``"poses"``; else None."""
+    frames = data.get("frames", data.get("poses")) if isinstance(data, dict) else None
+    frames = list(frames.values()) if isinstance(frames, dict) else frames
+    return frames if isinstance(frames, list) else None
+
+
+def _first_frame(frames: list | None) -> Any:
+    """The first frame of ``frames`` that is not null (None if there is none)."""
+    return next((f for f in frames or () if f is not None), None)
+
+
+def _frames_of(data: Any, format: str, side: str | None, fps: float | None) -> list[TrackedHand]:
+    """The frames, with their timestamps, of the loaded recording ``data`` read as ``format``."""
+    if isinstance(data, np.ndarray):
         if format == "leap":
-            frames = data.get("frames") if isinstance(data, dict) else data
-            if not isinstance(frames, list):
-                raise ValueError(f"path: {str(p)!r} has no list of Leap frames")
-            return _timed([TrackedHand.from_leap(f, side) for f in frames], None, fps)
-        out = _frames_from_json(data, format, side, str(p))
-        file_fps = data.get("fps")
-        stamps = data.get("timestamps")
+            raise ValueError("a Leap recording is a .json file, not .npy")
+        frames = _timed(_frames_from_array(data, format, side or "right"), None, fps)
+    elif format == "leap":
+        leap = _leap_frames(data)
+        if leap is None:
+            raise ValueError("has no list of Leap frames (a bare list or 'frames')")
+        frames = _timed([TrackedHand.from_leap(f, side) for f in leap], None, fps)
+    else:
+        frames = _frames_from_json(data, format, side)
+        file_fps, stamps = data.get("fps"), data.get("timestamps")
         if stamps is None and file_fps is not None:
-            stamps = np.arange(len(out)) / number("the file's 'fps'", file_fps, positive=True)
-        return _timed(out, stamps, fps)
-    except (TypeError, AttributeError, KeyError, IndexError) as e:
-        # An entry of the wrong kind somewhere in the file (another format's, or a null).
-        raise ValueError(f"path: {str(p)!r} is not a {format!r} recording ({type(e).__name__}: {e})") from e
-    except ValueError as e:
-        if str(e).startswith("path:"):
-            raise
-        raise ValueError(f"path: {str(p)!r}: {e}") from e
+            stamps = np.arange(len(frames)) / number("the file's 'fps'", file_fps, positive=True)
+        frames = _timed(frames, stamps, fps)
+    if not frames:
+        raise ValueError("the recording holds no frames")
+    return frames
 
 
 def _timed(frames: list[TrackedHand], stamps, fps: float | None) -> list[TrackedHand]:
@@ -460,25 +569,28 @@ def _timed(frames: list[TrackedHand], stamps, fps: float | None) -> list[Tracked
     return frames
 
 
-def _frames_from_array(data: np.ndarray, format: str, side: str, where: str) -> list[TrackedHand]:
+def _frames_from_array(data: np.ndarray, format: str, side: str) -> list[TrackedHand]:
+    """The frames of a ``.npy`` recording of ``format`` (``"openxr"`` or ``"mediapipe"``)."""
+    if data.dtype.kind not in "fiu":
+        raise ValueError(f"holds {data.dtype.name} values, not real numbers")
+    if _array_format(data.shape) != format:
+        layout = "(F, 26|25, 3|7|4x4) OpenXR joints" if format == "openxr" else "(F, 21, 3) MediaPipe landmarks"
+        raise ValueError(f"must hold {layout}, got shape {data.shape}")
     if format == "openxr":
-        ok = data.ndim >= 3 and data.shape[1] in (25, 26) and data.shape[2:] in ((4, 4), (7,), (3,))
-        if not ok:
-            raise ValueError(f"path: {where!r} must hold (F, 26|25, 4|7|3[, 4]) OpenXR joints, got {data.shape}")
         return [TrackedHand.from_openxr(f, side=side) for f in data]
-    if data.ndim != 3 or data.shape[1:] != (N_JOINTS, 3):
-        raise ValueError(f"path: {where!r} must hold (F, 21, 3) MediaPipe landmarks, got {data.shape}")
     return [TrackedHand.from_mediapipe(f, side) for f in data]
 
 
-def _frames_from_json(data: Any, format: str, side: str | None, where: str) -> list[TrackedHand]:
-    if not isinstance(data, dict) or not isinstance(data.get("frames", data.get("poses")), (list, dict)):
-        raise ValueError(f"path: {where!r} must be a JSON object with a 'frames' list (or 'poses')")
+def _frames_from_json(data: Any, format: str, side: str | None) -> list[TrackedHand]:
+    """The frames of a JSON recording of ``format`` (``"openxr"`` or ``"mediapipe"``), without the
+    file's timestamps."""
+    frames = _json_frames(data)
+    if frames is None:
+        raise ValueError("must be a JSON object with a 'frames' list (or 'poses')")
     file_side = data.get("hand", side or "right")
     _check_side(file_side, "the file's 'hand'")
     if side is not None and side != file_side:
-        raise ValueError(f"side: {side!r} disagrees with {where!r}, which holds a {file_side!r} hand")
-    frames: Sequence = data["frames"] if "frames" in data else list(data["poses"].values())
+        raise ValueError(f"side {side!r} disagrees with the file's 'hand', {file_side!r}")
     out = []
     for f in frames:
         if f is None:
@@ -486,9 +598,9 @@ def _frames_from_json(data: Any, format: str, side: str | None, where: str) -> l
         elif format == "mediapipe":
             out.append(TrackedHand.from_mediapipe(f, file_side))
         elif isinstance(f, dict):
-            joints = next((f[k] for k in ("transforms", "poses", "positions") if k in f), None)
+            joints = next((f[k] for k in _OPENXR_FRAME_KEYS if k in f), None)
             if joints is None:
-                raise ValueError(f"path: {where!r} has a frame without 'transforms', 'poses' or 'positions'")
+                raise ValueError("has a frame without 'transforms', 'poses' or 'positions'")
             radius = f.get("radius", f.get("radii"))
             out.append(TrackedHand.from_openxr(joints, radius, file_side, f.get("valid", True), f.get("timestamp")))
         else:
