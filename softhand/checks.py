@@ -78,7 +78,9 @@ def file_path(name: str, value) -> Path:
 def warp_device(name: str, value) -> wp.context.Device:
     """``value`` (``"cpu"``, ``"cuda"``, ``"cuda:1"`` or a Warp device) as a Warp device; a device this
     machine lacks is a ``ValueError`` naming the argument (Warp raises a RuntimeError for ``"cuda"``
-    without a driver)."""
+    without a driver; asking Warp for CUDA there also prints CUDA errors, so that case is checked first)."""
+    if isinstance(value, str) and value.startswith("cuda") and not wp.is_cuda_available():
+        raise ValueError(f"{name} {value!r} is not available here (this machine has no CUDA driver or GPU)")
     try:
         return wp.get_device(value)
     except (RuntimeError, ValueError) as e:

@@ -3,10 +3,31 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
+from .files import check_output_path
 from .hand import RESOLUTIONS, SIDES, Hand, build_hand, load_hand
+
+VIDEO_SUFFIXES = (".mp4", ".gif")
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread like Ctrl-C's KeyboardInterrupt so that open recordings close."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise Terminated()
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Every option's help ends with its default, where it has one (not None, not a False flag)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        if action.default in (None, False, argparse.SUPPRESS) or "%(default)" in (action.help or ""):
+            return action.help or ""
+        return super()._get_help_string(action)
 
 
 def _print_summary(hand: Hand, source: str) -> None:
@@ -25,6 +46,8 @@ def _print_summary(hand: Hand, source: str) -> None:
 
 
 def _cmd_info(args: argparse.Namespace) -> None:
+    if args.picture:
+        check_output_path(args.picture, "--picture", (".png",))
     hand = load_hand(args.hand)
     _print_summary(hand, args.hand or "shipped default")
     if args.picture:
@@ -35,10 +58,11 @@ def _cmd_info(args: argparse.Namespace) -> None:
 
 
 def _cmd_build_hand(args: argparse.Namespace) -> None:
-    out = Path(args.out)
-    if not out.parent.is_dir():
-        raise FileNotFoundError(f"--out: directory {str(out.parent)!r} does not exist")
-    hand = build_hand(length=args.length, side=args.side, resolution=args.resolution)
+    from .progress import StageBar
+
+    out = check_output_path(args.out, "--out", (".npz",))
+    with StageBar("build-hand") as stages:
+        hand = build_hand(length=args.length, side=args.side, resolution=args.resolution, progress=stages)
     hand.save(out)
     _print_summary(hand, str(out))
 
@@ -46,21 +70,25 @@ def _cmd_build_hand(args: argparse.Namespace) -> None:
 def _cmd_replay(args: argparse.Namespace) -> None:
     import numpy as np
 
-    from .checks import number
+    from .checks import number, warp_device
     from .replay import replay_recording
     from .tracking import read_tracking
+    from .usd import SUFFIXES, check_recording_path
 
     if args.frames is not None and args.frames < 1:
         raise ValueError(f"--frames must be a positive number of frames, got {args.frames}")
     dt = number("--dt", args.dt, positive=True)
+    warp_device("--device", args.device)
+    check_output_path(args.out, "--out", SUFFIXES)
     if args.plot:
-        from .preview import check_png_path
-
-        check_png_path(args.plot, "--plot")
+        check_output_path(args.plot, "--plot", (".png",))
+    if args.video:
+        check_output_path(args.video, "--video", VIDEO_SUFFIXES)
     recorded = read_tracking(args.recording, format=args.format, fps=args.fps)
     if not any(f.valid for f in recorded):
         raise ValueError(f"{args.recording}: the recording has no frame with a tracked hand")
     hand = load_hand(args.hand)
+    check_recording_path(args.out, "--out", hand, dt, args.tetmesh)
     r = replay_recording(recorded, hand, args.out, strategy=args.strategy, dt=dt, device=args.device,
                          tetmesh=args.tetmesh, frames=args.frames, progress=True, pinch=bool(args.plot))  # fmt: skip
     if args.plot:
@@ -79,27 +107,60 @@ def _cmd_replay(args: argparse.Namespace) -> None:
     print(f"  record          {r.record_ms.mean():.2f} ms per frame (mean)")
     print(f"  all             {total.mean():.1f} ms per frame (mean; p95 {np.quantile(total, 0.95):.1f}), real time is {dt * 1e3:.1f}")
     print(f"  inverted tets   {r.inverted_tets} (most in any frame)")
-    print(f"  output          {args.out}  (open with usdview, Omniverse or Blender)")
+    print(f"  output          {args.out} and its frames in {args.out}.frames/ (USD: Blender, Omniverse, usdview)")
     if args.plot:
         print(f"  plot            {args.plot}")
+    if args.video:
+        write_video(args.out, args.video, args.device)
+
+
+def write_video(recording: str, video: str, device: str) -> None:
+    """Render a written recording to ``video`` (.mp4 or .gif) with the default camera and print it."""
+    import time
+
+    from .render import render_video
+
+    start = time.perf_counter()
+    frames = render_video(recording, video, device=device, progress=True)
+    print(f"  video           {video} ({frames} frames, {time.perf_counter() - start:.1f} s)")
+
+
+def frame_range(text: str) -> tuple[float | None, float | None]:
+    """``--frames A:B`` (either end may be left out: ``A:``, ``:B``) as (A, B), time codes."""
+    first, sep, last = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        return (float(first) if first.strip() else None, float(last) if last.strip() else None)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected A:B (first and last frame, either may be left out), got {text!r}") from None
 
 
 def _cmd_render(args: argparse.Namespace) -> None:
     import time
 
-    from .render import render_to_png
-
-    start = time.perf_counter()
     import numpy as np
+
+    from .render import render_to_png, render_video
 
     if not -90.0 < args.elevation < 90.0:
         raise ValueError(f"--elevation must be between -90 and 90 degrees, got {args.elevation:g}")
-    frame = render_to_png(
-        args.file, args.out, frame=args.frame, width=args.width, height=args.height, device=args.device,
-        elevation=np.radians(args.elevation), azimuth=np.radians(args.azimuth),
-    )  # fmt: skip
+    out = check_output_path(args.out, "--out", (".png",) + VIDEO_SUFFIXES)
+    video = out.suffix.lower() in VIDEO_SUFFIXES
+    if video and args.frame is not None:
+        raise ValueError("--frame picks the frame of a .png; give --frames A:B for a video")
+    if not video and args.frames is not None:
+        raise ValueError(f"--frames A:B makes a video: give --out a {' or '.join(VIDEO_SUFFIXES)} name, or --frame N for a .png")
+    start = time.perf_counter()
+    view = {"width": args.width, "height": args.height, "device": args.device,
+            "elevation": np.radians(args.elevation), "azimuth": np.radians(args.azimuth)}  # fmt: skip
+    if video:
+        count = render_video(args.file, out, frames=args.frames, progress=True, **view)
+        what = f"{count} frames"
+    else:
+        what = f"frame {render_to_png(args.file, out, frame=args.frame, **view):g}"
     seconds = time.perf_counter() - start
-    print(f"softhand render: {args.file} frame {frame:g} -> {args.out} ({args.width}x{args.height}, {seconds:.2f} s)")
+    print(f"softhand render: {args.file} {what} -> {args.out} ({args.width}x{args.height}, {seconds:.2f} s)")
 
 
 def _cmd_bench(args: argparse.Namespace) -> None:
@@ -122,64 +183,76 @@ def _cmd_bench(args: argparse.Namespace) -> None:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="softhand", description="Soft-hand simulation on NVIDIA Warp.")
+    import math
+
+    from . import __version__
+    from .render import DEFAULT_AZIMUTH, DEFAULT_ELEVATION
+    from .tracking import TRACKING_FORMATS
+
+    parser = argparse.ArgumentParser(prog="softhand", description="Soft-hand simulation on NVIDIA Warp.", formatter_class=HelpFormatter)
+    parser.add_argument("--version", action="version", version=f"softhand {__version__}")
+    parser.add_argument("--verbose", action="store_true", help="let Warp print its banner, module loads and CUDA notes")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    info = sub.add_parser("info", help="summary of a hand (default: the shipped one)")
-    info.add_argument("--hand", metavar="PATH", help="a hand .npz written by build-hand or Hand.save")
+    def command(name: str, **kwargs) -> argparse.ArgumentParser:
+        return sub.add_parser(name, formatter_class=HelpFormatter, **kwargs)
+
+    info = command("info", help="summary of a hand (default: the shipped one)")
+    info.add_argument("--hand", metavar="NPZ", help="a hand .npz written by build-hand or Hand.save (default: the shipped hand)")
     info.add_argument("--picture", metavar="PNG", help="also write a rendered picture of the hand")
     info.set_defaults(func=_cmd_info)
 
-    build = sub.add_parser("build-hand", help="build a hand of any size and save it as .npz")
-    build.add_argument("--length", type=float, default=0.214, help="hand length in metres (default 0.214)")
-    build.add_argument("--side", choices=SIDES, default="right")
-    build.add_argument("--resolution", choices=tuple(RESOLUTIONS), default="default")
-    build.add_argument("--out", required=True, metavar="PATH", help="output .npz")
+    build = command("build-hand", help="build a hand of any size and save it as .npz")
+    build.add_argument("--length", type=float, default=0.214, help="hand length, wrist crease to middle fingertip, m")
+    build.add_argument("--side", choices=SIDES, default="right", help="which hand")
+    build.add_argument("--resolution", choices=tuple(RESOLUTIONS), default="default", help="tet mesh resolution")
+    build.add_argument("--out", required=True, metavar="NPZ", help="output .npz")
     build.set_defaults(func=_cmd_build_hand)
 
-    replay = sub.add_parser("replay", help="a tracking recording -> retarget -> simulate -> USD")
+    replay = command("replay", help="a tracking recording -> retarget -> simulate -> USD")
     replay.add_argument("recording", help="the recording file (e.g. ../shared/data/leap/pinch-57fps.json)")
-    replay.add_argument("--format", required=True, choices=("leap", "openxr", "mediapipe"))
-    replay.add_argument("--strategy", choices=("ours", "naive"), default="ours")
-    replay.add_argument("--hand", metavar="PATH", help="a hand .npz (default: the shipped one)")
+    replay.add_argument("--format", required=True, choices=TRACKING_FORMATS, help="the tracker's file format (auto: detected from the content)")
+    replay.add_argument("--strategy", choices=("ours", "naive"), default="ours", help="retargeting: the fit of #16 or the naive joint-angle copy")
+    replay.add_argument("--hand", metavar="NPZ", help="a hand .npz from build-hand (default: the shipped hand)")
     replay.add_argument("--device", default="cpu", help="Warp device: cpu or cuda")
     replay.add_argument("--frames", type=int, help="replay only the first N simulated frames")
-    replay.add_argument("--fps", type=float, help="the recording's frame rate, for recordings without timestamps (Hz)")
-    replay.add_argument("--dt", type=float, default=1.0 / 90.0, help="simulation time step, s (default 1/90); "
-                        "the recording is resampled to it")  # fmt: skip
-    replay.add_argument("--out", default="softhand_replay.usda", help="output .usda or .usdc")
+    replay.add_argument("--fps", type=float, help="the recording's frame rate, for recordings without timestamps, Hz")
+    replay.add_argument("--dt", type=float, default=1.0 / 90.0, help="simulation time step, s; the recording is resampled to it")
+    replay.add_argument("--out", default="softhand_replay.usda", help="output .usda or .usdc (its frames go to OUT.frames/)")
     replay.add_argument("--tetmesh", action="store_true", help="also write the tetrahedral mesh")
     replay.add_argument("--plot", metavar="PNG", help="also plot fingertip error and thumb-index distance over time (matplotlib)")
+    replay.add_argument("--video", metavar="MP4", help="also render the recording to a .mp4 or .gif")
     replay.set_defaults(func=_cmd_replay)
 
-    render = sub.add_parser(
+    render = command(
         "render",
-        help="a shaded PNG of one frame of a USD recording (no display needed)",
-        description="Ray cast one frame of a USD recording written by softhand (replay or UsdRecorder): "
-        "the skin, the objects and the floor, by default seen from the front and above.",
+        help="a shaded PNG of one frame, or a video of frames A:B, of a USD recording (no display needed)",
+        description="Ray cast a USD recording written by softhand (replay, demo or UsdRecorder): the skin, the "
+        "objects and the floor, framed from the palm side; one frame to a .png, or frames A:B to a .mp4/.gif.",
     )
     render.add_argument("file", help="a .usda or .usdc recording")
-    render.add_argument("--frame", type=float, help="the frame (time code) to render (default: the last one)")
-    render.add_argument("--out", required=True, metavar="PNG", help="output .png")
-    render.add_argument("--width", type=int, default=640, help="image width in pixels (default 640)")
-    render.add_argument("--height", type=int, default=480, help="image height in pixels (default 480)")
+    render.add_argument("--out", required=True, metavar="PNG|MP4|GIF", help="output .png (one frame) or .mp4/.gif (a video)")
+    render.add_argument("--frame", type=float, help="the frame (time code) of a .png (default: the last one)")
+    render.add_argument("--frames", type=frame_range, metavar="A:B", help="the frames of a video, either end may be left out (default: all)")
+    render.add_argument("--width", type=int, default=640, help="image width, pixels")
+    render.add_argument("--height", type=int, default=480, help="image height, pixels")
     render.add_argument("--device", default="cpu", help="Warp device: cpu or cuda")
-    render.add_argument("--elevation", type=float, default=35.0, help="camera angle above the horizontal, degrees (default 35)")
-    render.add_argument("--azimuth", type=float, default=30.0, help="camera turn about +Y from the front (+Z) toward +X, degrees (default 30)")
+    render.add_argument("--elevation", type=float, default=round(math.degrees(DEFAULT_ELEVATION), 6), help="camera angle above the horizontal, degrees")
+    render.add_argument("--azimuth", type=float, default=round(math.degrees(DEFAULT_AZIMUTH), 6), help="camera turn about +Y from the front (+Z) toward +X, degrees")
     render.set_defaults(func=_cmd_render)
 
-    bench = sub.add_parser("bench", help="frame time of the simulator, without and with contact")
+    bench = command("bench", help="frame time of the simulator, without and with contact")
     bench.add_argument("--resolution", choices=tuple(RESOLUTIONS), default="default", help="which shipped hand")
-    bench.add_argument("--hand", metavar="PATH", help="a hand .npz instead of a shipped one")
+    bench.add_argument("--hand", metavar="NPZ", help="a hand .npz instead of a shipped one")
     bench.add_argument("--device", default="cpu", help="Warp device: cpu or cuda")
-    bench.add_argument("--frames", type=int, default=90, help="frames of the fist cycle (default 90)")
+    bench.add_argument("--frames", type=int, default=90, help="frames of the fist cycle")
     bench.add_argument("--no-contact", action="store_true", help="skip the 1 cm pinch and the 6 cm grasp")
     bench.set_defaults(func=_cmd_bench)
 
     from .demo import add_demo_arguments, demo_main
     from .experiment import add_experiment_arguments, experiment_main
 
-    demo = sub.add_parser(
+    demo = command(
         "demo",
         help="the main job: a tracked user of another hand size pinches, carries and drops a cube -> USD",
         description="A synthetic tracked user (their own hand size and skeleton) reaches, pinches a cube, "
@@ -189,7 +262,7 @@ def make_parser() -> argparse.ArgumentParser:
     add_demo_arguments(demo)
     demo.set_defaults(func=demo_main)
 
-    experiment = sub.add_parser(
+    experiment = command(
         "experiment",
         help="the paper's study in simulation: fine vs gross pick-and-drop, ours vs naive, across hand sizes",
     )
@@ -198,21 +271,48 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the CLI; user mistakes print one line on stderr and return 2."""
-    args = make_parser().parse_args(argv)
-    import warp as wp
+def _one_line(error: BaseException) -> str:
+    """An exception as one line: system errors as 'reason: file', ours as their message."""
+    if isinstance(error, OSError) and error.strerror:
+        text = f"{error.strerror}: {error.filename}" if error.filename else error.strerror
+    else:
+        text = str(error)
+    return " ".join(text.split())
 
-    wp.config.log_level = wp.LOG_WARNING  # no banner or per-module load lines between the CLI's own output
+
+def _kept(args: argparse.Namespace) -> str:
+    """Where the frames recorded before an interruption are, if the command records to USD."""
+    from .usd import SUFFIXES
+
+    out = getattr(args, "out", None)
+    return f"; the frames recorded so far are in {out}" if isinstance(out, str) and Path(out).suffix in SUFFIXES and Path(out).is_file() else ""
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI. A user's mistake or a failed write prints one line on stderr and returns 2; Ctrl-C
+    and SIGTERM close what is being recorded and return 130 and 143."""
+    from .warp_runtime import init_warp
+
+    args = make_parser().parse_args(argv)
+    init_warp(verbose=args.verbose)
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         args.func(args)
-    except (ValueError, FileNotFoundError, PermissionError) as e:
-        print(f"softhand {args.command}: error: {e}", file=sys.stderr)
+    except KeyboardInterrupt:
+        print(f"softhand {args.command}: interrupted (Ctrl-C){_kept(args)}", file=sys.stderr)
+        return 130
+    except Terminated:
+        print(f"softhand {args.command}: terminated (SIGTERM){_kept(args)}", file=sys.stderr)
+        return 143
+    except (ValueError, OSError) as e:
+        print(f"softhand {args.command}: error: {_one_line(e)}", file=sys.stderr)
         return 2
     except ImportError as e:  # an optional extra, e.g. matplotlib for the plots
         hint = f"{e.name} is not installed (pip install 'softhand[plot]')" if e.name else str(e)
         print(f"softhand {args.command}: error: {hint}", file=sys.stderr)
         return 2
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     return 0
 
 

@@ -337,9 +337,6 @@ def add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
 def experiment_main(args: argparse.Namespace) -> None:
     """``softhand experiment``: run :func:`run_experiment` with the options of
     :func:`add_experiment_arguments` and print the summary table and the files written."""
-    import warp as wp
-
-    wp.config.log_level = wp.LOG_WARNING  # no "module loaded" lines between the progress lines
     start = time.perf_counter()
     result = run_experiment(
         lengths=args.lengths, trials=args.trials, tasks=args.tasks, strategies=args.strategies, device=args.device,

@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from .checks import file_path
 
 
-def check_output_path(path: str | os.PathLike, name: str, suffixes: Sequence[str]) -> Path:
-    """``path`` as a Path if a file ending in one of ``suffixes`` can be written there; the errors
-    name the argument ``name``."""
+def check_output_path(path: str | os.PathLike, name: str, suffixes: Sequence[str], needed_bytes: int = 0) -> Path:
+    """``path`` as a Path if a file ending in one of ``suffixes`` can be written there (tried: a file
+    is created in its folder and removed, which catches read-only and virtual file systems that
+    permissions alone don't show) with ``needed_bytes`` free; the errors name the argument ``name``."""
     p = file_path(name, path)
     if p.suffix.lower() not in suffixes:
         raise ValueError(f"{name} must end in {' or '.join(suffixes)}, got {str(p)!r}")
@@ -21,6 +24,15 @@ def check_output_path(path: str | os.PathLike, name: str, suffixes: Sequence[str
         raise FileNotFoundError(f"{name}: directory {str(p.parent)!r} does not exist")
     if not os.access(p.parent, os.W_OK):
         raise PermissionError(f"{name}: directory {str(p.parent)!r} is not writable")
+    try:
+        fd, probe = tempfile.mkstemp(dir=p.parent, prefix=".softhand-check-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise PermissionError(f"{name}: cannot write in {str(p.parent)!r} ({e.strerror})") from None
+    free = shutil.disk_usage(p.parent).free
+    if free < needed_bytes:
+        raise OSError(f"{name}: {free / 1e6:.1f} MB free in {str(p.parent)!r}, {needed_bytes / 1e6:.1f} MB needed")
     return p
 
 
