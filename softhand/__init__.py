@@ -1,7 +1,16 @@
 """softhand: tracked hands retargeted onto a simulated soft hand, on NVIDIA Warp (CPU and CUDA).
 
 SI units throughout (metres, kilograms, seconds, radians), +Y up. See DESIGN.md for the data flow.
+
+Importing softhand lowers Warp's log level from its default (INFO) to WARNING, so that Warp's banner
+and module-load lines stay out of a program's output; set ``warp.config.log_level = warp.LOG_INFO``
+after the import to see them.
 """
+
+import warp as _wp
+
+if _wp.config.log_level == _wp.LOG_INFO:
+    _wp.config.log_level = _wp.LOG_WARNING
 
 from .demo import run_demo
 from .experiment import run_experiment

@@ -337,6 +337,11 @@ def add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
 def experiment_main(args: argparse.Namespace) -> None:
     """``softhand experiment``: run :func:`run_experiment` with the options of
     :func:`add_experiment_arguments` and print the summary table and the files written."""
+    from .files import check_output_path
+
+    if not Path(args.out_dir).is_dir():
+        raise FileNotFoundError(f"--out-dir: directory {args.out_dir!r} does not exist")
+    check_output_path(Path(args.out_dir) / "results.csv", "--out-dir", (".csv",))
     start = time.perf_counter()
     result = run_experiment(
         lengths=args.lengths, trials=args.trials, tasks=args.tasks, strategies=args.strategies, device=args.device,

@@ -265,3 +265,76 @@ def test_cli_experiment_writes_the_results_table(tmp_path, capsys):
     header = (tmp_path / "results.csv").read_text().splitlines()[0].split(",")
     assert header[:8] == ["strategy", "task", "hand_length", "trial", "success", "time_s", "grasp_gap_mm", "max_penetration_mm"]
     assert "ours" in (tmp_path / "results.md").read_text()
+
+
+def test_cli_version_help_defaults_and_quiet_warp(capsys):
+    import subprocess
+    import sys
+
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0 and capsys.readouterr().out.strip() == f"softhand {sh.__version__}"
+    with pytest.raises(SystemExit):
+        main(["render", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(default: 640)" in text and "(default: 20.0)" in text and "A:B" in text
+    with pytest.raises(SystemExit):
+        main(["replay", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(default: ours)" in text and "auto" in text and "--video" in text
+    # Warp says nothing unless asked: no banner, no module loads, no note about a missing CUDA driver.
+    quiet = subprocess.run([sys.executable, "-m", "softhand.cli", "bench", "--resolution", "coarse", "--frames", "2", "--no-contact"],
+                           capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert quiet.returncode == 0, quiet.stderr
+    assert "Warp" not in quiet.stdout + quiet.stderr and "Module" not in quiet.stdout
+    loud = subprocess.run([sys.executable, "-m", "softhand.cli", "--verbose", "info"], capture_output=True, text=True, timeout=300)
+    assert loud.returncode == 0 and "Warp" in loud.stdout + loud.stderr
+
+
+def test_cli_takes_a_hand_file_in_demo_and_replay(hand, tmp_path, capsys):
+    saved = tmp_path / "mine.npz"
+    hand.save(saved)
+    assert main(["demo", "--hand", str(saved), "--frames", "3", "--out", str(tmp_path / "d.usda")]) == 0
+    assert main(["demo", "--hand", str(tmp_path / "none.npz"), "--frames", "3", "--out", str(tmp_path / "e.usda")]) == 2
+    assert "none.npz" in capsys.readouterr().err and not (tmp_path / "e.usda").exists()
+
+
+def test_cli_checks_outputs_before_running(tmp_path, capsys):
+    for argv, flag in (
+        (["demo", "--out", str(tmp_path / "nodir" / "x.usda")], "--out"),
+        (["demo", "--out", str(tmp_path / "x.usd")], "--out"),
+        (["demo", "--out", "/proc/x.usda"], "--out"),
+        (["demo", "--video", str(tmp_path / "x.avi")], "--video"),
+        (["replay", "x.json", "--format", "leap", "--out", "/proc/x.usda"], "--out"),
+        (["render", "x.usda", "--out", str(tmp_path / "x.jpg")], "--out"),
+        (["info", "--picture", str(tmp_path / "nodir" / "x.png")], "--picture"),
+    ):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and flag in err[0], (argv, err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_cli_renders_a_video_of_a_frame_range(tmp_path, capsys):
+    from PIL import Image
+
+    out = tmp_path / "demo.usda"
+    assert main(["demo", "--frames", "6", "--out", str(out)]) == 0
+    gif = tmp_path / "clip.gif"
+    assert main(["render", str(out), "--frames", "2:5", "--width", "64", "--height", "48", "--out", str(gif)]) == 0
+    assert "2 frames" in capsys.readouterr().out  # frames 2-5 at 90 Hz, shown at 45 fps: every second one
+    assert Image.open(gif).n_frames == 2
+    assert main(["render", str(out), "--frames", "2:5", "--out", str(tmp_path / "x.png")]) == 2
+    assert "--frames" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["render", str(out), "--frames", "two", "--out", str(gif)])
+    assert "A:B" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not (DATA / "leap" / "pinch.json").is_file(), reason="../shared/data (real Leap recordings) not beside the checkout")
+def test_cli_names_the_right_format(tmp_path, capsys):
+    recording = str(DATA / "leap" / "pinch.json")
+    assert main(["replay", recording, "--format", "openxr", "--out", str(tmp_path / "x.usda")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "format 'leap'" in err[0]
+    assert main(["replay", recording, "--format", "auto", "--frames", "3", "--out", str(tmp_path / "x.usda")]) == 0
