@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import signal
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 from .files import check_output_path
 from .hand import RESOLUTIONS, SIDES, Hand, build_hand, load_hand
+from .render import MAX_IMAGE_SIDE, VIDEO_SUFFIXES
 
-VIDEO_SUFFIXES = (".mp4", ".gif")
 
 
 class Terminated(BaseException):
@@ -25,7 +27,7 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Every option's help ends with its default, where it has one (not None, not a False flag)."""
 
     def _get_help_string(self, action: argparse.Action) -> str:
-        if action.default in (None, False, argparse.SUPPRESS) or "%(default)" in (action.help or ""):
+        if action.default is None or action.default is False or action.default is argparse.SUPPRESS or "%(default)" in (action.help or ""):
             return action.help or ""
         return super()._get_help_string(action)
 
@@ -45,10 +47,29 @@ def _print_summary(hand: Hand, source: str) -> None:
     print(f"  build time      {s['build_seconds']:.1f} s")
 
 
+@contextlib.contextmanager
+def naming(flag: str, argument: str = "path") -> Iterator[None]:
+    """Errors raised inside that start with the API's argument name ``argument`` name the command
+    line's ``flag`` instead (``path: ...`` -> ``--hand: ...``)."""
+    try:
+        yield
+    except (ValueError, OSError) as e:
+        text = _one_line(e)
+        if not text.startswith(argument):
+            raise
+        raise type(e)(flag + text[len(argument):]) from None
+
+
+def hand_option(path: str | None, **kwargs) -> Hand:
+    """``--hand``: the hand file (None: the shipped hand), with errors that name the flag."""
+    with naming("--hand"):
+        return load_hand(path, **kwargs)
+
+
 def _cmd_info(args: argparse.Namespace) -> None:
     if args.picture:
         check_output_path(args.picture, "--picture", (".png",))
-    hand = load_hand(args.hand)
+    hand = hand_option(args.hand)
     _print_summary(hand, args.hand or "shipped default")
     if args.picture:
         from .preview import save_hand_picture
@@ -78,16 +99,19 @@ def _cmd_replay(args: argparse.Namespace) -> None:
     if args.frames is not None and args.frames < 1:
         raise ValueError(f"--frames must be a positive number of frames, got {args.frames}")
     dt = number("--dt", args.dt, positive=True)
+    if args.fps is not None:
+        number("--fps", args.fps, positive=True)
     warp_device("--device", args.device)
     check_output_path(args.out, "--out", SUFFIXES)
     if args.plot:
         check_output_path(args.plot, "--plot", (".png",))
     if args.video:
         check_output_path(args.video, "--video", VIDEO_SUFFIXES)
-    recorded = read_tracking(args.recording, format=args.format, fps=args.fps)
+    with naming("recording"):
+        recorded = read_tracking(args.recording, format=args.format, fps=args.fps)
     if not any(f.valid for f in recorded):
-        raise ValueError(f"{args.recording}: the recording has no frame with a tracked hand")
-    hand = load_hand(args.hand)
+        raise ValueError(f"recording {args.recording!r} has no frame with a tracked hand")
+    hand = hand_option(args.hand)
     check_recording_path(args.out, "--out", hand, dt, args.tetmesh)
     r = replay_recording(recorded, hand, args.out, strategy=args.strategy, dt=dt, device=args.device,
                          tetmesh=args.tetmesh, frames=args.frames, progress=True, pinch=bool(args.plot))  # fmt: skip
@@ -111,17 +135,18 @@ def _cmd_replay(args: argparse.Namespace) -> None:
     if args.plot:
         print(f"  plot            {args.plot}")
     if args.video:
-        write_video(args.out, args.video, args.device)
+        report_video(args.out, args.video, args.device)
 
 
-def write_video(recording: str, video: str, device: str) -> None:
-    """Render a written recording to ``video`` (.mp4 or .gif) with the default camera and print it."""
+def report_video(recording: str, video: str, device: str) -> None:
+    """``--video``: render a written recording to ``video`` (.mp4 or .gif) and print a summary line."""
     import time
 
     from .render import render_video
 
     start = time.perf_counter()
-    frames = render_video(recording, video, device=device, progress=True)
+    with naming("--video", "out"):
+        frames = render_video(recording, video, device=device, progress=True)
     print(f"  video           {video} ({frames} frames, {time.perf_counter() - start:.1f} s)")
 
 
@@ -143,8 +168,14 @@ def _cmd_render(args: argparse.Namespace) -> None:
 
     from .render import render_to_png, render_video
 
+    from .checks import number
+
     if not -90.0 < args.elevation < 90.0:
         raise ValueError(f"--elevation must be between -90 and 90 degrees, got {args.elevation:g}")
+    number("--azimuth", args.azimuth)
+    for flag, value in (("--width", args.width), ("--height", args.height)):
+        if not 1 <= value <= MAX_IMAGE_SIDE:
+            raise ValueError(f"{flag} must be a whole number of pixels from 1 to {MAX_IMAGE_SIDE}, got {value}")
     out = check_output_path(args.out, "--out", (".png",) + VIDEO_SUFFIXES)
     video = out.suffix.lower() in VIDEO_SUFFIXES
     if video and args.frame is not None:
@@ -154,11 +185,11 @@ def _cmd_render(args: argparse.Namespace) -> None:
     start = time.perf_counter()
     view = {"width": args.width, "height": args.height, "device": args.device,
             "elevation": np.radians(args.elevation), "azimuth": np.radians(args.azimuth)}  # fmt: skip
-    if video:
-        count = render_video(args.file, out, frames=args.frames, progress=True, **view)
-        what = f"{count} frames"
-    else:
-        what = f"frame {render_to_png(args.file, out, frame=args.frame, **view):g}"
+    with naming("file"), naming("--frames", "frames"), naming("--frame", "frame"), naming("--device", "device"):
+        if video:
+            what = f"{render_video(args.file, out, frames=args.frames, progress=True, **view)} frames"
+        else:
+            what = f"frame {render_to_png(args.file, out, frame=args.frame, **view):g}"
     seconds = time.perf_counter() - start
     print(f"softhand render: {args.file} {what} -> {args.out} ({args.width}x{args.height}, {seconds:.2f} s)")
 
@@ -170,7 +201,7 @@ def _cmd_bench(args: argparse.Namespace) -> None:
     if args.frames < 1:
         raise ValueError(f"--frames must be a positive number of frames, got {args.frames}")
     warp_device("device", args.device)  # before the header line
-    hand = load_hand(args.hand) if args.hand else load_hand(resolution=args.resolution)
+    hand = hand_option(args.hand) if args.hand else load_hand(resolution=args.resolution)
     print(f"softhand bench: {hand.n_tets} tets, device {args.device} (ms per frame: median / p95 / mean)")
     rows = [("fist cycle", time_fist_cycle(hand, args.device, args.frames), "")]
     if not args.no_contact:
@@ -228,7 +259,7 @@ def make_parser() -> argparse.ArgumentParser:
         "render",
         help="a shaded PNG of one frame, or a video of frames A:B, of a USD recording (no display needed)",
         description="Ray cast a USD recording written by softhand (replay, demo or UsdRecorder): the skin, the "
-        "objects and the floor, framed from the palm side; one frame to a .png, or frames A:B to a .mp4/.gif.",
+        "objects and the floor, seen low from the fingertip and thumb side (where a pinch is) with the light behind the camera; one frame to a .png, or frames A:B to a .mp4/.gif.",
     )
     render.add_argument("file", help="a .usda or .usdc recording")
     render.add_argument("--out", required=True, metavar="PNG|MP4|GIF", help="output .png (one frame) or .mp4/.gif (a video)")
@@ -280,7 +311,7 @@ def _one_line(error: BaseException) -> str:
     return " ".join(text.split())
 
 
-def _kept(args: argparse.Namespace) -> str:
+def _kept(args: argparse.Namespace | None) -> str:
     """Where the frames recorded before an interruption are, if the command records to USD."""
     from .usd import SUFFIXES
 
@@ -291,18 +322,19 @@ def _kept(args: argparse.Namespace) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI. A user's mistake or a failed write prints one line on stderr and returns 2; Ctrl-C
     and SIGTERM close what is being recorded and return 130 and 143."""
-    from .warp_runtime import init_warp
-
-    args = make_parser().parse_args(argv)
-    init_warp(verbose=args.verbose)
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    args = None
     try:
+        from .warp_runtime import init_warp
+
+        args = make_parser().parse_args(argv)
+        init_warp(verbose=args.verbose)
         args.func(args)
     except KeyboardInterrupt:
-        print(f"softhand {args.command}: interrupted (Ctrl-C){_kept(args)}", file=sys.stderr)
+        print(f"softhand {getattr(args, 'command', '')}: interrupted (Ctrl-C){_kept(args)}".replace("  ", " "), file=sys.stderr)
         return 130
     except Terminated:
-        print(f"softhand {args.command}: terminated (SIGTERM){_kept(args)}", file=sys.stderr)
+        print(f"softhand {getattr(args, 'command', '')}: terminated (SIGTERM){_kept(args)}".replace("  ", " "), file=sys.stderr)
         return 143
     except (ValueError, OSError) as e:
         print(f"softhand {args.command}: error: {_one_line(e)}", file=sys.stderr)

@@ -7,7 +7,7 @@ import numpy as np
 from .hand import Hand, load_hand
 from .retarget import STRATEGIES
 from .scenario import TASKS, make_task, make_user
-from .trial import TrialResult, run_trial
+from .trial import TRIAL_DT, TrialResult, run_trial
 
 
 def run_demo(
@@ -50,8 +50,9 @@ def add_demo_arguments(parser) -> None:
 def demo_main(args) -> None:
     """``softhand demo``: :func:`run_demo` with the options of :func:`add_demo_arguments`; prints the trial."""
     from .checks import warp_device
-    from .cli import VIDEO_SUFFIXES, write_video
+    from .cli import hand_option, report_video
     from .files import check_output_path
+    from .render import VIDEO_SUFFIXES
     from .usd import SUFFIXES, check_recording_path
 
     if args.frames is not None and args.frames < 1:
@@ -62,8 +63,8 @@ def demo_main(args) -> None:
     check_output_path(args.out, "--out", SUFFIXES)
     if args.video:
         check_output_path(args.video, "--video", VIDEO_SUFFIXES)
-    hand = load_hand(args.hand)
-    check_recording_path(args.out, "--out", hand, 1.0 / 90.0)
+    hand = hand_option(args.hand)
+    check_recording_path(args.out, "--out", hand, TRIAL_DT)
     r = run_demo(args.out, args.length, args.task, args.strategy, args.device, args.seed, hand=hand,
                  object_size=args.object_size, frames=args.frames, progress=True)  # fmt: skip
     print(f"softhand demo: {r.task} cube, strategy {r.strategy}, user hand {r.hand_length * 100:.1f} cm "
@@ -73,4 +74,4 @@ def demo_main(args) -> None:
     print(f"  penetration     {r.max_penetration_mm:.2f} mm at most")
     print(f"  output          {args.out} and its frames in {args.out}.frames/")
     if args.video:
-        write_video(args.out, args.video, args.device)
+        report_video(args.out, args.video, args.device)

@@ -324,9 +324,9 @@ def add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true",
                         help=f"small version: {len(QUICK_LENGTHS)} hand sizes, {QUICK_TRIALS} trial each (a few minutes on a CPU)")
     parser.add_argument("--trials", type=int, help=f"trials per user and condition (default {FULL_TRIALS}, --quick {QUICK_TRIALS})")
-    parser.add_argument("--lengths", type=float, nargs="+", metavar="M", help="users' hand lengths in metres")
-    parser.add_argument("--tasks", nargs="+", choices=tuple(TASKS), default=["fine", "gross"])
-    parser.add_argument("--strategies", nargs="+", choices=STRATEGIES, default=list(STRATEGIES))
+    parser.add_argument("--lengths", type=float, nargs="+", metavar="M", help=f"users' hand lengths, m (default: {len(FULL_LENGTHS)} from {FULL_LENGTHS[0]} to {FULL_LENGTHS[-1]}; --quick {QUICK_LENGTHS})")
+    parser.add_argument("--tasks", nargs="+", choices=tuple(TASKS), default=["fine", "gross"], help="fine: 1 cm cube, gross: 6 cm cube")
+    parser.add_argument("--strategies", nargs="+", choices=STRATEGIES, default=list(STRATEGIES), help="retargeting strategies to compare")
     parser.add_argument("--device", default="cpu", help="Warp device: cpu or cuda")
     parser.add_argument("--out-dir", default=".", help="existing folder for results.csv, results.md, results.png")
     parser.add_argument("--seed", type=int, default=0, help="seeds the users and every trial's noise")

@@ -110,8 +110,8 @@ class Camera:
 
 
 DEFAULT_ELEVATION = float(np.radians(20.0))
-"""rad: the default camera looks down on the scene from 20 degrees above the horizontal, low enough to
-see under the fingers of a hand held palm down..."""
+"""rad: the default camera looks down on the scene from 20 degrees above the horizontal (a hand held palm
+down over the floor shows its palm only from below the floor; from this low the pinch is seen side on)..."""
 DEFAULT_AZIMUTH = float(np.radians(210.0))
 """rad: ...from 210 degrees about +Y from +Z toward +X: the eye is on the -Z, -X side, where the shipped
 right hand's fingertips (rest direction -Z) and thumb (-X) point, facing the thumb-index pinch and the

@@ -22,6 +22,8 @@ from .scenario import HOLDING_PHASES, RELEASED_PHASES, PickAndDropTask, Syntheti
 from .simulator import Simulator
 from .usd import UsdRecorder
 
+TRIAL_DT = 1.0 / 90.0  # s: one simulated frame per tracked frame
+
 LIFTED = 0.005
 """m: the cube counts as lifted once its lowest point is this high above the floor."""
 IN_HAND_MARGIN = 0.01
@@ -244,7 +246,7 @@ def run_trial(
     half = 0.5 * task.cube_size
     cube = Box(half_extents=(half, half, half), mass=task.cube_mass, position=task.cube_centre_start,
                friction=task.friction)  # fmt: skip
-    sim = Simulator(hand, objects=[cube], friction=task.friction, device=device)
+    sim = Simulator(hand, objects=[cube], friction=task.friction, dt=TRIAL_DT, device=device)
     log = _FrameLog()
     reviews: list[_AttemptReview] = []
     start_point, start_time = None, 0.0

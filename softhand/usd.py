@@ -44,8 +44,10 @@ from .usd_scene import (
 
 SUFFIXES = (".usda", ".usdc")
 FOLDER_SUFFIX = ".frames"
-CLIP_NAME = re.compile(r"^(\d{5,}|scene|manifest)\.usdc$|^tmp-")
 TEMPORARY_PREFIX = "tmp-"
+RECORDING_FILE = re.compile(r"^(\d{5,}|scene|manifest)\.usdc$")  # what a recording's folder holds
+# Characters a usda asset path or name cannot carry as written (USD has no escapes for them).
+UNSAFE_NAME = re.compile(r"[@\\\"\x00-\x1f]")
 
 
 def frames_folder(path: str | os.PathLike) -> Path:
@@ -56,10 +58,14 @@ def frames_folder(path: str | os.PathLike) -> Path:
 
 def check_recording_path(path: str | os.PathLike, name: str, hand: Hand, dt: float, tetmesh: bool = False) -> Path:
     """``path`` as a Path if a recording of ``hand`` (step ``dt``, s) can start there: a ``.usda`` or
-    ``.usdc`` that can be written, with twice its first clip's size free; errors name ``name``."""
+    ``.usdc`` that can be written, with twice its first clip's uncompressed arrays free (about 4 MB
+    for the default hand); errors name ``name``."""
+    p = check_output_path(path, name, SUFFIXES)
+    if UNSAFE_NAME.search(p.name):
+        raise ValueError(f"{name}: a USD asset path cannot hold @, a backslash, a double quote or control characters, got {str(p)!r}")
     frames = max(1, round(1.0 / dt))
     values_per_frame = 2 * len(np.unique(hand.surface_faces)) + (len(hand.rest_vertices) if tetmesh else 0) + 3 * 21
-    return check_output_path(path, name, SUFFIXES, needed_bytes=2 * 16 * 3 * values_per_frame * frames)
+    return check_output_path(path, name, SUFFIXES, needed_bytes=2 * 12 * values_per_frame * frames)
 
 
 class UsdRecorder:
@@ -86,8 +92,6 @@ class UsdRecorder:
         if not isinstance(sim, Simulator):
             raise ValueError(f"sim must be a softhand.Simulator, got {type(sim).__name__}")
         self.path = check_recording_path(path, "path", sim.hand, sim.dt, tetmesh)
-        if "@" in self.path.name:
-            raise ValueError(f"path: USD asset paths cannot hold '@', got {str(self.path)!r}")
         self.flush_frames = max(1, round(1.0 / sim.dt)) if flush_frames is None else integer("flush_frames", flush_frames, minimum=1)
         self.folder = frames_folder(self.path)
         if self.folder.exists() and not self.folder.is_dir():
@@ -95,7 +99,9 @@ class UsdRecorder:
         self.sim = sim
         self._closed = False
         self._clips: list[tuple[float, str]] = []  # (first time code, file name) of each written clip
+        self._root_clips = -1  # how many clips the root on disk names (-1: no root written yet)
         self._first: float | None = None
+        self._last_recorded: float | None = None
         self._last_flushed: float | None = None
         self._pending: dict[str, list[tuple[float, object]]] = {}
         self._pending_frames = 0
@@ -111,8 +117,11 @@ class UsdRecorder:
         self._tracked_parents = tracked_skeleton_layout().parents
         self._varying = _varying_attributes(self._paths, len(sim.objects), self._tetmesh)
 
+        # In this order, the file at path names only files that exist at every instant, also when it
+        # replaces an earlier recording: first an empty stage, then the old clips go, then the new scene.
         self.folder.mkdir(exist_ok=True)
-        self._remove_clips()
+        self._write_root(scene=False)
+        self._remove_recording_files()
         self._export(stage.GetRootLayer(), "scene.usdc")
         self._export(_attribute_layer(self._varying), "manifest.usdc")
         self._write_root()
@@ -133,6 +142,9 @@ class UsdRecorder:
         if target is not None:
             target = check_pose(hand.skeleton, target, "target")
         t = float(self.sim.frame)
+        if self._last_recorded is not None and t <= self._last_recorded:
+            raise ValueError(f"record: frame {t:g} is not after the last recorded frame {self._last_recorded:g} "
+                             "(a reset simulator needs a new recorder)")  # fmt: skip
         x = self.sim.vertices()
         skin = x[self._skin_ids]
         values = {
@@ -160,6 +172,7 @@ class UsdRecorder:
         for key, value in values.items():
             self._pending.setdefault(key, []).append((t, value))
         self._first = t if self._first is None else self._first
+        self._last_recorded = t
         self._pending_frames += 1
         if self._pending_frames >= self.flush_frames:
             self.flush()
@@ -179,28 +192,29 @@ class UsdRecorder:
         if not self._pending_frames:
             return
         clip = _attribute_layer(self._varying)
-        last, size = None, 0
+        size = 0
         for key, samples in self._pending.items():
             attribute = self._varying[key][0]
             for t, value in samples:
                 clip.SetTimeSample(attribute, t, value)
-                size += 16 * len(value) if hasattr(value, "__len__") else 32
-                last = t
+                size += 12 * len(value) if hasattr(value, "__len__") else 32
         name = f"{len(self._clips):05d}.usdc"
-        first = self._pending[next(iter(self._pending))][0][0]
+        first = min(samples[0][0] for samples in self._pending.values())
         self._export(clip, name, size)
         self._pending = {}
         self._pending_frames = 0
         self._clips.append((first, name))
-        self._last_flushed = last
+        self._last_flushed = self._last_recorded
         self._write_root()
 
     def close(self) -> None:
         """Flush the last frames and leave the recording complete (safe to call twice)."""
         if self._closed:
             return
-        self._closed = True
         self.flush()
+        if self._root_clips != len(self._clips):  # a flush interrupted between its clip and the root
+            self._write_root()
+        self._closed = True
 
     def __enter__(self) -> "UsdRecorder":
         return self
@@ -215,14 +229,19 @@ class UsdRecorder:
         except OSError:
             pass  # the run's own error is the one to report
 
-    def _write_root(self) -> None:
+    def _write_root(self, scene: bool = True) -> None:
+        """The root layer at ``path``: the stage settings, the scene as sublayer (unless ``scene`` is
+        False: an empty stage) and the clips written so far."""
         from pxr import Sdf
 
-        text = _root_text(self.sim.dt, self.folder.name, self._clips, self._first, self._last_flushed)
+        clips = list(self._clips)
+        text = _root_text(self.sim.dt, self.folder.name if scene else None, clips, self._first, self._last_flushed)
         layer = Sdf.Layer.CreateAnonymous(".usda")
-        layer.ImportFromString(text)
+        if not layer.ImportFromString(text):
+            raise ValueError(f"path: USD could not build the root layer for {str(self.path)!r}")
         tmp = self.folder / f"{TEMPORARY_PREFIX}root{self.path.suffix.lower()}"
         self._export(layer, tmp.name, final=self.path)
+        self._root_clips = len(clips)
 
     def _export(self, layer, name: str, size: int = 0, final: Path | None = None) -> None:
         """``layer`` (about ``size`` bytes of samples) to ``folder/name`` (or ``final``) by way of a
@@ -248,10 +267,10 @@ class UsdRecorder:
             return "no frame was written"
         return f"frames {self._first:g}-{self._last_flushed:g} are kept in {str(self.path)!r}"
 
-    def _remove_clips(self) -> None:
+    def _remove_recording_files(self) -> None:
         """Delete the clips and temporaries of an earlier recording at this path (nothing else)."""
         for entry in self.folder.iterdir():
-            if entry.is_file() and CLIP_NAME.match(entry.name):
+            if entry.is_file() and (RECORDING_FILE.match(entry.name) or entry.name.startswith(TEMPORARY_PREFIX)):
                 entry.unlink()
 
 
@@ -328,13 +347,14 @@ def _attribute_layer(varying: dict[str, tuple]):
     return layer
 
 
-def _root_text(dt: float, folder: str, clips: list[tuple[float, str]], first: float | None, last: float | None) -> str:
-    """The root layer: stage settings, the scene as sublayer, and the value clips written so far."""
+def _root_text(dt: float, folder: str | None, clips: list[tuple[float, str]], first: float | None, last: float | None) -> str:
+    """The root layer: stage settings, the scene in ``folder`` as sublayer (none if None), and the value
+    clips written so far."""
     rate = 1.0 / dt
     start = 0.0 if first is None else first
     end = start if last is None else last
     clip_metadata = ""
-    if clips:
+    if clips and folder is not None:
         assets = ", ".join(f"@./{folder}/{name}@" for _, name in clips)
         active = ", ".join(f"({t:.17g}, {k})" for k, (t, _) in enumerate(clips))
         clip_metadata = f"""(
@@ -350,12 +370,12 @@ def _root_text(dt: float, folder: str, clips: list[tuple[float, str]], first: fl
     return f"""#usda 1.0
 (
     defaultPrim = "World"
-    doc = "softhand recording: the prims are in {folder}/scene.usdc, the frames in the value clips beside it"
+    doc = "softhand recording: the prims and the frames (value clips) are in the folder beside this file"
     endTimeCode = {end:.17g}
     framesPerSecond = {rate:.17g}
     metersPerUnit = 1
     startTimeCode = {start:.17g}
-    subLayers = [@./{folder}/scene.usdc@]
+    subLayers = [{"" if folder is None else f"@./{folder}/scene.usdc@"}]
     timeCodesPerSecond = {rate:.17g}
     upAxis = "Y"
 )

@@ -25,12 +25,10 @@ import numpy as np
 
 from .kinematics import tips_of_bones
 from .objects import Box, Capsule, MeshObject, RigidObject, Sphere
+from .render import FLOOR_COLORS, OBJECT_COLORS, SKIN_COLOR
 from .simulator import Simulator
 from .skeleton import BONE_NAMES, PARENTS, Skeleton
 
-SKIN_COLOR = (0.93, 0.72, 0.6)
-OBJECT_COLOR = (0.3, 0.5, 0.9)
-FLOOR_COLOR = (0.6, 0.6, 0.6)
 DIGITS = ("thumb", "index", "middle", "ring", "pinky")
 # The parents of the tracked joints, in TrackedHand order (wrist, then each digit palm to tip).
 TRACKED_PARENTS = np.array([-1] + [0 if k == 0 else 1 + 4 * d + k - 1 for d in range(5) for k in range(4)], dtype=np.int64)
@@ -125,8 +123,8 @@ def define_skeleton(stage, root_path: str, layout: SkeletonLayout, rest_world: n
     return animation.GetPrim()
 
 
-def define_shape(stage, path: str, obj: RigidObject) -> None:
-    """The USD prim of a rigid object's shape in its frame, with its collision schema."""
+def define_shape(stage, path: str, obj: RigidObject, color: tuple[float, float, float]) -> None:
+    """The USD prim of a rigid object's shape in its frame, with its collision schema and ``color``."""
     from pxr import Gf, UsdGeom, UsdPhysics, Vt
 
     if isinstance(obj, Box):
@@ -155,11 +153,11 @@ def define_shape(stage, path: str, obj: RigidObject) -> None:
         UsdPhysics.MeshCollisionAPI.Apply(shape.GetPrim()).CreateApproximationAttr(UsdPhysics.Tokens.convexHull)
     else:
         raise ValueError(f"objects: no USD shape for {type(obj).__name__}")
-    shape.CreateDisplayColorAttr(Vt.Vec3fArray([OBJECT_COLOR]))
+    shape.CreateDisplayColorAttr(Vt.Vec3fArray([color]))
     UsdPhysics.CollisionAPI.Apply(shape.GetPrim())
 
 
-def define_rigid_body(stage, path: str, obj: RigidObject, friction: float) -> None:
+def define_rigid_body(stage, path: str, obj: RigidObject, friction: float, color: tuple[float, float, float]) -> None:
     """An object's Xform as a UsdPhysics rigid body: mass, centre of mass and principal inertia (kg,
     m, kg m^2), its shape and its friction material; translate and orient ops for the time samples."""
     from pxr import Gf, UsdGeom, UsdPhysics
@@ -179,7 +177,7 @@ def define_rigid_body(stage, path: str, obj: RigidObject, friction: float) -> No
     x, y, z, w = matrix_quaternions(axes[None])[0]
     mass.CreateDiagonalInertiaAttr(Gf.Vec3f(*moments.tolist()))
     mass.CreatePrincipalAxesAttr(Gf.Quatf(float(w), float(x), float(y), float(z)))
-    define_shape(stage, f"{path}/Shape", obj)
+    define_shape(stage, f"{path}/Shape", obj, color)
     _bind_friction(stage, stage.GetPrimAtPath(f"{path}/Shape"), friction)
 
 
@@ -246,7 +244,7 @@ def define_static_scene(stage, sim: Simulator, rest_bones: np.ndarray, tetmesh: 
     if sim.objects:
         UsdGeom.Scope.Define(stage, "/World/Objects")
     for k, obj in enumerate(sim.objects):
-        define_rigid_body(stage, f"/World/Objects/object{k}", obj, sim.friction)
+        define_rigid_body(stage, f"/World/Objects/object{k}", obj, sim.friction, OBJECT_COLORS[k % len(OBJECT_COLORS)])
 
     floor = UsdGeom.Mesh.Define(stage, "/World/Floor")
     y = sim.floor
@@ -254,7 +252,7 @@ def define_static_scene(stage, sim: Simulator, rest_bones: np.ndarray, tetmesh: 
     floor.CreateFaceVertexCountsAttr(Vt.IntArray([4]))
     floor.CreateFaceVertexIndicesAttr(Vt.IntArray([0, 1, 2, 3]))
     floor.CreateExtentAttr(Vt.Vec3fArray([(-0.5, y, -0.5), (0.5, y, 0.5)]))
-    floor.CreateDisplayColorAttr(Vt.Vec3fArray([FLOOR_COLOR]))
+    floor.CreateDisplayColorAttr(Vt.Vec3fArray([FLOOR_COLORS[1]]))
     UsdPhysics.CollisionAPI.Apply(floor.GetPrim())
     return paths
 

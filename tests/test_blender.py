@@ -37,7 +37,7 @@ def test_blender_imports_armatures_a_deforming_skin_and_the_objects(tmp_path):
     if python is None:
         pytest.skip("no interpreter with bpy (pip install bpy in a Python 3.11 environment, then SOFTHAND_BLENDER_PYTHON)")
     path = tmp_path / "demo.usda"
-    sh.run_demo(str(path), frames=30)
+    sh.run_demo(str(path), frames=100)  # two clips of 90 and 10 frames
     done = subprocess.run([python, str(SCRIPT), str(path)], capture_output=True, text=True, timeout=600)
     line = next(l for l in done.stdout.splitlines() if l.startswith("SOFTHAND-REPORT "))
     report = json.loads(line.split(" ", 1)[1])

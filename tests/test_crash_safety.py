@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from pxr import Usd
 
-from softhand.usd import CLIP_NAME, frames_folder
+from softhand.usd import RECORDING_FILE, TEMPORARY_PREFIX, UsdRecorder, frames_folder
 
 RECORD_FOREVER = textwrap.dedent(
     """
@@ -55,7 +55,7 @@ def check_survivor(path: Path) -> float:
     """The recording at ``path`` opens with frames 1..end all there; nothing but the file and its
     folder beside it. Returns end."""
     assert sorted(p.name for p in path.parent.iterdir()) == [path.name, frames_folder(path).name]
-    stray = [p.name for p in frames_folder(path).iterdir() if not CLIP_NAME.match(p.name)]
+    stray = [p.name for p in frames_folder(path).iterdir() if not (RECORDING_FILE.match(p.name) or p.name.startswith(TEMPORARY_PREFIX))]
     assert not stray, stray
     stage = Usd.Stage.Open(str(path))
     end = stage.GetEndTimeCode()
@@ -77,9 +77,21 @@ def test_kill_9_keeps_every_flushed_frame(tmp_path, extra_delay):
         process.wait()
     end = check_survivor(path)
     assert end >= 20.0 and end % 10 == 0
-    # Any temporary a kill caught mid-write lives inside the folder and goes with the next recording.
-    leftovers = [p.name for p in frames_folder(path).iterdir() if p.name.startswith("tmp-")]
-    assert all(CLIP_NAME.match(name) for name in leftovers)
+
+
+def test_the_next_recording_removes_what_a_kill_left_in_the_folder(hand, tmp_path):
+    """A kill within a write can leave a temporary inside the folder (never beside the file); the next
+    recorder of that path removes it with the old clips, and nothing else of the folder."""
+    import softhand as sh
+
+    path = tmp_path / "again.usda"
+    folder = frames_folder(path)
+    folder.mkdir()
+    for name in ("tmp-00003.usdc", "tmp-root.usda", "00007.usdc", "notes.txt"):
+        (folder / name).write_text("left by a killed run")
+    with UsdRecorder(path, sh.Simulator(hand)) as rec:
+        rec.record()
+    assert sorted(p.name for p in folder.iterdir()) == ["00000.usdc", "manifest.usdc", "notes.txt", "scene.usdc"]
 
 
 @pytest.mark.parametrize(("sig", "status", "word"), [(signal.SIGINT, 130, "interrupted (Ctrl-C)"), (signal.SIGTERM, 143, "terminated (SIGTERM)")])

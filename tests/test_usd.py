@@ -136,6 +136,9 @@ def test_bad_paths_raise_and_a_failed_run_keeps_its_frames(hand, tmp_path):
         UsdRecorder(None, sim)
     with pytest.raises(ValueError, match="flush_frames"):
         UsdRecorder(tmp_path / "x.usda", sim, flush_frames=0)
+    for name in ('q"uote.usda', "back\\slash.usda", "at@.usda"):
+        with pytest.raises(ValueError, match="path"):
+            UsdRecorder(tmp_path / name, sim)
     with UsdRecorder(tmp_path / "target.usda", sim) as rec:
         with pytest.raises(ValueError, match="target"):
             rec.record(target=np.zeros(3))
@@ -146,6 +149,10 @@ def test_bad_paths_raise_and_a_failed_run_keeps_its_frames(hand, tmp_path):
             rec.record()
             raise RuntimeError("simulated failure")
     assert Usd.Stage.Open(str(tmp_path / "failed.usda")).GetEndTimeCode() == sim.frame
+    with UsdRecorder(tmp_path / "reset.usda", sim) as rec:
+        rec.record()
+        with pytest.raises(ValueError, match="not after the last recorded frame"):
+            rec.record()  # the same frame again (as after sim.reset())
     assert not [p for p in tmp_path.rglob("*") if p.name.startswith((".", "tmp-"))]
 
 
@@ -174,3 +181,42 @@ def test_quaternions_of_matrices():
     for M, (x, y, z, w) in zip(R, matrix_quaternions(R)):
         assert np.linalg.norm([x, y, z, w]) == pytest.approx(1.0)
         np.testing.assert_allclose(np.array(Gf.Matrix3d(Gf.Rotation(Gf.Quatd(w, x, y, z))).GetTranspose()), M, atol=1e-12)
+
+
+def test_the_end_is_the_last_frame_when_the_target_comes_and_goes(hand, tmp_path):
+    """The target only at some frames (tracking lost at a clip's end): every clip ends at its last frame."""
+    sim = sh.Simulator(hand)
+    path = tmp_path / "gaps.usda"
+    with UsdRecorder(path, sim, flush_frames=4) as rec:
+        for f in range(1, 13):
+            sim.step()
+            rec.record(target=hand.zero_pose() if f in (2, 10) else None)
+            if f == 4:
+                assert Usd.Stage.Open(str(path)).GetEndTimeCode() == 4.0
+    stage = Usd.Stage.Open(str(path))
+    assert (stage.GetStartTimeCode(), stage.GetEndTimeCode()) == (1.0, 12.0)
+    target = UsdGeom.Imageable(stage.GetPrimAtPath("/World/Target"))
+    assert [target.ComputeVisibility(t) for t in (2, 3, 10, 12)] == ["inherited", "invisible", "inherited", "invisible"]
+
+
+def test_an_interrupted_flush_is_completed_by_close(hand, tmp_path, monkeypatch):
+    """Ctrl-C between a clip and the root that names it: close() still names the clip."""
+    sim = sh.Simulator(hand)
+    path = tmp_path / "interrupted.usda"
+    rec = UsdRecorder(path, sim, flush_frames=2)
+    write_root = rec._write_root
+    calls = {"n": 0}
+
+    def interrupted_once(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 1:
+            raise KeyboardInterrupt
+        write_root(*args, **kwargs)
+
+    monkeypatch.setattr(rec, "_write_root", interrupted_once)
+    with pytest.raises(KeyboardInterrupt):
+        for _ in range(2):
+            sim.step()
+            rec.record()
+    rec.close()
+    assert Usd.Stage.Open(str(path)).GetEndTimeCode() == 2.0
