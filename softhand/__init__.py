@@ -23,13 +23,14 @@ from .scenario import PickAndDropTask, SyntheticUser, make_task, make_user
 from .sim_model import Material
 from .simulator import Simulator
 from .solver import SolverSettings
+from .state import State
 from .tracking import TrackedHand, read_tracking
 from .trial import TrialResult, run_trial
 from .usd import UsdRecorder
 
 __all__ = ["FORMAT_VERSION", "RESOLUTIONS", "Hand", "build_hand", "load_hand", "mirror_hand"]
 __all__ += ["Retargeter", "TrackedHand", "read_tracking", "resample"]
-__all__ += ["Material", "Simulator", "SolverSettings", "UsdRecorder"]
+__all__ += ["Material", "Simulator", "SolverSettings", "State", "UsdRecorder"]
 __all__ += ["Box", "Capsule", "MeshObject", "Sphere"]
 __all__ += ["render_stage", "render_to_png", "render_video"]
 __all__ += ["PickAndDropTask", "SyntheticUser", "TrialResult", "make_task", "make_user", "run_demo", "run_trial"]

@@ -164,6 +164,8 @@ class RestGeometry:
     segments: tuple[Segment, ...]
 
 
+N_BONES = 16
+"""Bones of a hand: the palm (with the wrist) and three per digit, MANO's skeleton."""
 FINGER_BONE_START = {"index": 1, "middle": 4, "pinky": 7, "ring": 10, "thumb": 13}
 """Index of the first (most proximal) bone of each finger in MANO order."""
 
@@ -187,9 +189,9 @@ def rest_geometry(length: float, proportions: HandProportions = DEFAULT_PROPORTI
     ends = np.zeros((16, 3))
     dirs = np.zeros((16, 3))
     dorsal = np.zeros((16, 3))
-    radii = np.zeros(16)
+    radii = np.zeros(N_BONES)
     tips = np.zeros((5, 3))
-    segments: list[Segment | None] = [None] * 16
+    segments: list[Segment | None] = [None] * N_BONES
 
     def chain(first_bone: int, start: np.ndarray, seg_dirs, seg_lengths, seg_radii, nail) -> np.ndarray:
         p = start

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .anthropometry import RestGeometry, palm_metacarpals
+from .anthropometry import N_BONES, RestGeometry, palm_metacarpals
 
 
 @dataclass(frozen=True)
@@ -60,7 +60,7 @@ def attach_skin(
     nearest = np.argmin(rel, axis=0)
     claimed = interior & (rel[nearest, np.arange(len(vertices))] < reach)
     owner = np.where(claimed, nearest, -1)
-    for b in range(16):
+    for b in range(N_BONES):
         if np.count_nonzero(owner == b) >= min_nodes:
             continue
         order = np.argsort(np.where(owner == -1, rel[b], np.inf))

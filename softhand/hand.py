@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from . import kinematics
-from .anthropometry import DEFAULT_PROPORTIONS, TIP_ORDER, HandProportions, rest_geometry
+from .anthropometry import DEFAULT_PROPORTIONS, N_BONES, TIP_ORDER, HandProportions, rest_geometry
 from .attachment import Attachment, attach_skin
 from .checks import file_path
 from .files import check_output_path, write_atomically
@@ -545,13 +545,13 @@ def _check_consistent(hand: Hand, path: Path) -> None:
         problems.append("length")
     if (
         sk.joint_positions.shape != (16, 3) or sk.dof_limits.shape != (hand.n_dofs, 2)
-        or not _indices_within(sk.dof_bones, (n_joint_dofs,), 16) or not _finite_of_shape(sk.dof_axes, (n_joint_dofs, 3))
-        or not _indices_within(sk.tip_bones, (5,), 16) or not _finite_of_shape(sk.tip_local, (5, 3))
+        or not _indices_within(sk.dof_bones, (n_joint_dofs,), N_BONES) or not _finite_of_shape(sk.dof_axes, (n_joint_dofs, 3))
+        or not _indices_within(sk.tip_bones, (5,), N_BONES) or not _finite_of_shape(sk.tip_local, (5, 3))
         or not _finite_of_shape(sk.joint_positions, (16, 3))
     ):  # fmt: skip
         problems.append("skeleton")
     at = hand.attachment
-    if not (_indices_within(at.nodes, (len(at.nodes),), n) and _indices_within(at.bones, (len(at.nodes),), 16)
+    if not (_indices_within(at.nodes, (len(at.nodes),), n) and _indices_within(at.bones, (len(at.nodes),), N_BONES)
             and _finite_of_shape(at.local, (len(at.nodes), 3))):  # fmt: skip
         problems.append("attachment")
     if not (_finite_of_shape(hand.bone_ends, (16, 3)) and _finite_of_shape(hand.bone_radii, (16,))):

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .checks import float_array
+from .anthropometry import N_BONES
 from .skeleton import N_ROOT_DOFS, PARENTS, Skeleton
 
 
@@ -96,7 +97,7 @@ def forward_kinematics(skeleton: Skeleton, q: np.ndarray) -> tuple[np.ndarray, n
     dof = 0
     n_joint = len(skeleton.dof_bones)
     rest = skeleton.joint_positions
-    for b in range(1, 16):
+    for b in range(1, N_BONES):
         p = PARENTS[b]
         R = rot[p].copy()
         while dof < n_joint and skeleton.dof_bones[dof] == b:
@@ -167,7 +168,7 @@ def joint_angles(skeleton: Skeleton, transforms: np.ndarray) -> np.ndarray:
     q = np.zeros(skeleton.n_dofs)
     q[0:3] = T[0, :3, 3]
     q[3:6] = log_so3(T[0, :3, :3])
-    for bone in range(1, 16):
+    for bone in range(1, N_BONES):
         dofs = np.flatnonzero(skeleton.dof_bones == bone)
         R = T[PARENTS[bone], :3, :3].T @ T[bone, :3, :3]
         axes = skeleton.dof_axes[dofs]

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .anthropometry import N_BONES
 from .hand import Hand
 from .kinematics import axis_angle_matrix, exp_so3, log_so3
 from .skin import round_box_sdf
@@ -95,7 +96,7 @@ def _levelling(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _bone_samples(hand: Hand, skip: set[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(bones, bone-frame points, radii) along the axis of every bone not in ``skip``."""
     bones, points, radii = [], [], []
-    for b in range(16):
+    for b in range(N_BONES):
         if b in skip:
             continue
         for t in np.linspace(0.0, 1.0, BONE_SAMPLES):

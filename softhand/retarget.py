@@ -29,7 +29,7 @@ import warp as wp
 from kernels import retarget_kernels as rk
 
 from . import kinematics
-from .anthropometry import FINGER_BONE_START, TIP_ORDER
+from .anthropometry import FINGER_BONE_START, N_BONES, TIP_ORDER
 from .checks import float_array, integer, number, warp_device
 from .hand import Hand
 from .skeleton import N_ROOT_DOFS, PARENTS
@@ -357,7 +357,7 @@ class _FitSolver:
         self.previous, self.mode = z((n, nd)), z(n, int)
         scratch = [
             z(n, wp.mat33d), z(n, wp.vec3d), z((n, 21), wp.vec3d), z((n, 5), wp.vec3d), z((n, nd)), z((n, nd)),
-            z((n, 5)), z((n, 16), wp.mat33d), z((n, 16), wp.vec3d), z((n, nd - N_ROOT_DOFS), wp.vec3d),
+            z((n, 5)), z((n, N_BONES), wp.mat33d), z((n, N_BONES), wp.vec3d), z((n, nd - N_ROOT_DOFS), wp.vec3d),
             z((n, 5), wp.vec3d), z((n, 15, nd)), z((n, nd, nd)), z((n, nd)), z((n, nd, nd)), z((n, nd + 1, nd)),
             z((n, nd, nd)), z((n, 1, nd)), z((n, nd), int), z((n, nd), int), z((n, nd)),
         ]  # fmt: skip

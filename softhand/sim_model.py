@@ -14,7 +14,7 @@ import numpy as np
 from kernels import springs
 from kernels.elasticity import snh_lame
 
-from .anthropometry import palm_metacarpals
+from .anthropometry import N_BONES, palm_metacarpals
 from .checks import number
 from .hand import Hand
 from .kinematics import axis_angle_matrix, exp_so3
@@ -133,9 +133,9 @@ class Bodies:
 
 def _cylinder_parts(hand: Hand) -> list[list[tuple[np.ndarray, np.ndarray, float]]]:
     """Each bone as cylinders (start, end, radius): one per phalanx, the four metacarpals for the palm."""
-    parts: list[list[tuple[np.ndarray, np.ndarray, float]]] = [[] for _ in range(16)]
+    parts: list[list[tuple[np.ndarray, np.ndarray, float]]] = [[] for _ in range(N_BONES)]
     joints = hand.joint_positions
-    for b in range(1, 16):
+    for b in range(1, N_BONES):
         parts[b].append((joints[b], hand.bone_ends[b], BONE_RADIUS_FRACTION * hand.bone_radii[b]))
     palm_r = BONE_RADIUS_FRACTION * 0.5 * hand.bone_radii[0]
     for base, mcp in palm_metacarpals(joints, hand.length):
@@ -145,7 +145,7 @@ def _cylinder_parts(hand: Hand) -> list[list[tuple[np.ndarray, np.ndarray, float
 
 def bone_bodies(hand: Hand) -> Bodies:
     """Mass, centre of mass and principal second moments of each bone, from cylinders of bone."""
-    mass = np.zeros(16)
+    mass = np.zeros(N_BONES)
     com = np.zeros((16, 3))
     axes = np.zeros((16, 3, 3))
     moments = np.zeros((16, 3))
@@ -224,7 +224,7 @@ def joint_axis_terms(hand: Hand, material: Material) -> AxisTerms:
     """
     sk = hand.skeleton
     rows: list[tuple] = []
-    for bone in range(1, 16):
+    for bone in range(1, N_BONES):
         dofs = np.flatnonzero(sk.dof_bones == bone)
         parent = int(PARENTS[bone])
         limits = sk.dof_limits[N_ROOT_DOFS + dofs]
@@ -339,7 +339,7 @@ def build_hand_model(hand: Hand, material: Material, dt: float, objects=(), fric
     masses = node_masses(hand, material.density)
     mu, lam = snh_lame(material.youngs_modulus, material.poisson_ratio)
     n = hand.n_vertices
-    bones = np.arange(16)
+    bones = np.arange(N_BONES)
     zero = np.zeros(3)
     body_damping = np.concatenate([np.full(16, material.damping), np.zeros(n_bodies - 16)])
     inertia = (1.0 + material.damping * dt) / dt**2
@@ -360,7 +360,7 @@ def build_hand_model(hand: Hand, material: Material, dt: float, objects=(), fric
             np.einsum("bij,bjk->bki", bodies.rest_rot, bodies.moment_axes).reshape(-1, 3),
             (body_inertia[:, None] * bodies.moments).reshape(-1),
         ),
-        "track": s.add(springs.BODY_POINT, bones, zero, springs.FIXED, 0, bodies.rest_com[:16], material.track_stiffness),
+        "track": s.add(springs.BODY_POINT, bones, zero, springs.FIXED, 0, bodies.rest_com[:N_BONES], material.track_stiffness),
         "track_rot": s.add(
             springs.BODY_VECTOR,
             np.repeat(bones, 3),
@@ -376,7 +376,7 @@ def build_hand_model(hand: Hand, material: Material, dt: float, objects=(), fric
     groups["coupling"] = s.add(
         springs.BODY_POINT, a.bones, x[a.nodes] - bodies.rest_com[a.bones], springs.NODE, a.nodes, zero, material.coupling_stiffness
     )
-    children = np.arange(1, 16)
+    children = np.arange(1, N_BONES)
     parents = PARENTS[1:]
     joints = hand.joint_positions[children]
     groups["joint_anchor"] = s.add(
@@ -389,13 +389,13 @@ def build_hand_model(hand: Hand, material: Material, dt: float, objects=(), fric
         material.joint_stiffness,
     )
     samples = [o.surface_samples() - o.com_local() for o in objects]
-    floor_body = np.concatenate([np.full(len(p), 16 + k) for k, p in enumerate(samples)]) if objects else np.zeros(0)
+    floor_body = np.concatenate([np.full(len(p), N_BONES + k) for k, p in enumerate(samples)]) if objects else np.zeros(0)
     friction_of = [friction if o.friction is None else o.friction for o in objects]
     # Stiff enough that an object's weight on a sixth of its samples (a box's face) sinks it at most
     # RESTING_DEPTH: the penalty's resting depth does not grow with the mass.
     sample_stiffness = [np.full(len(p), max(material.contact_stiffness, 6.0 * o.total_mass() * STANDARD_GRAVITY / (len(p) * RESTING_DEPTH)))
                         for o, p in zip(objects, samples)]  # fmt: skip
-    owner = floor_body.astype(int) - 16
+    owner = floor_body.astype(int) - N_BONES
     pairs = [(s, o) for s in range(len(owner)) for o in range(len(objects)) if o != owner[s]]
     pair_sample, pair_object = (np.array(c, dtype=np.int32).reshape(-1) for c in zip(*pairs)) if pairs else (np.zeros(0, np.int32),) * 2
     return HandModel(

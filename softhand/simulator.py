@@ -18,11 +18,14 @@ from kernels import linalg, newton
 from kernels.object_contact import N_CONTACT_STATS
 
 from .checks import number, vector3, warp_device
+from .control import Control
+from .anthropometry import N_BONES
 from .hand import Hand
 from .kinematics import check_pose, exp_so3
 from .objects import RIGID_OBJECT_TYPES
 from .sim_model import Material, build_hand_model
 from .solver import NewtonSolver, SolverSettings
+from .state import State
 
 START_PENETRATION_WARNING = 1e-3
 """m: a contact deeper than this at the start of the first frame (or the first after
@@ -88,7 +91,7 @@ class Simulator:
         if settings is not None and not isinstance(settings, SolverSettings):
             raise ValueError(f"settings must be a softhand.SolverSettings, got {type(settings).__name__}")
         self.hand = hand
-        self.dt = number("dt", dt, positive=True)
+        self._dt = number("dt", dt, positive=True)
         self.floor = number("floor", floor)
         self.friction = number("friction", friction, minimum=0.0)
         self.replace_distance = number("replace_distance", replace_distance, positive=True)
@@ -109,12 +112,19 @@ class Simulator:
                 self.material.stick_distance,
                 self.material.contact_stiffness,
             )
+        self.control = Control(self.device)
         self._graph = None
         self._start_contacts = wp.zeros(N_CONTACT_STATS, dtype=wp.float64, device=self.device)
-        self._joint_minus_com = hand.joint_positions - self.model.bodies.rest_com[:16]
+        self._joint_minus_com = hand.joint_positions - self.model.bodies.rest_com[:N_BONES]
         self._target_root = np.zeros(3)
         self._replace_at: np.ndarray | None = None  # (4, 4) root frame to move the hand onto
         self.set_target(hand.zero_pose())
+
+    @property
+    def dt(self) -> float:
+        """The time step, s: fixed at construction (the model's stiffnesses and the captured frame
+        depend on it); build another Simulator for another step."""
+        return self._dt
 
     # --- driving --------------------------------------------------------------------------------
     def set_target(self, q: np.ndarray) -> None:
@@ -129,12 +139,7 @@ class Simulator:
             self._replace_at = T[0]
         self._target_root = T[0, :3, 3].copy()
         R = T[:, :3, :3]
-        com = T[:, :3, 3] - np.einsum("bij,bj->bi", R, self._joint_minus_com)
-        axes = np.transpose(R, (0, 2, 1)).reshape(-1, 3)  # R e_k for k = 0, 1, 2 (columns of R)
-        local_b = self._solver.springs["local_b"]
-        for group, values in (("track", com), ("track_rot", axes)):
-            rows = self.model.groups[group]
-            wp.copy(local_b[rows.start : rows.stop], wp.array(values, dtype=wp.vec3d, device=self.device))
+        self.control.set(T[:, :3, 3] - np.einsum("bij,bj->bi", R, self._joint_minus_com), R)
 
     def reset(self, q: np.ndarray | None = None) -> None:
         """Start over at frame 0 with the hand at rest, placed rigidly at the root pose of ``q`` (the
@@ -142,7 +147,7 @@ class Simulator:
         q = self.hand.zero_pose() if q is None else check_pose(self.hand.skeleton, q)
         R = exp_so3(q[3:6])
         t = q[0:3]
-        self._place_hand(self.model.rest_positions @ R.T + t, self.model.bodies.rest_com[:16] @ R.T + t,
+        self._place_hand(self.model.rest_positions @ R.T + t, self.model.bodies.rest_com[:N_BONES] @ R.T + t,
                          np.broadcast_to(R, (16, 3, 3)))  # fmt: skip
         self._solver.assume_contact()
         self.frame = 0
@@ -157,8 +162,8 @@ class Simulator:
         turn = root[:3, :3] @ current[:3, :3].T
         shift = root[:3, 3] - turn @ current[:3, 3]
         solver = self._solver
-        self._place_hand(self.vertices() @ turn.T + shift, solver.com.numpy()[:16] @ turn.T + shift,
-                         np.einsum("ij,bjk->bik", turn, solver.rot.numpy()[:16]))  # fmt: skip
+        self._place_hand(self.vertices() @ turn.T + shift, solver.com.numpy()[:N_BONES] @ turn.T + shift,
+                         np.einsum("ij,bjk->bik", turn, solver.rot.numpy()[:N_BONES]))  # fmt: skip
 
     def _place_hand(self, x: np.ndarray, com: np.ndarray, rot: np.ndarray) -> None:
         """Put the skin nodes at ``x`` (N, 3) and the 16 bones' centres and rotations at ``com`` (16, 3)
@@ -197,7 +202,7 @@ class Simulator:
             # launching (default hand, 39 -> 31 ms per frame) with bitwise equal results.
             if self._graph is None:
                 with wp.ScopedCapture(self.device) as capture:
-                    solver.frame(self.dt, self.material.damping, self.gravity)
+                    solver.frame(self.dt, self.material.damping, self.gravity, self.control)
                 self._graph = capture.graph
             wp.capture_launch(self._graph)
             nt = solver.nt.numpy()
@@ -232,6 +237,38 @@ class Simulator:
                 stacklevel=2,
             )
 
+    # --- the whole state --------------------------------------------------------------------------
+    def get_state(self) -> State:
+        """A copy of the dynamic state (positions, velocities, contact memory, frame count) and of the
+        control in force (the target of :meth:`set_target`):
+        :meth:`set_state` on this or another simulator of the same hand, objects and settings continues
+        from it bit for bit."""
+        arrays = {name: a.numpy().copy() for name, a in self._state_arrays().items()}
+        return State(self.frame, arrays, self._target_root.copy(), None if self._replace_at is None else self._replace_at.copy())
+
+    def set_state(self, state: State) -> None:
+        """Continue from ``state`` (:meth:`get_state`). A state of another scene (other arrays or
+        shapes) is a ``ValueError``, and the simulation is left as it was."""
+        if not isinstance(state, State):
+            raise ValueError(f"state must be a softhand.State, got {type(state).__name__}")
+        carried = self._state_arrays()
+        if set(state.arrays) != set(carried):
+            raise ValueError(f"state: holds {sorted(state.arrays)}, this simulator carries {sorted(carried)} (another scene)")
+        for name, a in carried.items():
+            values = np.asarray(state.arrays[name])
+            if values.shape != a.numpy().shape or not np.all(np.isfinite(values)):
+                raise ValueError(f"state: {name!r} has shape {values.shape} or non-finite values; this simulator's is {a.numpy().shape}")
+        for name, a in carried.items():
+            a.assign(np.ascontiguousarray(state.arrays[name], dtype=a.numpy().dtype))
+        self.frame = int(state.frame)
+        self._target_root = np.asarray(state.target_root, dtype=np.float64).copy()
+        self._replace_at = None if state.replace_at is None else np.asarray(state.replace_at, dtype=np.float64).copy()
+        self.stats = {}
+
+    def _state_arrays(self) -> dict[str, wp.array]:
+        """The solver's carried arrays and the control in force, by name."""
+        return {**self._solver.carried_arrays(), "control_bone_com": self.control.bone_com, "control_bone_axes": self.control.bone_axes}
+
     # --- reading the state ----------------------------------------------------------------------
     def vertices(self) -> np.ndarray:
         """(N, 3) tet node positions (m), a copy."""
@@ -239,8 +276,8 @@ class Simulator:
 
     def bone_transforms(self) -> np.ndarray:
         """(16, 4, 4) world transforms of the bone frames (origin at each bone's proximal joint)."""
-        R = self._solver.rot.numpy()[:16]
-        com = self._solver.com.numpy()[:16]
+        R = self._solver.rot.numpy()[:N_BONES]
+        com = self._solver.com.numpy()[:N_BONES]
         T = np.zeros((16, 4, 4))
         T[:, :3, :3] = R
         T[:, :3, 3] = com + np.einsum("bij,bj->bi", R, self._joint_minus_com)
@@ -250,8 +287,8 @@ class Simulator:
     def object_transforms(self) -> np.ndarray:
         """(n_objects, 4, 4) world transforms of the objects' frames."""
         n = len(self.objects)
-        R = self._solver.rot.numpy()[16:].reshape(n, 3, 3)
-        com = self._solver.com.numpy()[16:].reshape(n, 3)
+        R = self._solver.rot.numpy()[N_BONES:].reshape(n, 3, 3)
+        com = self._solver.com.numpy()[N_BONES:].reshape(n, 3)
         T = np.zeros((n, 4, 4))
         T[:, :3, :3] = R
         T[:, :3, 3] = com - np.einsum("bij,bj->bi", R, self.model.object_com_local)

@@ -17,6 +17,7 @@ import warp.sparse as wsp
 from kernels import elasticity, floor_contact, hand_energy, integrator, joint_axes, linalg, newton, object_contact, object_pair_contact, sample_contact, springs
 
 from .checks import integer, number
+from .control import Control
 from .sim_model import HandModel
 
 SAMPLE_MARGIN = 0.03
@@ -484,6 +485,24 @@ class NewtonSolver:
         )
         wp.launch(newton.newton_decide, 1, [self.ls, self.nt, self.energy_history, self.contact_stats, self.settings.hessian_period], device=d)
 
+    def carried_arrays(self) -> dict[str, wp.array]:
+        """Every array a frame carries over to the next, by name (:class:`softhand.state.State`):
+        positions and velocities (this frame's and the last's), spring targets, the contacts' lagged
+        data and the last frame's contact figures. The rest is rebuilt each frame."""
+        out = {
+            "x": self.x, "x_prev": self.x_prev, "v": self.v, "v_last": self.v_last,
+            "com": self.com, "com_prev": self.com_prev, "rot": self.rot, "rot_prev": self.rot_prev,
+            "vel": self.vel, "omega": self.omega, "vel_last": self.vel_last, "omega_last": self.omega_last,
+            "spring_targets": self.springs["local_b"], "contact_stats": self.contact_stats,
+            "floor_normal_force": self.floor[4], "floor_anchor": self.floor[5],
+        }  # fmt: skip
+        if self.n_skin:
+            out.update({f"contact_lag{k}": a for k, a in enumerate(self.contact_lag)})
+            out.update({f"sample_lag{k}": a for k, a in enumerate(self.sample_lag)})
+        if self.n_object_pairs:
+            out.update({f"object_pair_lag{k}": a for k, a in enumerate(self.object_pair_lag)})
+        return out
+
     def assume_contact(self) -> None:
         """Count the frame before the first (and a reset) as one with contacts when there are objects,
         so that the first frame runs plain Newton (``kernels.newton.hessian_due``)."""
@@ -563,12 +582,15 @@ class NewtonSolver:
             )
 
     # --- one frame ----------------------------------------------------------------------------
-    def frame(self, dt: float, damping: float, gravity: np.ndarray) -> None:
-        """Launch one implicit Euler frame: inertial targets, the Newton loop, velocities."""
+    def frame(self, dt: float, damping: float, gravity: np.ndarray, control: Control) -> None:
+        """Launch one implicit Euler frame: the control's and the inertial targets, the Newton loop,
+        velocities."""
         d, m = self.device, self.model
         g = m.groups
         sp_target = self.springs["local_b"]
         gvec = wp.vec3d(*gravity)
+        for targets, group in ((control.bone_com, "track"), (control.bone_axes, "track_rot")):
+            wp.launch(springs.copy_targets, len(targets), [targets, g[group].start, sp_target], device=d)
         wp.launch(integrator.node_inertia_targets, self.n_nodes, [self.x_prev, self.v, dt, damping, gvec, g["node_inertia"].start, sp_target], device=d)
         wp.launch(
             integrator.body_inertia_targets,

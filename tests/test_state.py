@@ -1,0 +1,89 @@
+"""Simulator.get_state / set_state / State.save / State.load: a run continued from a copy of its state,
+on a fresh simulator, is bitwise the run that never stopped; contact memory (friction anchors) and
+targets included."""
+
+import numpy as np
+import pytest
+
+import softhand as sh
+from softhand.bench import fist_pose, grasp_task
+
+
+def fist_frames(sim, hand, frames, start=0):
+    for f in range(start, start + frames):
+        sim.set_target(fist_pose(hand, 0.5 - 0.5 * np.cos(2 * np.pi * f / 60)))
+        sim.step()
+
+
+def test_a_restored_fist_continues_bitwise(hand, tmp_path):
+    straight = sh.Simulator(hand)
+    fist_frames(straight, hand, 40)
+    saved = straight.get_state()
+    fist_frames(straight, hand, 20, start=40)
+    path = tmp_path / "state.npz"
+    saved.save(path)
+    resumed = sh.Simulator(hand)
+    resumed.set_state(sh.State.load(path))
+    assert resumed.frame == 40
+    fist_frames(resumed, hand, 20, start=40)
+    assert resumed.frame == straight.frame == 60
+    np.testing.assert_array_equal(resumed.vertices(), straight.vertices())
+    np.testing.assert_array_equal(resumed.bone_transforms(), straight.bone_transforms())
+
+
+def test_a_restored_pinch_continues_bitwise_with_its_friction_anchors(hand):
+    """Mid-pinch (the cube held by friction), the state carries the contacts' anchors: a fresh
+    simulator set to it follows the same frames as the original."""
+    plan, sim = grasp_task(hand, "pinch")
+    sim.reset(plan.target(0.0))
+    targets = [plan.target(k * sim.dt) for k in range(170)]
+    for q in targets[:150]:
+        sim.set_target(q)
+        sim.step()
+    state = sim.get_state()
+    lagged_force = state.arrays["contact_lag0"].sum() + state.arrays["sample_lag3"].sum()
+    assert lagged_force > 0.1  # N: the pads press on the cube, their friction anchors are set
+    _, fresh = grasp_task(hand, "pinch")
+    fresh.set_state(state.copy())
+    for q in targets[150:170]:
+        for s in (sim, fresh):
+            s.set_target(q)
+            s.step()
+    np.testing.assert_array_equal(fresh.object_transforms(), sim.object_transforms())
+    np.testing.assert_array_equal(fresh.vertices(), sim.vertices())
+
+
+def test_bad_states_are_refused_and_change_nothing(hand, tmp_path):
+    sim = sh.Simulator(hand)
+    sim.step()
+    before = sim.get_state()
+    with_object = sh.Simulator(hand, objects=[sh.Box(half_extents=(0.01,) * 3, mass=0.01, position=(0.0, 0.1, 0.1))])
+    with pytest.raises(ValueError, match="another scene"):
+        sim.set_state(with_object.get_state())
+    broken = before.copy()
+    broken.arrays["x"] = broken.arrays["x"][:-1]
+    with pytest.raises(ValueError, match="'x'"):
+        sim.set_state(broken)
+    broken.arrays["x"] = np.full_like(before.arrays["x"], np.nan)
+    with pytest.raises(ValueError, match="non-finite"):
+        sim.set_state(broken)
+    with pytest.raises(ValueError, match="state"):
+        sim.set_state({"x": 1})
+    after = sim.get_state()
+    assert after.frame == before.frame
+    for name, values in before.arrays.items():
+        np.testing.assert_array_equal(after.arrays[name], values)
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="bad.npz"):
+        sh.State.load(tmp_path / "bad.npz")
+    with pytest.raises(FileNotFoundError, match="none.npz"):
+        sh.State.load(tmp_path / "none.npz")
+    with pytest.raises(ValueError, match="path"):
+        before.save(tmp_path / "state.txt")
+
+
+def test_dt_is_fixed_at_construction(hand):
+    sim = sh.Simulator(hand, dt=0.01)
+    assert sim.dt == 0.01
+    with pytest.raises(AttributeError):
+        sim.dt = 0.02
