@@ -1,7 +1,18 @@
 import numpy as np
 import pytest
+import warp as wp
 
 import softhand as sh
+
+DEVICES = ["cpu"] + ([f"cuda:{k}" for k in range(wp.get_cuda_device_count())] if wp.is_cuda_available() else [])
+"""Every Warp device here: tests that take a ``device`` argument run on each (as newton's
+``add_function_test(devices=...)``), so the CUDA-only paths (tiled CG, multi-row mat-vec, the one-launch
+energy) are tested wherever a GPU is present."""
+
+
+def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
+    if "device" in metafunc.fixturenames:
+        metafunc.parametrize("device", DEVICES)
 
 
 @pytest.fixture(scope="session")

@@ -47,13 +47,13 @@ def pinch_plan(hand):
 
 
 @pytest.mark.parametrize("kind", ["box", "sphere", "mesh"])
-def test_a_pinched_1cm_object_is_lifted_held_without_slip_and_dropped(hand, pinch_plan, kind):
+def test_a_pinched_1cm_object_is_lifted_held_without_slip_and_dropped(hand, pinch_plan, kind, device):
     """The grasping issue's acceptance case (a 1 cm, 5 g cube lifted 5 cm, held 1 s with slip < 1 mm,
     released onto the floor), and the same for a 12 mm ball and a cube given as a mesh."""
     plan = pinch_plan
     body = pinched_objects()[kind](plan.box_yaw)
     rest_height = body.position[1]
-    sim = sh.Simulator(hand, objects=[body])
+    sim = sh.Simulator(hand, objects=[body], device=device)
     result = run_pinch_lift(sim, plan)
     assert result.lift > 0.048
     assert result.hold_slip < 1e-3

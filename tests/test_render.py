@@ -61,8 +61,8 @@ def skin_points(path, frame):
     return np.array(UsdGeom.Mesh(stage.GetPrimAtPath("/World/Hand/Skin")).GetPointsAttr().Get(frame))
 
 
-def test_hand_objects_and_floor_are_where_they_project(recording):
-    image = render.render_stage(recording, frame=FRAME, width=WIDTH, height=HEIGHT)
+def test_hand_objects_and_floor_are_where_they_project(recording, device):
+    image = render.render_stage(recording, frame=FRAME, width=WIDTH, height=HEIGHT, device=device)
     assert image.shape == (HEIGHT, WIDTH, 3) and image.dtype == np.uint8
     scene = render.load_scene(recording, FRAME)
     assert scene.n_objects == 4

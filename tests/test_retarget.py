@@ -245,20 +245,20 @@ def test_stats(hand):
     assert "index_mcp_flexion" in at_limit and "middle_pip_flexion" not in at_limit
 
 
-def test_batch_matches_one_stream_at_a_time(hand):
+def test_batch_matches_one_stream_at_a_time(hand, device):
     rng = np.random.default_rng(10)
     streams = [smooth_sequence(SyntheticHand(L, varied_proportions(rng)), rng, frames=6) for L in (0.165, 0.2, 0.18)]
     streams[1][3] = sh.TrackedHand.invalid()
-    batch = sh.Retargeter(hand)
+    batch = sh.Retargeter(hand, device=device)
     batch.calibrate(streams[0][0])
     got = np.array([batch.retarget_batch([s[t] for s in streams]) for t in range(6)])
     assert batch.last_stats["fingertip_error"].shape == (3, 5)
     assert list(batch.last_stats["held"]) == [False, False, False]
     for k, stream in enumerate(streams):
-        single = sh.Retargeter(hand)
+        single = sh.Retargeter(hand)  # on the CPU: the reference for every device
         single.calibrate(streams[0][0])
         want = np.array([single.retarget(f) for f in stream])
-        np.testing.assert_allclose(got[:, k], want, atol=1e-12)
+        np.testing.assert_allclose(got[:, k], want, atol=1e-12 if device == "cpu" else 1e-9)
 
 
 def test_naive_recovers_its_own_poses_exactly(hand):

@@ -46,8 +46,8 @@ def test_energy_never_increases_within_a_solve(hand):
         assert np.all(np.diff(h) <= 1e-12 * np.abs(h).max()), h
 
 
-def test_fist_is_tracked_within_2mm_without_inverted_tets(hand):
-    sim = sh.Simulator(hand)
+def test_fist_is_tracked_within_2mm_without_inverted_tets(hand, device):
+    sim = sh.Simulator(hand, device=device)
     fist = fist_pose(hand, 1.0)
     stats = run(sim, 90, lambda f: fist * min(1.0, f / 30.0))
     err = bone_error(sim, fist)

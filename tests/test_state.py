@@ -15,20 +15,22 @@ def fist_frames(sim, hand, frames, start=0):
         sim.step()
 
 
-def test_a_restored_fist_continues_bitwise(hand, tmp_path):
-    straight = sh.Simulator(hand)
+def test_a_restored_fist_continues_bitwise(hand, tmp_path, device):
+    """Bitwise on the CPU; on CUDA the atomic sums' order varies from run to run, so to round-off."""
+    straight = sh.Simulator(hand, device=device)
     fist_frames(straight, hand, 40)
     saved = straight.get_state()
     fist_frames(straight, hand, 20, start=40)
     path = tmp_path / "state.npz"
     saved.save(path)
-    resumed = sh.Simulator(hand)
+    resumed = sh.Simulator(hand, device=device)
     resumed.set_state(sh.State.load(path))
     assert resumed.frame == 40
     fist_frames(resumed, hand, 20, start=40)
     assert resumed.frame == straight.frame == 60
-    np.testing.assert_array_equal(resumed.vertices(), straight.vertices())
-    np.testing.assert_array_equal(resumed.bone_transforms(), straight.bone_transforms())
+    tolerance = 0.0 if device == "cpu" else 1e-7  # m
+    np.testing.assert_allclose(resumed.vertices(), straight.vertices(), rtol=0, atol=tolerance)
+    np.testing.assert_allclose(resumed.bone_transforms(), straight.bone_transforms(), rtol=0, atol=tolerance)
 
 
 def test_a_restored_pinch_continues_bitwise_with_its_friction_anchors(hand):
