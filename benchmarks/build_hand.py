@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 import softhand as sh
-from softhand.tetmesh import mean_ratio_quality
+from softhand.hand.tetmesh import mean_ratio_quality
 
 
 def _fmt(values: list[float], digits: int) -> str:

@@ -19,9 +19,9 @@ import numpy as np
 import warp as wp
 
 import softhand as sh
-from softhand.bench import fist_pose, grasp_task
-from softhand.render import Floor, Scene, frame_camera, render_scene
-from softhand.tracking_synthetic import SyntheticHand
+from softhand.io.render import Floor, Scene, frame_camera, render_scene
+from softhand.study.bench import fist_pose, grasp_task
+from softhand.study.synthetic_hand import SyntheticHand
 
 
 def timed(fn, *args):

@@ -3,7 +3,7 @@
     python benchmarks/grip.py [--size 0.03] [--mass 0.3] [--squeezes 0.002 0.004 ...] [--device cpu]
 
 A user squeezes harder when a thing is heavy: the squeeze is how far inside the cube each pad's
-target lies (softhand.pinch.plan_pinch_lift), and the tracking springs turn it into grip. For a thumb
+target lies (softhand.study.pinch.plan_pinch_lift), and the tracking springs turn it into grip. For a thumb
 and index pinch and a whole-hand grasp (thumb against index, middle and ring) of one cube, each
 squeeze runs the scripted approach, close, 5 cm lift, 1 s hold and release, and prints the mean
 normal force in the hold, the lift, the slip in the hold and the deepest contact. Default hand.
@@ -17,8 +17,8 @@ import numpy as np
 import warp as wp
 
 import softhand as sh
-from softhand.bench import GRASP_CENTRE_Z, grasp_summary
-from softhand.pinch import plan_pinch_lift, run_pinch_lift
+from softhand.study.bench import GRASP_CENTRE_Z, grasp_summary
+from softhand.study.pinch import plan_pinch_lift, run_pinch_lift
 
 GRIPS = {"pinch": ("index",), "grasp": ("index", "middle", "ring")}
 

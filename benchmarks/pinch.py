@@ -4,7 +4,7 @@
     python benchmarks/pinch.py [--task pinch|grasp] [--device cpu] [--resolution default] [--squeeze M]
 
 The grip puts the thumb pad face to face with the index pad (pinch) or with the index, middle and ring
-pads (grasp) across the cube (softhand.pinch). Prints the cube's height over time, the lift, the slip
+pads (grasp) across the cube (softhand.study.pinch). Prints the cube's height over time, the lift, the slip
 during the hold, where the cube ends, and frame time and iterations with the fingers on the cube.
 These are the grasping issue's acceptance scenarios.
 """
@@ -16,7 +16,7 @@ import argparse
 import warp as wp
 
 import softhand as sh
-from softhand.bench import GRASP_TASKS, grasp_summary, run_grasp_task
+from softhand.study.bench import GRASP_TASKS, grasp_summary, run_grasp_task
 
 
 def main() -> None:

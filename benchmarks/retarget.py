@@ -2,13 +2,13 @@
 
     python benchmarks/retarget.py [--device cpu] [--hands 6] [--batch 1,16,64,256]
 
-Data: synthetic tracked hands of other sizes and skeletons (softhand.tracking_synthetic: 0.16-0.205 m,
+Data: synthetic tracked hands of other sizes and skeletons (softhand.study.synthetic_hand: 0.16-0.205 m,
 varied proportions, mobile metacarpals, oblique flexion axes) doing pinch / open motions, and, where
 ``../shared/data`` is beside the checkout, the real Leap Motion pinch recordings and the Quest poses.
 Strategies: ``ours`` (the default Retargeter), ``naive`` (joint copy), and ``v0.1`` (ours with the
 first release's weights: no pose prior, limit or root margins, pinch term or robust tip loss, the root
 loosely tied; its abduction-to-zero term is gone, and a cold frame starts from the tracked pose).
-Figures (softhand.retarget_quality): fingertip error (simulated tip to scaled tracked tip), gap error
+Figures (softhand.retarget.quality): fingertip error (simulated tip to scaled tracked tip), gap error
 (|simulated - scaled tracked thumb-index distance| where the tracked one is < 30 mm), wrist offset and
 palm angle (for ours and v0.1 over the frames with every tip within reach), PIP/DIP/IP angle error
 against the tracked hand's own angles, frames with a joint parked at a limit the tracked joint is not
@@ -27,9 +27,9 @@ import numpy as np
 import warp as wp
 
 import softhand as sh
-from kernels import retarget_kernels as rk
-from softhand.retarget_quality import FIRST_RELEASE_WEIGHTS, assess
-from softhand.tracking_synthetic import SyntheticHand, varied_proportions
+from softhand.kernels import retarget_kernels as rk
+from softhand.retarget.quality import FIRST_RELEASE_WEIGHTS, assess
+from softhand.study.synthetic_hand import SyntheticHand, varied_proportions
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 STRATEGIES = {"ours": ("ours", {}), "naive": ("naive", {}), "v0.1": ("ours", FIRST_RELEASE_WEIGHTS)}

@@ -19,8 +19,8 @@ import time
 import warp as wp
 
 import softhand as sh
-from softhand.experiment import QUICK_LENGTHS
-from softhand.robustness import OFFSETS, Variant, agree, grasp_scene, run_scene, study_scene, sweep_scene
+from softhand.study.experiment import QUICK_LENGTHS
+from softhand.study.robustness import OFFSETS, Variant, agree, grasp_scene, run_scene, study_scene, sweep_scene
 
 SCENES = {
     "pinch": lambda: [grasp_scene("pinch")],

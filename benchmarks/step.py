@@ -16,7 +16,7 @@ import platform
 import warp as wp
 
 import softhand as sh
-from softhand.bench import time_fist_cycle
+from softhand.study.bench import time_fist_cycle
 
 
 def main() -> None:

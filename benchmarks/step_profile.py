@@ -21,7 +21,7 @@ import numpy as np
 import warp as wp
 
 import softhand as sh
-from softhand.bench import fist_pose, grasp_task
+from softhand.study.bench import fist_pose, grasp_task
 
 
 def main() -> None:

@@ -44,16 +44,14 @@ def slot(it: int) -> int:
 
 
 UPDATE_ROWS = 32
-"""Rows per thread block of :func:`cg_update_lanes` and :func:`cg_begin` on CUDA, whose r.u and r.r are summed in the block
-before one atomic add (H200, default hand: 1.47 -> 1.27-1.30 ms per frame; 64 and 128 rows 1.30-1.31)."""
+"""Rows per thread block of :func:`cg_update_lanes` and :func:`cg_begin` on CUDA, whose r.u and r.r are
+summed in the block before one atomic add instead of one per row."""
 
 
 def lanes_for(longest: int, per_lane: int, fewest: int, most: int) -> int:
     """Threads per row of a tiled row kernel on CUDA: the power of two that leaves each thread about
-    ``per_lane`` of the longest row's entries, within ``[fewest, most]``. Measured on an H200 (fist
-    cycle / pinch median, ms per frame, 32, 64, 128 and 256 threads a row): the hand alone, rows of up
-    to 68 blocks, 1.30 / 1.31 / 1.33 / 1.42, so it gets 32; the pinch, whose cube rows couple to every
-    skin node, 1.60 / 1.34 / 1.25 / 1.20, so it gets 256."""
+    ``per_lane`` of the longest row's entries, within ``[fewest, most]``: short rows (the hand alone)
+    get few threads, the long rows of an object coupled to every skin node many."""
     lanes = fewest
     while lanes < most and lanes * per_lane < longest:
         lanes *= 2
@@ -162,9 +160,7 @@ def cg_matvec(
 
 MATVEC_BLOCK = 128
 """Threads per CUDA block of the mat-vec (:func:`matvec_rows_kernel`): 4 rows of 32 threads for the hand
-alone. H100, one mat-vec of the default hand in a graph: 5.5 us with a row per block of 32 threads and
-an atomic add of u.w per row, 4.3 us with no atomic add at all, 4.6 with 2 or 4 rows a block; 4 rows
-of 16 threads 5.1, 8 of 8 6.4."""
+alone, the rows' u.w summed in the block."""
 
 
 @functools.cache

@@ -9,10 +9,9 @@ import sys
 from collections.abc import Iterator
 from pathlib import Path
 
-from .files import check_output_path
-from .hand import RESOLUTIONS, SIDES, Hand, build_hand, load_hand
-from .render import MAX_IMAGE_SIDE, VIDEO_SUFFIXES
-
+from softhand.files import check_output_path
+from softhand.hand.model import RESOLUTIONS, SIDES, Hand, build_hand, load_hand
+from softhand.io.render import MAX_IMAGE_SIDE, VIDEO_SUFFIXES
 
 
 class Terminated(BaseException):
@@ -72,14 +71,14 @@ def _cmd_info(args: argparse.Namespace) -> None:
     hand = hand_option(args.hand)
     _print_summary(hand, args.hand or "shipped default")
     if args.picture:
-        from .preview import save_hand_picture
+        from softhand.io.preview import save_hand_picture
 
         save_hand_picture(hand, args.picture)
         print(f"  picture         {args.picture}")
 
 
 def _cmd_build_hand(args: argparse.Namespace) -> None:
-    from .progress import StageBar
+    from softhand.progress import StageBar
 
     out = check_output_path(args.out, "--out", (".npz",))
     with StageBar("build-hand") as stages:
@@ -91,10 +90,10 @@ def _cmd_build_hand(args: argparse.Namespace) -> None:
 def _cmd_replay(args: argparse.Namespace) -> None:
     import numpy as np
 
-    from .checks import number, warp_device
-    from .replay import replay_recording
-    from .tracking import read_tracking
-    from .usd import SUFFIXES, check_recording_path
+    from softhand.checks import number, warp_device
+    from softhand.io.usd import SUFFIXES, check_recording_path
+    from softhand.replay import replay_recording
+    from softhand.tracking.tracked_hand import read_tracking
 
     if args.frames is not None and args.frames < 1:
         raise ValueError(f"--frames must be a positive number of frames, got {args.frames}")
@@ -116,7 +115,7 @@ def _cmd_replay(args: argparse.Namespace) -> None:
     r = replay_recording(recorded, hand, args.out, strategy=args.strategy, dt=dt, device=args.device,
                          tetmesh=args.tetmesh, frames=args.frames, progress=True, pinch=bool(args.plot))  # fmt: skip
     if args.plot:
-        from .preview import save_replay_plot
+        from softhand.io.preview import save_replay_plot
 
         save_replay_plot(args.plot, np.arange(1, r.frames + 1) * dt, r.fingertip_error, *r.pinch.T)
     timing = r.notes[0] + " (give --fps)" if r.notes else "the recording's timestamps" if args.fps is None else f"--fps {args.fps:g}"
@@ -142,7 +141,7 @@ def report_video(recording: str, video: str, device: str) -> None:
     """``--video``: render a written recording to ``video`` (.mp4 or .gif) and print a summary line."""
     import time
 
-    from .render import render_video
+    from softhand.io.render import render_video
 
     start = time.perf_counter()
     with naming("--video", "out"):
@@ -166,9 +165,8 @@ def _cmd_render(args: argparse.Namespace) -> None:
 
     import numpy as np
 
-    from .render import render_to_png, render_video
-
-    from .checks import number
+    from softhand.checks import number
+    from softhand.io.render import render_to_png, render_video
 
     if not -90.0 < args.elevation < 90.0:
         raise ValueError(f"--elevation must be between -90 and 90 degrees, got {args.elevation:g}")
@@ -195,8 +193,8 @@ def _cmd_render(args: argparse.Namespace) -> None:
 
 
 def _cmd_bench(args: argparse.Namespace) -> None:
-    from .bench import GRASP_TASKS, grasp_summary, run_grasp_task, time_fist_cycle
-    from .checks import warp_device
+    from softhand.checks import warp_device
+    from softhand.study.bench import GRASP_TASKS, grasp_summary, run_grasp_task, time_fist_cycle
 
     if args.frames < 1:
         raise ValueError(f"--frames must be a positive number of frames, got {args.frames}")
@@ -216,9 +214,9 @@ def _cmd_bench(args: argparse.Namespace) -> None:
 def make_parser() -> argparse.ArgumentParser:
     import math
 
-    from . import __version__
-    from .render import DEFAULT_AZIMUTH, DEFAULT_ELEVATION
-    from .tracking import TRACKING_FORMATS
+    from softhand import __version__
+    from softhand.io.render import DEFAULT_AZIMUTH, DEFAULT_ELEVATION
+    from softhand.tracking.tracked_hand import TRACKING_FORMATS
 
     parser = argparse.ArgumentParser(prog="softhand", description="Soft-hand simulation on NVIDIA Warp.", formatter_class=HelpFormatter)
     parser.add_argument("--version", action="version", version=f"softhand {__version__}")
@@ -280,8 +278,8 @@ def make_parser() -> argparse.ArgumentParser:
     bench.add_argument("--no-contact", action="store_true", help="skip the 1 cm pinch and the 6 cm grasp")
     bench.set_defaults(func=_cmd_bench)
 
-    from .demo import add_demo_arguments, demo_main
-    from .experiment import add_experiment_arguments, experiment_main
+    from softhand.study.demo import add_demo_arguments, demo_main
+    from softhand.study.experiment import add_experiment_arguments, experiment_main
 
     demo = command(
         "demo",
@@ -313,7 +311,7 @@ def _one_line(error: BaseException) -> str:
 
 def _kept(args: argparse.Namespace | None) -> str:
     """Where the frames recorded before an interruption are, if the command records to USD."""
-    from .usd import SUFFIXES
+    from softhand.io.usd import SUFFIXES
 
     out = getattr(args, "out", None)
     return f"; the frames recorded so far are in {out}" if isinstance(out, str) and Path(out).suffix in SUFFIXES and Path(out).is_file() else ""
@@ -325,7 +323,7 @@ def main(argv: list[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     args = None
     try:
-        from .warp_runtime import init_warp
+        from softhand.warp_runtime import init_warp
 
         args = make_parser().parse_args(argv)
         init_warp(verbose=args.verbose)
@@ -339,8 +337,8 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError) as e:
         print(f"softhand {args.command}: error: {_one_line(e)}", file=sys.stderr)
         return 2
-    except ImportError as e:  # an optional extra, e.g. matplotlib for the plots
-        hint = f"{e.name} is not installed (pip install 'softhand[plot]')" if e.name else str(e)
+    except ImportError as e:  # an optional extra: matplotlib for the plots, pytetwild for build-hand
+        hint = str(e) if "pip install" in str(e) else f"{e.name} is not installed (pip install 'softhand[plot]')" if e.name else str(e)
         print(f"softhand {args.command}: error: {hint}", file=sys.stderr)
         return 2
     finally:

@@ -8,7 +8,7 @@ import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from .checks import file_path
+from softhand.checks import file_path
 
 
 def check_output_path(path: str | os.PathLike, name: str, suffixes: Sequence[str], needed_bytes: int = 0) -> Path:

@@ -16,14 +16,14 @@ from typing import Sequence
 
 import numpy as np
 
-from .checks import integer, number
-from .hand import Hand
-from .resampling import resample
-from .retarget import Retargeter
-from .simulator import Simulator
-from .tracking import TrackedHand
-from .trial import simulated_tips
-from .usd import UsdRecorder
+from softhand.checks import integer, number
+from softhand.hand.kinematics import tips_of_transforms
+from softhand.hand.model import Hand
+from softhand.io.usd import UsdRecorder
+from softhand.retarget.retargeter import Retargeter
+from softhand.sim.simulator import Simulator
+from softhand.tracking.resampling import resample
+from softhand.tracking.tracked_hand import TrackedHand
 
 
 @dataclass
@@ -71,7 +71,7 @@ def replay_recording(
     Args:
         recorded: the tracked frames (:func:`~softhand.read_tracking`).
         hand: the simulated hand.
-        out: the ``.usda``/``.usdc`` file to stream the replay to (:class:`~softhand.usd.UsdRecorder`), or None.
+        out: the ``.usda``/``.usdc`` file to stream the replay to (:class:`~softhand.io.usd.UsdRecorder`), or None.
         strategy: the retargeting strategy, ``"ours"`` or ``"naive"``.
         dt: the simulator's step, s; the recording is resampled to it (:func:`~softhand.resample`).
         device: Warp device.
@@ -129,7 +129,7 @@ def replay_recording(
             log["tips"].append(st["fingertip_error"])
             if pinch:
                 user = rt.scale * tracked.fingertips if not st["held"] else np.full((5, 3), np.nan)
-                tips = (user, hand.fingertips(q), simulated_tips(hand, sim.bone_transforms()))
+                tips = (user, hand.fingertips(q), tips_of_transforms(hand.skeleton, sim.bone_transforms()))
                 log["pinch"].append([np.linalg.norm(t[0] - t[1]) for t in tips])
             else:
                 log["pinch"].append([np.nan] * 3)

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import softhand as sh
-from softhand.tracking import TRACKING_FORMATS
-from softhand.tracking_synthetic import SyntheticHand
+from softhand.study.synthetic_hand import SyntheticHand
+from softhand.tracking.tracked_hand import TRACKING_FORMATS
 
 from .test_tracking import LEAP_57, LEAP_OLD, QUEST, need
 

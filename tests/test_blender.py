@@ -13,8 +13,9 @@ import pytest
 from pxr import Usd
 
 import softhand as sh
-from softhand.usd import read_joint_transforms
-from softhand.usd_scene import hand_skeleton_layout
+from softhand.io.usd import read_joint_transforms
+from softhand.io.usd_scene import hand_skeleton_layout
+from softhand.study import run_demo
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "blender_import.py"
 
@@ -37,7 +38,7 @@ def test_blender_imports_armatures_a_deforming_skin_and_the_objects(tmp_path):
     if python is None:
         pytest.skip("no interpreter with bpy (pip install bpy in a Python 3.11 environment, then SOFTHAND_BLENDER_PYTHON)")
     path = tmp_path / "demo.usda"
-    sh.run_demo(str(path), frames=100)  # two clips of 90 and 10 frames
+    run_demo(str(path), frames=100)  # two clips of 90 and 10 frames
     done = subprocess.run([python, str(SCRIPT), str(path)], capture_output=True, text=True, timeout=600)
     line = next(l for l in done.stdout.splitlines() if l.startswith("SOFTHAND-REPORT "))
     report = json.loads(line.split(" ", 1)[1])

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from pxr import Usd
 
-from softhand.usd import RECORDING_FILE, TEMPORARY_PREFIX, UsdRecorder, frames_folder
+from softhand.io.usd import RECORDING_FILE, TEMPORARY_PREFIX, UsdRecorder, frames_folder
 
 RECORD_FOREVER = textwrap.dedent(
     """

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import softhand as sh
-from softhand.bench import fist_pose, grasp_task
+from softhand.study.bench import fist_pose, grasp_task
 
 from .conftest import DEVICES
 

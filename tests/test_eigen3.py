@@ -3,8 +3,8 @@
 import numpy as np
 import warp as wp
 
-from kernels.eigen3 import symmetric_eigen3
-from softhand.kinematics import exp_so3
+from softhand.hand.kinematics import exp_so3
+from softhand.kernels.eigen3 import symmetric_eigen3
 
 
 @wp.kernel

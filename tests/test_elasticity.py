@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import warp as wp
 
-from kernels import elasticity
+from softhand.kernels import elasticity
 
 MU, LAM = elasticity.snh_lame(50e3, 0.45)  # soft tissue: 50 kPa, nu = 0.45
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from softhand.experiment import (
+from softhand.study.experiment import (
     CSV_COLUMNS,
     EXTRA_COLUMNS,
     QUICK_LENGTHS,
@@ -18,7 +18,7 @@ from softhand.experiment import (
     trial_row,
     write_csv,
 )
-from softhand.trial import TrialResult
+from softhand.study.trial import TrialResult
 
 REQUIRED = ("strategy", "task", "hand_length", "trial", "success", "time_s", "grasp_gap_mm", "max_penetration_mm")
 

@@ -162,7 +162,7 @@ DATA = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" / "d
 def test_cli_replay_writes_a_usd_that_follows_the_recording(tmp_path, capsys):
     from pxr import Usd
 
-    from softhand.usd import read_joint_transforms
+    from softhand.io.usd import read_joint_transforms
 
     out, plot = tmp_path / "replay.usda", tmp_path / "replay.png"
     recording = str(DATA / "leap" / "pinch-57fps.json")
@@ -231,7 +231,7 @@ def test_cli_bench_prints_the_frame_time(capsys):
 
 
 def test_bench_summary_is_in_milliseconds_per_frame():
-    from softhand.bench import summarise
+    from softhand.study.bench import summarise
 
     frame = {"newton_iterations": 1, "matrix_builds": 1, "linear_iterations": 20, "residual": 1e-5, "converged": True, "inverted_tets": 0}
     stats = [{**frame, "seconds": s} for s in (0.005, 0.005, 0.008)] + [{**frame, "seconds": 0.050, "newton_iterations": 8, "converged": False}]

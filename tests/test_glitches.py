@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import softhand as sh
-from softhand.trial import simulated_tips
+from softhand.hand.kinematics import tips_of_transforms
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 RECORDING = DATA / "leap" / "pinch-57fps.json"
@@ -37,7 +37,7 @@ def replay(hand, frames):
         sim.step()
         for key, value in (("held", rt.last_stats["held"]), ("glitch", rt.last_stats["glitch"]),
                            ("replaced", sim.stats["replaced"]), ("inverted", sim.stats["inverted_tets"]),
-                           ("tips", simulated_tips(hand, sim.bone_transforms())), ("target", hand.fingertips(q))):  # fmt: skip
+                           ("tips", tips_of_transforms(hand.skeleton, sim.bone_transforms())), ("target", hand.fingertips(q))):  # fmt: skip
             log[key].append(value)
     return {k: np.array(v) for k, v in log.items()}
 

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import softhand as sh
-from softhand.pinch import curled_start, pads, pinch_pose, plan_pinch_lift, plan_tip_pinch_lift, run_pinch_lift
-from softhand.tetmesh import winding_numbers
+from softhand.hand.tetmesh import winding_numbers
+from softhand.study.pinch import curled_start, pads, pinch_pose, plan_pinch_lift, plan_tip_pinch_lift, run_pinch_lift
 
 CUBE_HALF = 0.005
 CUBE_CENTRE = np.array([0.0, CUBE_HALF, -0.12])
@@ -111,7 +111,7 @@ def test_the_step_bound_stops_a_fast_node_at_the_allowance():
     hold the step at ~0 (that froze a pinch)."""
     import warp as wp
 
-    from kernels import object_contact
+    from softhand.kernels import object_contact
 
     dev = "cpu"
     half, allowance = 0.005, 0.002
@@ -153,7 +153,7 @@ def test_a_2m_per_s_sweep_pushes_a_1cm_cube_instead_of_passing_through_it(hand, 
     the floor where the cube stands; the cube's centre must never end up inside the hand. Violent
     frames end at the Newton budget, so the cube is moved sideways by 1 nm and 2 mm as well (without
     the bound on object samples, 1 nm and 2 mm each put the cube inside the hand)."""
-    from softhand.kinematics import exp_so3, log_so3
+    from softhand.hand.kinematics import exp_so3, log_so3
 
     turn = exp_so3(np.array([-np.pi / 2.0, 0.0, 0.0]))  # fingers point down, the palm faces +z
     rest = hand.rest_vertices @ turn.T

@@ -5,7 +5,7 @@ import pytest
 import warp as wp
 
 import softhand as sh
-from kernels import elasticity, floor_contact, hand_energy, joint_axes, springs
+from softhand.kernels import elasticity, floor_contact, hand_energy, joint_axes, springs
 
 DEV = "cpu"
 

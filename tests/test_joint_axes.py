@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import warp as wp
 
-from kernels import joint_axes
-from softhand.kinematics import axis_angle_matrix, exp_so3, left_jacobian_so3
+from softhand.hand.kinematics import axis_angle_matrix, exp_so3, left_jacobian_so3
+from softhand.kernels import joint_axes
 
 N_NODES = 2  # rotation unknowns sit after the node blocks, as in the simulator
 

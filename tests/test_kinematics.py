@@ -5,8 +5,8 @@ import pytest
 import trimesh
 
 import softhand as sh
-from softhand.anthropometry import rest_geometry
-from softhand.kinematics import exp_so3, log_so3
+from softhand.hand.anthropometry import rest_geometry
+from softhand.hand.kinematics import exp_so3, log_so3
 from tests.conftest import random_pose
 
 MIRROR = np.diag([-1.0, 1.0, 1.0])
@@ -145,7 +145,7 @@ def test_left_hand_is_the_mirror_image(hand):
     left = sh.mirror_hand(hand)
     assert left.side == "left"
     np.testing.assert_allclose(left.rest_vertices, hand.rest_vertices @ MIRROR)
-    from softhand.tetmesh import signed_volumes
+    from softhand.hand.tetmesh import signed_volumes
 
     assert np.all(signed_volumes(left.rest_vertices, left.tets) > 0)
     assert left.volume() == pytest.approx(hand.volume(), rel=1e-12)
@@ -172,7 +172,7 @@ def test_bad_pose_raises(hand, bad):
 def test_left_jacobian_is_accurate_at_every_angle():
     """exp(r + dr) = exp(J_l(r) dr) exp(r) to second order, also near the small-angle series switch."""
     rng = np.random.default_rng(4)
-    from softhand.kinematics import left_jacobian_so3
+    from softhand.hand.kinematics import left_jacobian_so3
 
     for scale in (1e-7, 1e-6, 9.9e-4, 1.1e-3, 0.3, 2.5):
         r = rng.normal(size=3)
@@ -186,7 +186,7 @@ def test_left_jacobian_is_accurate_at_every_angle():
 def test_left_jacobian_matches_its_taylor_series_at_small_angles():
     """J_l(r) = I + a k + b k^2 with a = (1 - cos t) / t^2 and b = (t - sin t) / t^3; below t = 0.01
     their series to t^6 are exact in float64, on either side of the code's switch at t = 1e-3."""
-    from softhand.kinematics import left_jacobian_so3, skew
+    from softhand.hand.kinematics import left_jacobian_so3, skew
 
     u = np.array([0.36, -0.48, 0.8])
     for theta in (1e-7, 1e-5, 1e-4, 9.9e-4, 1.1e-3, 0.01):
@@ -199,7 +199,7 @@ def test_left_jacobian_matches_its_taylor_series_at_small_angles():
 
 def test_joint_angles_invert_bone_transforms(hand):
     rng = np.random.default_rng(6)
-    from softhand.kinematics import joint_angles
+    from softhand.hand.kinematics import joint_angles
 
     for _ in range(5):
         q = random_pose(hand, rng)
@@ -208,11 +208,11 @@ def test_joint_angles_invert_bone_transforms(hand):
 
 
 def test_tips_of_the_simulated_bones_match_the_kinematic_tips(hand):
-    """``trial.simulated_tips`` reads tips off bone transforms; on a pose's own transforms it must give
+    """``kinematics.tips_of_transforms`` reads tips off bone transforms; on a pose's own transforms it must give
     that pose's fingertips."""
-    from softhand.trial import simulated_tips
+    from softhand.hand.kinematics import tips_of_transforms
 
     rng = np.random.default_rng(7)
     for _ in range(5):
         q = random_pose(hand, rng)
-        np.testing.assert_allclose(simulated_tips(hand, hand.bone_transforms(q)), hand.fingertips(q), atol=1e-12)
+        np.testing.assert_allclose(tips_of_transforms(hand.skeleton, hand.bone_transforms(q)), hand.fingertips(q), atol=1e-12)

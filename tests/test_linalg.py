@@ -5,7 +5,7 @@ import pytest
 import warp as wp
 import warp.sparse as wsp
 
-from kernels import linalg
+from softhand.kernels import linalg
 
 DEV = "cpu"
 

@@ -5,7 +5,7 @@ import pytest
 import trimesh
 
 import softhand as sh
-from softhand.tetmesh import boundary_faces, mean_ratio_quality, signed_volumes, winding_numbers
+from softhand.hand.tetmesh import boundary_faces, mean_ratio_quality, signed_volumes, winding_numbers
 
 
 def surface_mesh(hand: sh.Hand) -> trimesh.Trimesh:
@@ -78,7 +78,7 @@ def test_built_hands_are_valid_and_volume_scales_with_length_cubed(built_pair, h
 
 
 def test_unusable_tet_meshes_are_recognised(hand):
-    from softhand.hand import RESOLUTIONS, _tet_mesh_defect
+    from softhand.hand.model import RESOLUTIONS, _tet_mesh_defect
 
     v, t, f = hand.rest_vertices, hand.tets, hand.surface_faces
     edge = RESOLUTIONS[hand.resolution].edge_length_fac * float(np.linalg.norm(np.ptp(v, axis=0)))
@@ -92,7 +92,7 @@ def test_unusable_tet_meshes_are_recognised(hand):
 
 
 def test_a_sliver_of_skin_and_a_poor_tet_are_recognised(monkeypatch):
-    from softhand import hand as hand_module
+    from softhand.hand import model as hand_module
 
     cube = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=float)
     tets = np.array([[0, 1, 3, 5], [0, 3, 2, 6], [0, 5, 4, 6], [3, 6, 7, 5], [0, 3, 6, 5]])

@@ -8,8 +8,8 @@ import pytest
 import warp as wp
 
 import softhand as sh
-from kernels import object_contact, object_pair_contact
-from softhand.kinematics import exp_so3
+from softhand.hand.kinematics import exp_so3
+from softhand.kernels import object_contact, object_pair_contact
 
 DEV = "cpu"
 

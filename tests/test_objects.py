@@ -7,8 +7,8 @@ import pytest
 import warp as wp
 
 import softhand as sh
-from kernels import floor_contact
-from softhand.kinematics import exp_so3, left_jacobian_so3
+from softhand.hand.kinematics import exp_so3, left_jacobian_so3
+from softhand.kernels import floor_contact
 
 FLOOR = 0.0
 
@@ -113,8 +113,8 @@ def test_only_skin_contacts_make_every_newton_iteration_rebuild_the_matrix(hand)
     """Reusing the matrix is for the hand's free motion (SolverSettings.hessian_period): a box resting
     on the floor away from a hand closing to a fist changes nothing (the hand reuses its matrix as it
     does alone); a hand touching an object runs plain Newton (kernels.newton.hessian_due)."""
-    from kernels import newton
-    from softhand.bench import fist_pose
+    from softhand.kernels import newton
+    from softhand.study.bench import fist_pose
 
     def close_fist(sim):
         stats = []
@@ -232,7 +232,7 @@ def test_sphere_capsule_and_mesh_rest_on_the_floor():
 
 def contact_case(seed):
     """Three skin nodes near a box and a sphere: some inside (normal force), some with lagged friction."""
-    from kernels import object_contact
+    from softhand.kernels import object_contact
 
     rng = np.random.default_rng(seed)
     com = np.array([[0.0, 0.0, 0.0], [0.03, 0.0, 0.0]])
@@ -253,7 +253,7 @@ def contact_case(seed):
 
 
 def contact_terms(c, x, com, rot, eps=1e-5, k=2000.0):
-    from kernels import object_contact
+    from softhand.kernels import object_contact
 
     dev = "cpu"
     args = [
@@ -397,7 +397,7 @@ def test_a_mesh_object_has_the_signed_distance_and_normal_of_its_shape():
     """A box-shaped MeshObject's distance queries (wp.Mesh, float32) match the analytic box."""
     import trimesh
 
-    from kernels import object_contact
+    from softhand.kernels import object_contact
 
     @wp.kernel
     def distances(kind: int, size: wp.vec3d, mesh: wp.uint64, p: wp.array(dtype=wp.vec3d), d: wp.array(dtype=wp.float64), n: wp.array(dtype=wp.vec3d)):

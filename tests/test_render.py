@@ -10,8 +10,8 @@ from PIL import Image, ImageSequence
 from pxr import Sdf, Usd, UsdGeom, Vt
 
 import softhand as sh
-from softhand import render
 from softhand.cli import main
+from softhand.io import render
 
 WIDTH, HEIGHT = 200, 150
 FRAME = 2

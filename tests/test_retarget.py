@@ -8,11 +8,12 @@ import pytest
 import warp as wp
 
 import softhand as sh
-from kernels import retarget_kernels as rk
-from softhand.anthropometry import TIP_ORDER
-from softhand.kinematics import exp_so3, log_so3
-from softhand.retarget_quality import FIRST_RELEASE_WEIGHTS, assess
-from softhand.tracking_synthetic import SyntheticHand, varied_proportions
+from softhand.hand.anthropometry import TIP_ORDER
+from softhand.hand.kinematics import exp_so3, log_so3
+from softhand.kernels import retarget_kernels as rk
+from softhand.retarget.quality import FIRST_RELEASE_WEIGHTS, assess
+from softhand.retarget.retargeter import tracked_joint_angles
+from softhand.study.synthetic_hand import SyntheticHand, varied_proportions
 from tests.conftest import random_pose
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -332,7 +333,7 @@ def test_prior_kernel_matches_numpy_reference(hand):
         w = tracked.wrist
         scaled = tracked.scaled(rt.scale)
         frame = scaled.palm_frame()[0] @ rest_frame.T
-        want = sh.retarget.tracked_joint_angles(hand, scaled, frame)
+        want = tracked_joint_angles(hand, scaled, frame)
         np.testing.assert_allclose(prior[6:], want[6:], atol=1e-12)
         np.testing.assert_allclose(prior[:3], w, atol=1e-12)
         np.testing.assert_allclose(exp_so3(prior[3:6]), frame, atol=1e-12)

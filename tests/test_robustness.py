@@ -2,7 +2,7 @@
 
 import pytest
 
-from softhand.robustness import Variant, agree, grasp_scene, run_scene
+from softhand.study.robustness import Variant, agree, grasp_scene, run_scene
 
 
 def test_a_pinched_mesh_cube_ends_alike_when_moved_by_100nm_or_listed_after_a_decoy(hand):
@@ -18,13 +18,13 @@ def test_a_pinched_mesh_cube_ends_alike_when_moved_by_100nm_or_listed_after_a_de
 
 
 def test_variants_must_agree_on_the_verdict_and_the_lift():
-    from softhand.robustness import Outcome
+    from softhand.study.robustness import Outcome
 
     base = Outcome("s", "as is", "held+released", 50.0, 0, 297, 0.3)
     assert agree([base, Outcome("s", "moved", "held+released", 50.9, 1, 297, 0.3)])
     assert not agree([base, Outcome("s", "moved", "held+released", 51.2, 0, 297, 0.3)])
     assert not agree([base, Outcome("s", "moved", "dropped+released", 50.0, 0, 297, 0.3)])
     with pytest.raises(ValueError, match="variant"):
-        from softhand.robustness import study_scene
+        from softhand.study.robustness import study_scene
 
         study_scene(0.18)(None, Variant(decoy="first"))

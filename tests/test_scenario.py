@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 import softhand as sh
-from softhand.kinematics import axis_angle_matrix, exp_so3
-from softhand.pinch import carried_pads
-from softhand.scenario import (
+from softhand.hand.kinematics import axis_angle_matrix, exp_so3
+from softhand.study.pinch import carried_pads
+from softhand.study.scenario import (
     HOLDING_PHASES,
     PHASES,
     RELEASED_PHASES,
@@ -23,8 +23,8 @@ from softhand.scenario import (
     user_grip,
     virtual_grip,
 )
-from softhand.tracking_synthetic import SyntheticHand
-from softhand.trial import OUTCOMES, _AttemptReview, run_trial
+from softhand.study.synthetic_hand import SyntheticHand
+from softhand.study.trial import OUTCOMES, _AttemptReview, run_trial
 
 EXACT = {"tracker_noise": 0.0, "frame_jitter": 0.0, "timing_variation": 0.0}
 UP = np.array([0.0, 1.0, 0.0])

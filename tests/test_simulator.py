@@ -5,9 +5,9 @@ import pytest
 import warp as wp
 
 import softhand as sh
-from kernels import integrator, newton
-from softhand.bench import fist_pose
-from softhand.kinematics import joint_angles
+from softhand.hand.kinematics import joint_angles
+from softhand.kernels import integrator, newton
+from softhand.study.bench import fist_pose
 
 
 def run(sim: sh.Simulator, frames: int, target=None) -> list[dict]:

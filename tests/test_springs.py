@@ -8,8 +8,8 @@ compared with central differences of that gradient.
 import numpy as np
 import warp as wp
 
-from kernels import springs
-from softhand.kinematics import exp_so3, left_jacobian_so3
+from softhand.hand.kinematics import exp_so3, left_jacobian_so3
+from softhand.kernels import springs
 
 N_NODES, N_BODIES = 3, 2
 # (kind A, index A, kind B, index B): every pairing the simulator uses.

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import softhand as sh
-from softhand.tracking_synthetic import SyntheticHand
+from softhand.study.synthetic_hand import SyntheticHand
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 LEAP_57 = DATA / "leap" / "pinch-57fps.json"

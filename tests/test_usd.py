@@ -6,8 +6,8 @@ import pytest
 from pxr import Gf, Usd, UsdGeom, UsdPhysics, UsdValidation
 
 import softhand as sh
-from softhand.usd import UsdRecorder, frames_folder, read_joint_transforms
-from softhand.usd_scene import matrix_quaternions, with_tips
+from softhand.io.usd import UsdRecorder, frames_folder, read_joint_transforms
+from softhand.io.usd_scene import matrix_quaternions, with_tips
 
 
 def record(hand, path, frames=4, tetmesh=True, objects=(), flush_frames=None, close=True):
@@ -159,7 +159,7 @@ def test_bad_paths_raise_and_a_failed_run_keeps_its_frames(hand, tmp_path):
 def test_a_failed_write_is_one_oserror_and_keeps_the_flushed_frames(hand, tmp_path, monkeypatch):
     path = tmp_path / "full.usda"
     _, rec, _ = record(hand, path, frames=2, tetmesh=False, flush_frames=2, close=False)
-    import softhand.usd as usd
+    import softhand.io.usd as usd
 
     monkeypatch.setattr(usd.shutil, "disk_usage", lambda folder: type("Usage", (), {"free": 1000})())
     sim = rec.sim

@@ -1,0 +1,28 @@
+"""``Control``: what drives a simulation from outside, the bone targets of the tracking springs."""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from softhand.hand.anthropometry import N_BONES
+
+
+class Control:
+    """The target pose as the tracking springs use it (device arrays, written only by :meth:`set`):
+    each bone's target centre of mass and its target axes (the columns of its target rotation).
+
+    Args:
+        device: the Warp device of the simulation.
+    """
+
+    def __init__(self, device) -> None:
+        self.bone_com = wp.zeros(N_BONES, dtype=wp.vec3d, device=device)
+        self.bone_axes = wp.zeros(3 * N_BONES, dtype=wp.vec3d, device=device)
+
+    def set(self, com: np.ndarray, rotations: np.ndarray) -> None:
+        """Targets from each bone's centre of mass ``com`` (N_BONES, 3), m, and rotation
+        ``rotations`` (N_BONES, 3, 3)."""
+        axes = np.transpose(rotations, (0, 2, 1)).reshape(-1, 3)  # R e_k for k = 0, 1, 2 (columns of R)
+        self.bone_com.assign(np.ascontiguousarray(com, dtype=np.float64))
+        self.bone_axes.assign(np.ascontiguousarray(axes, dtype=np.float64))

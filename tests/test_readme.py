@@ -1,0 +1,57 @@
+"""The README is for users: short, and every Python example in it runs on its own.
+
+Each ```python block of README.md runs as a script in a fresh temporary folder (a subprocess, the
+repository on PYTHONPATH as in a clean clone, nothing copied), with the repository-relative paths
+``"assets/..."`` pointed at this repository's assets folder; it must exit with status 0.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+MAX_LINES = 250
+BLOCK = re.compile(r"^```python[ \t]*\n(.*?)^```[ \t]*$", re.MULTILINE | re.DOTALL)
+ASSET = re.compile(r"""(["'])assets/""")
+
+
+def python_blocks() -> list[str]:
+    return BLOCK.findall(README.read_text(encoding="utf-8"))
+
+
+def block_id(code: str) -> str:
+    """The block's first line that is not an import, for the test's name."""
+    lines = [line for line in code.splitlines() if line.strip() and not line.startswith(("import ", "from "))]
+    return (lines[0] if lines else "empty")[:40]
+
+
+def test_readme_is_short() -> None:
+    n = len(README.read_text(encoding="utf-8").splitlines())
+    assert n <= MAX_LINES, f"README.md has {n} lines, more than {MAX_LINES}: move detail to docs/"
+
+
+def test_readme_has_examples_and_their_files() -> None:
+    blocks = python_blocks()
+    assert len(blocks) >= 5
+    for code in blocks:
+        assert re.search(r"^import softhand as sh$", code, re.MULTILINE), f"a block does not import softhand:\n{code}"
+        for name in re.findall(r"""["']assets/([^"']+)["']""", code):
+            assert (ROOT / "assets" / name).is_file(), f"README example reads assets/{name}, which is not in the repository"
+
+
+@pytest.mark.parametrize("code", python_blocks(), ids=[f"{k}-{block_id(c)}" for k, c in enumerate(python_blocks())])
+def test_readme_block_runs_alone(code: str, tmp_path: Path) -> None:
+    script = tmp_path / "example.py"
+    script.write_text(ASSET.sub(lambda m: m.group(1) + (ROOT / "assets").as_posix() + "/", code), encoding="utf-8")
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    env.setdefault("MPLBACKEND", "Agg")
+    result = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, f"README block failed (exit {result.returncode}):\n{code}\n--- stderr ---\n{result.stderr[-3000:]}"
