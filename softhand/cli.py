@@ -93,7 +93,7 @@ def _cmd_replay(args: argparse.Namespace) -> None:
     from softhand.checks import number, warp_device
     from softhand.io.usd import SUFFIXES, check_recording_path
     from softhand.replay import replay_recording
-    from softhand.tracking.tracked_hand import read_tracking
+    from softhand.tracking.recordings import read_tracking
 
     if args.frames is not None and args.frames < 1:
         raise ValueError(f"--frames must be a positive number of frames, got {args.frames}")
@@ -216,7 +216,7 @@ def make_parser() -> argparse.ArgumentParser:
 
     from softhand import __version__
     from softhand.io.render import DEFAULT_AZIMUTH, DEFAULT_ELEVATION
-    from softhand.tracking.tracked_hand import TRACKING_FORMATS
+    from softhand.tracking.recordings import TRACKING_FORMATS
 
     parser = argparse.ArgumentParser(prog="softhand", description="Soft-hand simulation on NVIDIA Warp.", formatter_class=HelpFormatter)
     parser.add_argument("--version", action="version", version=f"softhand {__version__}")

@@ -12,7 +12,7 @@ import pytest
 
 import softhand as sh
 from softhand.study.synthetic_hand import SyntheticHand
-from softhand.tracking.tracked_hand import TRACKING_FORMATS
+from softhand.tracking.recordings import TRACKING_FORMATS
 
 from .test_tracking import LEAP_57, LEAP_OLD, QUEST, need
 
