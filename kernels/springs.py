@@ -252,10 +252,3 @@ def hessian_offsets(kind_a, kind_b):
     counts = slots * slots
     offsets = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int32)
     return offsets, int(counts.sum())
-
-
-@wp.kernel
-def copy_targets(targets: wp.array(dtype=wp.vec3d), first: int, local_b_out: wp.array(dtype=wp.vec3d)):
-    """The control's bone targets into their springs' anchors: ``local_b_out[first + i] = targets[i]``."""
-    i = wp.tid()
-    local_b_out[first + i] = targets[i]

@@ -111,7 +111,8 @@ class Simulator:
                 self.material.stick_distance,
                 self.material.contact_stiffness,
             )
-        self.control = Control(self.device)
+        targets, groups = self._solver.springs["local_b"], self.model.groups
+        self.control = Control(*(targets[groups[g].start : groups[g].stop] for g in ("track", "track_rot")))
         self._graph = None
         self._start_contacts = wp.zeros(N_CONTACT_STATS, dtype=wp.float64, device=self.device)
         self._joint_minus_com = hand.joint_positions - self.model.bodies.rest_com[:N_BONES]
@@ -201,7 +202,7 @@ class Simulator:
             # launching (default hand, 39 -> 31 ms per frame) with bitwise equal results.
             if self._graph is None:
                 with wp.ScopedCapture(self.device) as capture:
-                    solver.frame(self.dt, self.material.damping, self.gravity, self.control)
+                    solver.frame(self.dt, self.material.damping, self.gravity)
                 self._graph = capture.graph
             wp.capture_launch(self._graph)
             nt = solver.nt.numpy()

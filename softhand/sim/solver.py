@@ -28,7 +28,6 @@ from softhand.kernels import (
     sample_contact,
     springs,
 )
-from softhand.sim.control import Control
 from softhand.sim.model import HandModel
 
 SAMPLE_MARGIN = 0.03
@@ -584,15 +583,13 @@ class NewtonSolver:
             )
 
     # --- one frame ----------------------------------------------------------------------------
-    def frame(self, dt: float, damping: float, gravity: np.ndarray, control: Control) -> None:
-        """Launch one implicit Euler frame: the control's and the inertial targets, the Newton loop,
-        velocities."""
+    def frame(self, dt: float, damping: float, gravity: np.ndarray) -> None:
+        """Launch one implicit Euler frame: inertial targets, the Newton loop, velocities (the
+        control's targets are in their springs' rows already)."""
         d, m = self.device, self.model
         g = m.groups
         sp_target = self.springs["local_b"]
         gvec = wp.vec3d(*gravity)
-        for targets, group in ((control.bone_com, "track"), (control.bone_axes, "track_rot")):
-            wp.launch(springs.copy_targets, len(targets), [targets, g[group].start, sp_target], device=d)
         wp.launch(integrator.node_inertia_targets, self.n_nodes, [self.x_prev, self.v, dt, damping, gvec, g["node_inertia"].start, sp_target], device=d)
         wp.launch(
             integrator.body_inertia_targets,

@@ -6,6 +6,10 @@ thumb they are CMC, MCP, IP, tip; for the long fingers MCP, PIP, DIP, tip. The f
 like OpenXR's ``*_TIP`` joints. Retargeting needs only these positions, so every format is treated
 alike (joint orientations, where a tracker gives them, are checked but not used).
 
+Each tracker's conversion to these joints lives in its own module (:mod:`~softhand.tracking.leap`,
+:mod:`~softhand.tracking.openxr`, :mod:`~softhand.tracking.mediapipe`); the ``from_*`` constructors
+here call them, and :mod:`~softhand.tracking.recordings` reads whole recordings.
+
 A tracked hand with NaN joints, joints flagged untracked, or a frame without a hand is *invalid*
 (tracking loss): ``TrackedHand.valid`` is False and the retargeter holds its last good pose.
 
