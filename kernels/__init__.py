@@ -1,7 +1,7 @@
 """Warp kernels and ``@wp.func`` helpers of softhand, one module per physical term or numerical piece.
 
 Kernels take arrays, never softhand objects, and nothing here imports ``softhand``; the ``softhand``
-package launches them (DESIGN.md, "Layout").
+package launches them (docs/architecture.md).
 """
 
 MODULE_OPTIONS = {"enable_backward": False}

@@ -5,7 +5,7 @@ orientation (so bone-local coordinates of a rest point are ``x_rest - joint_posi
 its bone relative to the parent by one-DOF rotations applied in sequence, ``R = R(a1, q1) R(a2, q2)``,
 the axes given in the parent frame at rest (the second axis turns with the first rotation).
 
-Joint limits (degrees) follow the clinical norms tabulated in DESIGN.md ("Anatomical joint limits"):
+Joint limits (degrees) follow clinical norms (the design card's "Anatomical joint limits"):
 finger MCP flexion -15..90 (American Academy of Orthopaedic Surgeons, "Joint Motion: Method of Measuring
 and Recording", 1965) with abduction ±20 for index and little finger and ±15 for middle and ring; PIP
 0..100 and DIP 0..85 (same source); thumb CMC flexion -15..45 and abduction -15..60 (manotorch's anatomy

@@ -15,7 +15,7 @@ _TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
 
 def import_pytetwild():
     """The pytetwild module (its optional pyvista import satisfied by a stand-in where pyvista is absent)."""
-    # pytetwild imports pyvista at import time for an optional helper we do not use (DESIGN.md).
+    # pytetwild imports pyvista at import time for an optional helper we do not use.
     if "pyvista" not in sys.modules:
         try:
             import pyvista  # noqa: F401

@@ -1,4 +1,4 @@
-"""``Simulator``: the soft hand stepped one implicit frame at a time (DESIGN.md, "Simulation").
+"""``Simulator``: the soft hand stepped one implicit frame at a time (docs/architecture.md, "The simulator").
 
 Each frame minimises the incremental potential over skin nodes and the 16 bones: inertia and damping,
 gravity, stable Neo-Hookean skin, skin–bone coupling, joint anchors, joint axes and limits, and the
