@@ -16,8 +16,8 @@ def test_one_launch_sums_every_term_of_the_hand_and_the_floor(hand):
     rng = np.random.default_rng(0)
     solver.x.assign(solver.x.numpy() + rng.normal(scale=1e-3, size=(solver.n_nodes, 3)))
     solver.com.assign(solver.com.numpy() + rng.normal(scale=1e-3, size=(solver.n_bodies, 3)))
-    solver.floor[4].assign(np.full(solver.n_floor, 0.5))  # lagged normal forces (N), so friction counts
-    solver.floor[5].assign(solver.floor[5].numpy() + [2e-4, 0.0, 0.0])
+    solver.samples.floor_force.assign(np.full(solver.n_samples, 0.5))  # lagged normal forces (N), so friction counts
+    solver.samples.floor_anchor.assign(solver.samples.floor_anchor.numpy() + [2e-4, 0.0, 0.0])
     x, com, rot = solver.x, solver.com, solver.rot
     m, sp = solver.model, solver.springs
     spring_arrays = [sp[k] for k in ("kind_a", "index_a", "local_a", "kind_b", "index_b", "local_b", "stiffness")]
@@ -27,14 +27,14 @@ def test_one_launch_sums_every_term_of_the_hand_and_the_floor(hand):
         (elasticity.tet_energy, len(m.tets), [x, *tet_arrays]),
         (springs.spring_energy, solver.n_springs, [*spring_arrays, x, com, rot]),
         (joint_axes.axis_energy, solver.n_axes, [*solver.axes, rot]),
-        (floor_contact.floor_energy, solver.n_floor, [*solver.floor, com, rot, solver.floor_height, solver.friction_eps]),
+        (floor_contact.floor_energy, solver.n_samples, [*solver.samples, com, rot, solver.floor_height, solver.friction_eps]),
     ]:
         out = wp.zeros(1, dtype=wp.float64, device=DEV)
         wp.launch(kernel, n, [*inputs, out], device=DEV)
         terms.append(out.numpy()[0])
     assert all(t > 0.0 for t in terms), terms
-    counts = (len(m.tets), solver.n_springs, solver.n_axes, solver.n_floor)
-    inputs = [x, com, rot, *tet_arrays, *spring_arrays, *solver.axes, *solver.floor, solver.floor_height, solver.friction_eps]
+    counts = (len(m.tets), solver.n_springs, solver.n_axes, solver.n_samples)
+    inputs = [x, com, rot, *tet_arrays, *spring_arrays, *solver.axes, *solver.samples, solver.floor_height, solver.friction_eps]
 
     def one_launch(counts):  # CUDA's path, a thread per block here
         total = wp.zeros(1, dtype=wp.float64, device=DEV)

@@ -43,7 +43,7 @@ def test_a_restored_pinch_continues_bitwise_with_its_friction_anchors(hand):
         sim.set_target(q)
         sim.step()
     state = sim.get_state()
-    lagged_force = state.arrays["contact_lag0"].sum() + state.arrays["sample_lag3"].sum()
+    lagged_force = state.arrays["contact_lag_force"].sum() + state.arrays["sample_lag_force"].sum()
     assert lagged_force > 0.1  # N: the pads press on the cube, their friction anchors are set
     _, fresh = grasp_task(hand, "pinch")
     fresh.set_state(state.copy())

@@ -275,7 +275,7 @@ class HandModel:
     Bodies are the 16 bones, then the objects. The springs come in named groups (``groups``): node
     inertia, body translational inertia, body rotational inertia (3 per body, along the principal
     axes), bone tracking position and orientation (3 per bone), whose fixed ends are rewritten every
-    frame, then the static ties (coupling, joint anchors). Floor contact samples (``floor_*``) are
+    frame, then the static ties (coupling, joint anchors). The object samples (``sample_*``) are
     points of the objects, from their centres of mass in their body frames; they touch the floor, the
     skin (kernels/sample_contact.py) and, as the pairs ``pair_sample`` x ``pair_object`` with the
     coefficients ``pair_friction``, every other object (kernels/object_pair_contact.py).
@@ -294,10 +294,10 @@ class HandModel:
     groups: dict[str, slice]
     axes: AxisTerms
     object_com_local: np.ndarray
-    floor_body: np.ndarray
-    floor_local: np.ndarray
-    floor_stiffness: np.ndarray
-    floor_friction: np.ndarray
+    sample_body: np.ndarray
+    sample_local: np.ndarray
+    sample_stiffness: np.ndarray
+    sample_friction: np.ndarray
     body_damping: np.ndarray
     skin_nodes: np.ndarray
     surface_faces: np.ndarray
@@ -388,13 +388,13 @@ def build_hand_model(hand: Hand, material: Material, dt: float, objects=(), fric
         material.joint_stiffness,
     )
     samples = [o.surface_samples() - o.com_local() for o in objects]
-    floor_body = np.concatenate([np.full(len(p), N_BONES + k) for k, p in enumerate(samples)]) if objects else np.zeros(0)
+    sample_body = np.concatenate([np.full(len(p), N_BONES + k) for k, p in enumerate(samples)]) if objects else np.zeros(0)
     friction_of = [friction if o.friction is None else o.friction for o in objects]
     # Stiff enough that an object's weight on a sixth of its samples (a box's face) sinks it at most
     # RESTING_DEPTH: the penalty's resting depth does not grow with the mass.
     sample_stiffness = [np.full(len(p), max(material.contact_stiffness, 6.0 * o.total_mass() * STANDARD_GRAVITY / (len(p) * RESTING_DEPTH)))
                         for o, p in zip(objects, samples)]  # fmt: skip
-    owner = floor_body.astype(int) - N_BONES
+    owner = sample_body.astype(int) - N_BONES
     pairs = [(s, o) for s in range(len(owner)) for o in range(len(objects)) if o != owner[s]]
     pair_sample, pair_object = (np.array(c, dtype=np.int32).reshape(-1) for c in zip(*pairs)) if pairs else (np.zeros(0, np.int32),) * 2
     return HandModel(
@@ -411,9 +411,9 @@ def build_hand_model(hand: Hand, material: Material, dt: float, objects=(), fric
         groups=groups,
         axes=joint_axis_terms(hand, material),
         object_com_local=np.array([o.com_local() for o in objects]).reshape(-1, 3),
-        floor_body=floor_body.astype(np.int32),
-        floor_local=np.concatenate(samples).reshape(-1, 3) if objects else np.zeros((0, 3)),
-        floor_stiffness=np.concatenate(sample_stiffness) if objects else np.zeros(0),
+        sample_body=sample_body.astype(np.int32),
+        sample_local=np.concatenate(samples).reshape(-1, 3) if objects else np.zeros((0, 3)),
+        sample_stiffness=np.concatenate(sample_stiffness) if objects else np.zeros(0),
         body_damping=body_damping,
         skin_nodes=np.unique(hand.surface_faces).astype(np.int32),
         surface_faces=hand.surface_faces.astype(np.int32),
@@ -422,7 +422,7 @@ def build_hand_model(hand: Hand, material: Material, dt: float, objects=(), fric
         object_thickness=np.array([o.half_thickness() for o in objects], dtype=np.float64),
         object_meshes=tuple(o.contact_mesh() for o in objects),
         object_friction=np.array(friction_of, dtype=np.float64),
-        floor_friction=np.concatenate([np.full(len(p), f) for p, f in zip(samples, friction_of)]) if objects else np.zeros(0),
+        sample_friction=np.concatenate([np.full(len(p), f) for p, f in zip(samples, friction_of)]) if objects else np.zeros(0),
         pair_sample=pair_sample,
         pair_object=pair_object,
         pair_friction=0.5 * (np.array(friction_of)[owner[pair_sample]] + np.array(friction_of)[pair_object]) if pairs else np.zeros(0),

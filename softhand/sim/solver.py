@@ -8,7 +8,7 @@ device-side scalars and looped with ``wp.capture_while``, so on CUDA the whole f
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import warp as wp
@@ -28,6 +28,7 @@ from softhand.kernels import (
     sample_contact,
     springs,
 )
+from softhand.sim.arrays import ContactLag, JointAxes, ObjectSamples, SampleLag, SkinObjectPairs
 from softhand.sim.model import HandModel
 
 SAMPLE_MARGIN = 0.03
@@ -108,7 +109,7 @@ def _hessian_pattern(model: HandModel, spring_arrays: dict, spring_blocks: int, 
     rb = model.n_nodes + 2 * model.axes.body_b + 1
     axis_rows = np.stack([ra, ra, rb, rb], axis=1).ravel()
     axis_cols = np.stack([ra, rb, ra, rb], axis=1).ravel()
-    ft = model.n_nodes + 2 * model.floor_body
+    ft = model.n_nodes + 2 * model.sample_body
     floor_rows = np.stack([ft, ft, ft + 1, ft + 1], axis=1).ravel()
     floor_cols = np.stack([ft, ft + 1, ft, ft + 1], axis=1).ravel()
     # Skin node / object pairs: (node, object translation, object rotation) squared, row-major.
@@ -118,7 +119,7 @@ def _hessian_pattern(model: HandModel, spring_arrays: dict, spring_blocks: int, 
     pair_rows = np.repeat(slots, 3, axis=1).ravel()
     pair_cols = np.tile(slots, (1, 3)).ravel()
     # Object sample / other object pairs: (A translation, A rotation, B translation, B rotation) squared.
-    ta = model.n_nodes + 2 * model.floor_body[model.pair_sample]
+    ta = model.n_nodes + 2 * model.sample_body[model.pair_sample]
     tb = model.n_nodes + 2 * (newton.N_BONES + model.pair_object)
     body_slots = np.stack([ta, ta + 1, tb, tb + 1], axis=1)
     object_rows = np.repeat(body_slots, 4, axis=1).ravel()
@@ -189,7 +190,7 @@ class NewtonSolver:
         offsets, spring_blocks = springs.hessian_offsets(s["kind_a"], s["kind_b"])
         self.springs["hess_offset"] = wp.array(offsets, dtype=int, device=d)
         a = model.axes
-        self.axes = [
+        self.axes = JointAxes(
             wp.array(a.body_a, dtype=int, device=d),
             vec(a.axis_a),
             wp.array(a.body_b, dtype=int, device=d),
@@ -197,18 +198,18 @@ class NewtonSolver:
             wp.array(a.target, dtype=wp.float64, device=d),
             wp.array(a.stiffness, dtype=wp.float64, device=d),
             wp.array(a.one_sided, dtype=int, device=d),
-        ]
+        )
         axes_local = model.bodies.moment_axes.transpose(0, 2, 1).reshape(-1, 3)
         self.principal_axes = vec(axes_local)
-        self.n_floor = len(model.floor_body)
-        self.floor = [
-            wp.array(model.floor_body, dtype=int, device=d),
-            vec(model.floor_local),
-            wp.array(model.floor_stiffness, dtype=wp.float64, device=d),
-            wp.array(model.floor_friction, dtype=wp.float64, device=d),
-            wp.zeros(self.n_floor, dtype=wp.float64, device=d),  # normal force at the frame's start
-            wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),  # friction anchor
-        ]
+        self.n_samples = len(model.sample_body)
+        self.samples = ObjectSamples(
+            wp.array(model.sample_body, dtype=int, device=d),
+            vec(model.sample_local),
+            wp.array(model.sample_stiffness, dtype=wp.float64, device=d),
+            wp.array(model.sample_friction, dtype=wp.float64, device=d),
+            wp.zeros(self.n_samples, dtype=wp.float64, device=d),
+            wp.zeros(self.n_samples, dtype=wp.vec3d, device=d),
+        )
         self.contact_stats = wp.zeros(object_contact.N_CONTACT_STATS, dtype=wp.float64, device=d)
         n_obj = len(model.object_shape_kind)
         self.n_skin = len(model.skin_nodes) if n_obj else 0
@@ -223,7 +224,7 @@ class NewtonSolver:
                 None if m is None else wp.Mesh(points=wp.array(m[0], dtype=wp.vec3, device=d), indices=wp.array(m[1].ravel(), dtype=int, device=d))
                 for m in model.object_meshes
             ]
-            self.contact = [
+            self.contact = SkinObjectPairs(
                 wp.array(model.skin_nodes, dtype=int, device=d),
                 wp.array(newton.N_BONES + np.arange(n_obj), dtype=int, device=d),
                 wp.array(model.object_shape_kind, dtype=int, device=d),
@@ -231,12 +232,12 @@ class NewtonSolver:
                 wp.array([0 if m is None else m.id for m in self.object_meshes], dtype=wp.uint64, device=d),
                 vec(-model.object_com_local),
                 wp.array(model.object_friction, dtype=wp.float64, device=d),
-            ]
-            self.contact_lag = [
+            )
+            self.contact_lag = ContactLag(
                 wp.zeros(shape, dtype=wp.float64, device=d),
                 wp.zeros(shape, dtype=wp.vec3d, device=d),
                 wp.zeros(shape, dtype=wp.vec3d, device=d),
-            ]
+            )
             # Object samples against skin triangles (kernels/sample_contact.py): faces around each skin node.
             faces = model.surface_faces
             local = np.searchsorted(model.skin_nodes, faces)
@@ -246,25 +247,25 @@ class NewtonSolver:
             self.node_face_offsets = wp.array(np.concatenate([[0], np.cumsum(counts)]), dtype=int, device=d)
             self.node_faces = wp.array((order // 3).astype(np.int32), dtype=int, device=d)
             self.faces = wp.array(faces, dtype=wp.vec3i, device=d)
-            self.sample_lag = [
-                wp.zeros(self.n_floor, dtype=int, device=d),  # face
-                wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),  # normal
-                wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),  # barycentric weights
-                wp.zeros(self.n_floor, dtype=wp.float64, device=d),  # normal force
-                wp.zeros(self.n_floor, dtype=wp.vec3d, device=d),  # friction anchor's offset from the triangle point
-            ]
+            self.sample_lag = SampleLag(
+                wp.zeros(self.n_samples, dtype=int, device=d),
+                wp.zeros(self.n_samples, dtype=wp.vec3d, device=d),
+                wp.zeros(self.n_samples, dtype=wp.vec3d, device=d),
+                wp.zeros(self.n_samples, dtype=wp.float64, device=d),
+                wp.zeros(self.n_samples, dtype=wp.vec3d, device=d),
+            )
         self.n_object_pairs = len(model.pair_sample)
         if self.n_object_pairs:
             self.object_pairs = [
                 wp.array(model.pair_sample, dtype=int, device=d), wp.array(model.pair_object, dtype=int, device=d),
-                self.floor[0], self.floor[1], self.contact[1], *self.contact[2:6],
+                *self.samples.points, *self.contact.shapes[1:],
             ]  # fmt: skip
             self.object_pair_friction = wp.array(model.pair_friction, dtype=wp.float64, device=d)
-            self.object_pair_lag = [
-                wp.zeros(self.n_object_pairs, dtype=wp.float64, device=d),  # normal force at the frame's start
-                wp.zeros(self.n_object_pairs, dtype=wp.vec3d, device=d),  # normal
-                wp.zeros(self.n_object_pairs, dtype=wp.vec3d, device=d),  # friction anchor
-            ]
+            self.object_pair_lag = ContactLag(
+                wp.zeros(self.n_object_pairs, dtype=wp.float64, device=d),
+                wp.zeros(self.n_object_pairs, dtype=wp.vec3d, device=d),
+                wp.zeros(self.n_object_pairs, dtype=wp.vec3d, device=d),
+            )
         self.body_damping = wp.array(model.body_damping, dtype=wp.float64, device=d)
         self.element_block = ELEMENT_BLOCK if wp.get_device(d).is_cuda else 256  # 256: Warp's default
 
@@ -275,14 +276,14 @@ class NewtonSolver:
         t_end = len(model.tets) * elasticity.TET_HESSIAN_BLOCKS
         s_end = t_end + spring_blocks
         a_end = s_end + self.n_axes * joint_axes.AXIS_HESSIAN_BLOCKS
-        f_end = a_end + self.n_floor * floor_contact.FLOOR_HESSIAN_BLOCKS
+        f_end = a_end + self.n_samples * floor_contact.FLOOR_HESSIAN_BLOCKS
         p_end = f_end + n_pairs * object_contact.PAIR_HESSIAN_BLOCKS
         n_values = p_end + self.n_object_pairs * object_pair_contact.OBJECT_PAIR_HESSIAN_BLOCKS
         self.hess_values = wp.zeros(n_values, dtype=wp.mat33d, device=d)
         self.hess_tets = self.hess_values[0:t_end]
         self.hess_springs = self.hess_values[t_end:s_end]
         self.hess_axes = self.hess_values[s_end:a_end]
-        self.hess_floor = self.hess_values[a_end:f_end] if self.n_floor else None
+        self.hess_floor = self.hess_values[a_end:f_end] if self.n_samples else None
         self.hess_contact = self.hess_values[f_end:p_end] if n_pairs else None
         self.hess_object_pairs = self.hess_values[p_end:n_values] if self.n_object_pairs else None
         rows, cols = _hessian_pattern(model, self.springs, spring_blocks, d)
@@ -329,20 +330,20 @@ class NewtonSolver:
         out = self.ls[slot : slot + 1]
         sp = self.springs
         hand_energy.launch_hand_energy(
-            (len(m.tets), self.n_springs, self.n_axes, self.n_floor),
+            (len(m.tets), self.n_springs, self.n_axes, self.n_samples),
             [
                 x, com, rot, self.tets, self.dm_inv, self.rest_volume, m.mu, m.lam,
                 sp["kind_a"], sp["index_a"], sp["local_a"], sp["kind_b"], sp["index_b"], sp["local_b"], sp["stiffness"],
-                *self.axes, *self.floor, self.floor_height, self.friction_eps, out,
+                *self.axes, *self.samples, self.floor_height, self.friction_eps, out,
             ],
             d,
         )  # fmt: skip
         if self.n_skin:
             wp.launch(
                 sample_contact.sample_energy,
-                self.n_floor,
+                self.n_samples,
                 [
-                    self.floor[0], self.floor[1], self.faces, *self.sample_lag, self.floor[3],
+                    *self.samples.points, self.faces, *self.sample_lag, self.samples.friction,
                     self.contact_stiffness, self.friction_eps, x, com, rot, out,
                 ],  # fmt: skip
                 device=d,
@@ -359,7 +360,7 @@ class NewtonSolver:
             wp.launch(
                 object_pair_contact.object_pair_energy,
                 self.n_object_pairs,
-                [*self.object_pairs, self.floor[2], self.object_pair_friction, self.friction_eps, *self.object_pair_lag, com, rot, out],
+                [*self.object_pairs, self.samples.stiffness, self.object_pair_friction, self.friction_eps, *self.object_pair_lag, com, rot, out],
                 device=d,
                 block_dim=self.element_block,
             )
@@ -392,11 +393,11 @@ class NewtonSolver:
             device=d,
             block_dim=self.element_block,
         )
-        if self.n_floor:
+        if self.n_samples:
             wp.launch(
                 floor_contact.floor_gradient_hessian,
-                self.n_floor,
-                [*self.floor, self.com, self.rot, self.floor_height, self.friction_eps, self.n_nodes, 1, self.grad, self.hess_floor],
+                self.n_samples,
+                [*self.samples, self.com, self.rot, self.floor_height, self.friction_eps, self.n_nodes, 1, self.grad, self.hess_floor],
                 device=d,
                 block_dim=self.element_block,
             )
@@ -416,7 +417,7 @@ class NewtonSolver:
                 object_pair_contact.object_pair_gradient_hessian,
                 self.n_object_pairs,
                 [
-                    *self.object_pairs, self.floor[2], self.object_pair_friction, self.friction_eps, *self.object_pair_lag,
+                    *self.object_pairs, self.samples.stiffness, self.object_pair_friction, self.friction_eps, *self.object_pair_lag,
                     self.com, self.rot, self.n_nodes, self.grad, self.hess_object_pairs,
                 ],
                 device=d,
@@ -430,9 +431,9 @@ class NewtonSolver:
             A = self.matrix
             wp.launch(
                 sample_contact.sample_gradient_hessian,
-                self.n_floor,
+                self.n_samples,
                 [
-                    self.floor[0], self.floor[1], self.faces, *self.sample_lag, self.floor[3], self.contact_stiffness,
+                    *self.samples.points, self.faces, *self.sample_lag, self.samples.friction, self.contact_stiffness,
                     self.friction_eps, self.x, self.com, self.rot, self.n_nodes, self.grad, add_blocks, A.offsets,
                     A.columns, A.values,
                 ],
@@ -495,13 +496,13 @@ class NewtonSolver:
             "com": self.com, "com_prev": self.com_prev, "rot": self.rot, "rot_prev": self.rot_prev,
             "vel": self.vel, "omega": self.omega, "vel_last": self.vel_last, "omega_last": self.omega_last,
             "spring_targets": self.springs["local_b"], "contact_stats": self.contact_stats,
-            "floor_normal_force": self.floor[4], "floor_anchor": self.floor[5],
+            "floor_normal_force": self.samples.floor_force, "floor_anchor": self.samples.floor_anchor,
         }  # fmt: skip
         if self.n_skin:
-            out.update({f"contact_lag{k}": a for k, a in enumerate(self.contact_lag)})
-            out.update({f"sample_lag{k}": a for k, a in enumerate(self.sample_lag)})
+            out.update({f"contact_lag_{f.name}": getattr(self.contact_lag, f.name) for f in fields(self.contact_lag)})
+            out.update({f"sample_lag_{f.name}": getattr(self.sample_lag, f.name) for f in fields(self.sample_lag)})
         if self.n_object_pairs:
-            out.update({f"object_pair_lag{k}": a for k, a in enumerate(self.object_pair_lag)})
+            out.update({f"object_pair_lag_{f.name}": getattr(self.object_pair_lag, f.name) for f in fields(self.object_pair_lag)})
         return out
 
     def assume_contact(self) -> None:
@@ -518,15 +519,15 @@ class NewtonSolver:
             wp.launch(
                 object_contact.contact_step_bound,
                 (self.n_skin, self.n_objects),
-                [*self.contact[:6], self.contact_allowance, x, com, rot, self.step, self.n_nodes, alpha],
+                [*self.contact.shapes, self.contact_allowance, x, com, rot, self.step, self.n_nodes, alpha],
                 device=self.device,
                 block_dim=self.element_block,
             )
             wp.launch(
                 sample_contact.sample_step_bound,
-                self.n_floor,
+                self.n_samples,
                 [
-                    self.floor[0], self.floor[1], self.faces, *self.sample_lag[0:3], newton.N_BONES,
+                    *self.samples.points, self.faces, *self.sample_lag.triangle, newton.N_BONES,
                     self.contact_allowance, x, com, rot, self.step, self.n_nodes, alpha,
                 ],
                 device=self.device,
@@ -536,31 +537,31 @@ class NewtonSolver:
     def forget_contacts(self) -> None:
         """Drop every contact's friction anchor (after a reset the hand is elsewhere): the next frame
         anchors each contact where it is."""
-        self.floor[4].zero_()
+        self.samples.floor_force.zero_()
         if self.n_skin:
-            self.sample_lag[3].zero_()
-            self.contact_lag[0].zero_()
+            self.sample_lag.force.zero_()
+            self.contact_lag.force.zero_()
         if self.n_object_pairs:
-            self.object_pair_lag[0].zero_()
+            self.object_pair_lag.force.zero_()
 
     def _lag_contacts(self) -> None:
         """The lagged contact data, from the frame's start state: each contact's normal force, normal and
         friction anchor (kernels/friction.py), and each object sample's skin triangle."""
         d = self.device
-        if self.n_floor:
+        if self.n_samples:
             wp.launch(
                 floor_contact.floor_lag,
-                self.n_floor,
-                [self.floor[0], self.floor[1], self.floor[2], self.com_prev, self.rot_prev, self.floor_height, self.friction_eps, self.floor[4], self.floor[5]],
+                self.n_samples,
+                [*self.samples.points, self.samples.stiffness, self.com_prev, self.rot_prev, self.floor_height, self.friction_eps, self.samples.floor_force, self.samples.floor_anchor],
                 device=d,
                 block_dim=self.element_block,
             )
         if self.n_skin:
             wp.launch(
                 sample_contact.sample_lag,
-                self.n_floor,
+                self.n_samples,
                 [
-                    self.floor[0], self.floor[1], self.contact[0], self.node_face_offsets, self.node_faces, self.faces,
+                    *self.samples.points, self.contact.nodes, self.node_face_offsets, self.node_faces, self.faces,
                     SAMPLE_MARGIN, self.x_prev, self.com_prev, self.rot_prev, self.contact_stiffness, self.friction_eps, *self.sample_lag,
                 ],
                 device=d,
@@ -569,7 +570,7 @@ class NewtonSolver:
             wp.launch(
                 object_contact.contact_lag,
                 (self.n_skin, self.n_objects),
-                [*self.contact[:6], self.contact_stiffness, self.friction_eps, self.x_prev, self.com_prev, self.rot_prev, *self.contact_lag],
+                [*self.contact.shapes, self.contact_stiffness, self.friction_eps, self.x_prev, self.com_prev, self.rot_prev, *self.contact_lag],
                 device=d,
                 block_dim=self.element_block,
             )
@@ -577,7 +578,7 @@ class NewtonSolver:
             wp.launch(
                 object_pair_contact.object_pair_lag,
                 self.n_object_pairs,
-                [*self.object_pairs, self.floor[2], self.friction_eps, self.com_prev, self.rot_prev, *self.object_pair_lag],
+                [*self.object_pairs, self.samples.stiffness, self.friction_eps, self.com_prev, self.rot_prev, *self.object_pair_lag],
                 device=d,
                 block_dim=self.element_block,
             )
@@ -646,20 +647,20 @@ class NewtonSolver:
         are chosen at a frame's start)."""
         d = self.device
         stats_out.zero_()
-        if self.n_floor:
+        if self.n_samples:
             wp.launch(
                 floor_contact.floor_penetration,
-                self.n_floor,
-                [self.floor[0], self.floor[1], self.com, self.rot, self.floor[2], self.floor_height, stats_out],
+                self.n_samples,
+                [*self.samples.points, self.com, self.rot, self.samples.stiffness, self.floor_height, stats_out],
                 device=d,
             )
         if self.n_skin:
             if with_samples:
                 wp.launch(
                     sample_contact.sample_penetration,
-                    self.n_floor,
+                    self.n_samples,
                     [
-                        self.floor[0], self.floor[1], self.faces, *self.sample_lag[:3], self.contact_stiffness,
+                        *self.samples.points, self.faces, *self.sample_lag.triangle, self.contact_stiffness,
                         self.x, self.com, self.rot, stats_out,
                     ],  # fmt: skip
                     device=d,
@@ -667,13 +668,13 @@ class NewtonSolver:
             wp.launch(
                 object_contact.contact_penetration,
                 (self.n_skin, self.n_objects),
-                [*self.contact[:6], self.contact_stiffness, self.x, self.com, self.rot, stats_out],
+                [*self.contact.shapes, self.contact_stiffness, self.x, self.com, self.rot, stats_out],
                 device=d,
             )
         if self.n_object_pairs:
             wp.launch(
                 object_pair_contact.object_pair_penetration,
                 self.n_object_pairs,
-                [*self.object_pairs, self.floor[2], self.com, self.rot, stats_out],
+                [*self.object_pairs, self.samples.stiffness, self.com, self.rot, stats_out],
                 device=d,
             )
