@@ -88,8 +88,9 @@ class SolverSettings:
             raise ValueError(f"start_extrapolation must be a number in [0, 1], got {self.start_extrapolation!r}")
 
 
-def _hessian_pattern(model: HandModel, spring_arrays: dict, spring_blocks: int, device) -> tuple[np.ndarray, np.ndarray]:
-    """Block rows and columns of every Hessian block the kernels write, in their output order."""
+def _hessian_layout(model: HandModel, spring_arrays: dict, spring_blocks: int, device) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Block rows and columns of the Hessian blocks each term's kernel writes, by term, in the order
+    the terms' blocks follow each other in ``hess_values`` (one place: the slices come from it)."""
     tets = model.tets
     tet_rows = np.repeat(tets, 4, axis=1).ravel()
     tet_cols = np.tile(tets, (1, 4)).ravel()
@@ -124,10 +125,14 @@ def _hessian_pattern(model: HandModel, spring_arrays: dict, spring_blocks: int, 
     body_slots = np.stack([ta, ta + 1, tb, tb + 1], axis=1)
     object_rows = np.repeat(body_slots, 4, axis=1).ravel()
     object_cols = np.tile(body_slots, (1, 4)).ravel()
-    return (
-        np.concatenate([tet_rows, rows.numpy(), axis_rows, floor_rows, pair_rows, object_rows]).astype(np.int32),
-        np.concatenate([tet_cols, cols.numpy(), axis_cols, floor_cols, pair_cols, object_cols]).astype(np.int32),
-    )
+    return {
+        "tets": (tet_rows, tet_cols),
+        "springs": (rows.numpy(), cols.numpy()),
+        "axes": (axis_rows, axis_cols),
+        "floor": (floor_rows, floor_cols),
+        "contact": (pair_rows, pair_cols),
+        "object_pairs": (object_rows, object_cols),
+    }
 
 
 class NewtonSolver:
@@ -272,21 +277,15 @@ class NewtonSolver:
         # Linear system with a fixed sparsity pattern.
         self.n_springs = len(s["stiffness"])
         self.n_axes = len(a.stiffness)
-        n_pairs = len(model.skin_nodes) * len(model.object_shape_kind)
-        t_end = len(model.tets) * elasticity.TET_HESSIAN_BLOCKS
-        s_end = t_end + spring_blocks
-        a_end = s_end + self.n_axes * joint_axes.AXIS_HESSIAN_BLOCKS
-        f_end = a_end + self.n_samples * floor_contact.FLOOR_HESSIAN_BLOCKS
-        p_end = f_end + n_pairs * object_contact.PAIR_HESSIAN_BLOCKS
-        n_values = p_end + self.n_object_pairs * object_pair_contact.OBJECT_PAIR_HESSIAN_BLOCKS
-        self.hess_values = wp.zeros(n_values, dtype=wp.mat33d, device=d)
-        self.hess_tets = self.hess_values[0:t_end]
-        self.hess_springs = self.hess_values[t_end:s_end]
-        self.hess_axes = self.hess_values[s_end:a_end]
-        self.hess_floor = self.hess_values[a_end:f_end] if self.n_samples else None
-        self.hess_contact = self.hess_values[f_end:p_end] if n_pairs else None
-        self.hess_object_pairs = self.hess_values[p_end:n_values] if self.n_object_pairs else None
-        rows, cols = _hessian_pattern(model, self.springs, spring_blocks, d)
+        layout = _hessian_layout(model, self.springs, spring_blocks, d)
+        sizes = [len(r) for r, _ in layout.values()]
+        self.hess_values = wp.zeros(sum(sizes), dtype=wp.mat33d, device=d)
+        ends = np.cumsum([0, *sizes])
+        hess = {name: self.hess_values[int(a) : int(b)] if b > a else None for name, a, b in zip(layout, ends[:-1], ends[1:])}
+        self.hess_tets, self.hess_springs, self.hess_axes = hess["tets"], hess["springs"], hess["axes"]
+        self.hess_floor, self.hess_contact, self.hess_object_pairs = hess["floor"], hess["contact"], hess["object_pairs"]
+        rows = np.concatenate([r for r, _ in layout.values()]).astype(np.int32)
+        cols = np.concatenate([c for _, c in layout.values()]).astype(np.int32)
         # warp.sparse builds the pattern once; every iteration refills its values by a gather.
         self.matrix = wsp.bsr_zeros(self.n_blocks, self.n_blocks, wp.mat33d, device=d)
         wsp.bsr_set_from_triplets(
