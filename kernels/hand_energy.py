@@ -10,6 +10,8 @@ tiled launch runs a thread per block, launches the four kernels instead (default
 graph: 0.048 against 0.109 ms per evaluation), which sum in the same order.
 """
 
+from collections.abc import Sequence
+
 import warp as wp
 
 from . import MODULE_OPTIONS
@@ -88,22 +90,33 @@ def hand_energy(
         wp.atomic_add(energy_out, 0, total)
 
 
-def launch_hand_energy(counts: tuple[int, int, int, int], inputs: list, device) -> None:
+def launch_hand_energy(
+    counts: tuple[int, int, int, int],
+    state: Sequence,
+    tets: Sequence,
+    springs: Sequence,
+    axes: Sequence,
+    samples: Sequence,
+    floor_height: float,
+    eps: float,
+    energy_out: wp.array,
+    device,
+) -> None:
     """Add the hand's energy to ``energy_out`` for ``counts`` = (tets, springs, axis terms, floor
-    samples); ``inputs`` are :func:`hand_energy`'s arguments after the counts. On CUDA one launch of
+    samples): ``state`` = (x, com, rot), and each term's arrays as its own energy kernel takes them
+    (``samples`` with the floor's height and the friction's ``eps``). On CUDA one launch of
     :func:`hand_energy`, on the CPU the four terms' kernels (module docstring)."""
     if wp.get_device(device).is_cuda:
         blocks = (sum(counts) + CUDA_BLOCK - 1) // CUDA_BLOCK
-        wp.launch_tiled(hand_energy, dim=[blocks], inputs=[*counts, *inputs], block_dim=CUDA_BLOCK, device=device)
+        inputs = [*counts, *state, *tets, *springs, *axes, *samples, floor_height, eps, energy_out]
+        wp.launch_tiled(hand_energy, dim=[blocks], inputs=inputs, block_dim=CUDA_BLOCK, device=device)
         return
-    x, com, rot = inputs[0:3]
-    tet_arrays, spring_arrays, axis_arrays, floor_arrays = inputs[3:8], inputs[8:15], inputs[15:22], inputs[22:30]
-    out = inputs[30]
+    x, com, rot = state
     for kernel, n, args in (
-        (tet_energy, counts[0], [x, *tet_arrays]),
-        (spring_energy, counts[1], [*spring_arrays, x, com, rot]),
-        (axis_energy, counts[2], [*axis_arrays, rot]),
-        (floor_energy, counts[3], [*floor_arrays[:6], com, rot, *floor_arrays[6:]]),
+        (tet_energy, counts[0], [x, *tets]),
+        (spring_energy, counts[1], [*springs, x, com, rot]),
+        (axis_energy, counts[2], [*axes, rot]),
+        (floor_energy, counts[3], [*samples, com, rot, floor_height, eps]),
     ):
         if n:
-            wp.launch(kernel, n, [*args, out], device=device)
+            wp.launch(kernel, n, [*args, energy_out], device=device)

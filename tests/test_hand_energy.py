@@ -43,7 +43,8 @@ def test_one_launch_sums_every_term_of_the_hand_and_the_floor(hand):
 
     def launched(counts):  # the CPU's path
         total = wp.zeros(1, dtype=wp.float64, device=DEV)
-        hand_energy.launch_hand_energy(counts, [*inputs, total], DEV)
+        hand_energy.launch_hand_energy(counts, (x, com, rot), tet_arrays, spring_arrays, solver.axes, solver.samples,
+                                       solver.floor_height, solver.friction_eps, total, DEV)  # fmt: skip
         return total.numpy()[0]
 
     assert one_launch(counts) == pytest.approx(sum(terms), rel=1e-13)

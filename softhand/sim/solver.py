@@ -330,12 +330,10 @@ class NewtonSolver:
         sp = self.springs
         hand_energy.launch_hand_energy(
             (len(m.tets), self.n_springs, self.n_axes, self.n_samples),
-            [
-                x, com, rot, self.tets, self.dm_inv, self.rest_volume, m.mu, m.lam,
-                sp["kind_a"], sp["index_a"], sp["local_a"], sp["kind_b"], sp["index_b"], sp["local_b"], sp["stiffness"],
-                *self.axes, *self.samples, self.floor_height, self.friction_eps, out,
-            ],
-            d,
+            (x, com, rot),
+            (self.tets, self.dm_inv, self.rest_volume, m.mu, m.lam),
+            [sp[k] for k in ("kind_a", "index_a", "local_a", "kind_b", "index_b", "local_b", "stiffness")],
+            self.axes, self.samples, self.floor_height, self.friction_eps, out, d,
         )  # fmt: skip
         if self.n_skin:
             wp.launch(
