@@ -23,12 +23,22 @@ def _on_sigterm(signum, frame) -> None:
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
-    """Every option's help ends with its default, where it has one (not None, not a False flag)."""
+    """Every option's help ends with its default, where it has one (not None, not a False flag) and
+    the help does not already say it."""
 
     def _get_help_string(self, action: argparse.Action) -> str:
-        if action.default is None or action.default is False or action.default is argparse.SUPPRESS or "%(default)" in (action.help or ""):
-            return action.help or ""
+        text = action.help or ""
+        if action.default is None or action.default is False or action.default is argparse.SUPPRESS or "default" in text:
+            return text
         return super()._get_help_string(action)
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (``softhand replay: error: ...``) and exit 2,
+    as the commands' own errors are; ``--help`` shows the usage."""
+
+    def error(self, message: str) -> None:
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())}\n")
 
 
 def _print_summary(hand: Hand, source: str) -> None:
@@ -146,7 +156,7 @@ def report_video(recording: str, video: str, device: str) -> None:
     start = time.perf_counter()
     with naming("--video", "out"):
         frames = render_video(recording, video, device=device, progress=True)
-    print(f"  video           {video} ({frames} frames, {time.perf_counter() - start:.1f} s)")
+    print(f"  video           {video} ({frames} frames, rendered in {time.perf_counter() - start:.1f} s)")
 
 
 def frame_range(text: str) -> tuple[float | None, float | None]:
@@ -185,7 +195,7 @@ def _cmd_render(args: argparse.Namespace) -> None:
             "elevation": np.radians(args.elevation), "azimuth": np.radians(args.azimuth)}  # fmt: skip
     with naming("file"), naming("--frames", "frames"), naming("--frame", "frame"), naming("--device", "device"):
         if video:
-            what = f"{render_video(args.file, out, frames=args.frames, progress=True, **view)} frames"
+            what = f"{render_video(args.file, out, frames=args.frames, progress=True, **view)} frames written"
         else:
             what = f"frame {render_to_png(args.file, out, frame=args.frame, **view):g}"
     seconds = time.perf_counter() - start
@@ -218,7 +228,7 @@ def make_parser() -> argparse.ArgumentParser:
     from softhand.io.render import DEFAULT_AZIMUTH, DEFAULT_ELEVATION
     from softhand.tracking.recordings import TRACKING_FORMATS
 
-    parser = argparse.ArgumentParser(prog="softhand", description="Soft-hand simulation on NVIDIA Warp.", formatter_class=HelpFormatter)
+    parser = OneLineParser(prog="softhand", description="Soft-hand simulation on NVIDIA Warp.", formatter_class=HelpFormatter)
     parser.add_argument("--version", action="version", version=f"softhand {__version__}")
     parser.add_argument("--verbose", action="store_true", help="let Warp print its banner, module loads and CUDA notes")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -239,14 +249,14 @@ def make_parser() -> argparse.ArgumentParser:
     build.set_defaults(func=_cmd_build_hand)
 
     replay = command("replay", help="a tracking recording -> retarget -> simulate -> USD")
-    replay.add_argument("recording", help="the recording file (e.g. ../shared/data/leap/pinch-57fps.json)")
+    replay.add_argument("recording", help="the recording file (e.g. assets/example_pinch_openxr.json)")
     replay.add_argument("--format", required=True, choices=TRACKING_FORMATS, help="the tracker's file format (auto: detected from the content)")
-    replay.add_argument("--strategy", choices=("ours", "naive"), default="ours", help="retargeting: the fit of #16 or the naive joint-angle copy")
+    replay.add_argument("--strategy", choices=("ours", "naive"), default="ours", help="retargeting: ours (the constrained fit to the fingertips) or naive (the joint-angle copy baseline)")
     replay.add_argument("--hand", metavar="NPZ", help="a hand .npz from build-hand (default: the shipped hand)")
     replay.add_argument("--device", default="cpu", help="Warp device: cpu or cuda")
     replay.add_argument("--frames", type=int, help="replay only the first N simulated frames")
     replay.add_argument("--fps", type=float, help="the recording's frame rate, for recordings without timestamps, Hz")
-    replay.add_argument("--dt", type=float, default=1.0 / 90.0, help="simulation time step, s; the recording is resampled to it")
+    replay.add_argument("--dt", type=float, default=1.0 / 90.0, help="simulation time step, s (default 1/90); the recording is resampled to it")
     replay.add_argument("--out", default="softhand_replay.usda", help="output .usda or .usdc (its frames go to OUT.frames/)")
     replay.add_argument("--tetmesh", action="store_true", help="also write the tetrahedral mesh")
     replay.add_argument("--plot", metavar="PNG", help="also plot fingertip error and thumb-index distance over time (matplotlib)")
@@ -294,6 +304,9 @@ def make_parser() -> argparse.ArgumentParser:
     experiment = command(
         "experiment",
         help="the paper's study in simulation: fine vs gross pick-and-drop, ours vs naive, across hand sizes",
+        description="Synthetic users of many hand sizes pick a 1 cm (fine) or 6 cm (gross) cube, carry and drop it, "
+        "with each retargeting strategy on the same motion and tracker noise; writes results.csv, results.md and "
+        "results.png (--quick: a few minutes on a CPU).",
     )
     add_experiment_arguments(experiment)
     experiment.set_defaults(func=experiment_main)

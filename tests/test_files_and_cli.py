@@ -338,3 +338,13 @@ def test_cli_names_the_right_format(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "format 'leap'" in err[0]
     assert main(["replay", recording, "--format", "auto", "--frames", "3", "--out", str(tmp_path / "x.usda")]) == 0
+
+
+def test_cli_usage_errors_are_one_line_too(capsys):
+    for argv in (["replay", "x.json", "--format", "foo"], ["demo", "--task", "huge"], ["render"], ["nonsense"]):
+        with pytest.raises(SystemExit) as done:
+            main(argv)
+        err = capsys.readouterr().err.strip().splitlines()
+        assert done.value.code == 2 and len(err) == 1 and ": error: " in err[0], (argv, err)
+    assert main(["demo", "--length", "-1", "--frames", "2"]) == 2
+    assert "--length" in capsys.readouterr().err

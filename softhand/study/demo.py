@@ -38,7 +38,7 @@ def add_demo_arguments(parser) -> None:
     parser.add_argument("--out", default="softhand_demo.usda", help="output .usda or .usdc (its frames go to OUT.frames/)")
     parser.add_argument("--length", type=float, default=0.17, help="the synthetic user's hand length, m")
     parser.add_argument("--task", choices=tuple(TASKS), default="fine", help="fine: 1 cm cube, gross: 6 cm cube")
-    parser.add_argument("--strategy", choices=STRATEGIES, default="ours", help="retargeting: the fit of #16 or the naive joint-angle copy")
+    parser.add_argument("--strategy", choices=STRATEGIES, default="ours", help="retargeting: ours (the constrained fit to the fingertips) or naive (the joint-angle copy baseline)")
     parser.add_argument("--hand", metavar="NPZ", help="the simulated hand, a .npz from build-hand (default: the shipped hand)")
     parser.add_argument("--device", default="cpu", help="Warp device: cpu or cuda")
     parser.add_argument("--seed", type=int, default=0, help="seeds the user's proportions and motion noise")
@@ -50,7 +50,7 @@ def add_demo_arguments(parser) -> None:
 def demo_main(args) -> None:
     """``softhand demo``: :func:`run_demo` with the options of :func:`add_demo_arguments`; prints the trial."""
     from softhand.checks import warp_device
-    from softhand.cli import hand_option, report_video
+    from softhand.cli import hand_option, naming, report_video
     from softhand.files import check_output_path
     from softhand.io.render import VIDEO_SUFFIXES
     from softhand.io.usd import SUFFIXES, check_recording_path
@@ -65,8 +65,9 @@ def demo_main(args) -> None:
         check_output_path(args.video, "--video", VIDEO_SUFFIXES)
     hand = hand_option(args.hand)
     check_recording_path(args.out, "--out", hand, TRIAL_DT)
-    r = run_demo(args.out, args.length, args.task, args.strategy, args.device, args.seed, hand=hand,
-                 object_size=args.object_size, frames=args.frames, progress=True)  # fmt: skip
+    with naming("--length", "length"):
+        r = run_demo(args.out, args.length, args.task, args.strategy, args.device, args.seed, hand=hand,
+                     object_size=args.object_size, frames=args.frames, progress=True)  # fmt: skip
     print(f"softhand demo: {r.task} cube, strategy {r.strategy}, user hand {r.hand_length * 100:.1f} cm "
           f"(scale {r.scale:.3f}), {len(r.time)} frames in {r.wall_seconds:.1f} s")  # fmt: skip
     print(f"  outcome         {r.outcomes[0]}; cube lifted {r.max_lift_mm:.1f} mm, ends {r.final_distance_mm:.1f} mm from B")
