@@ -18,12 +18,11 @@ from . import MODULE_OPTIONS
 from .elasticity import tet_energy, tet_energy_at
 from .floor_contact import floor_energy, floor_energy_at
 from .joint_axes import axis_energy, axis_energy_at
+from .launch import ENERGY_BLOCK, is_cuda
 from .springs import spring_energy, spring_energy_at
 
 wp.set_module_options(MODULE_OPTIONS)
 
-CUDA_BLOCK = 64
-"""Threads per block on CUDA."""
 
 
 @wp.kernel
@@ -106,10 +105,10 @@ def launch_hand_energy(
     samples): ``state`` = (x, com, rot), and each term's arrays as its own energy kernel takes them
     (``samples`` with the floor's height and the friction's ``eps``). On CUDA one launch of
     :func:`hand_energy`, on the CPU the four terms' kernels (module docstring)."""
-    if wp.get_device(device).is_cuda:
-        blocks = (sum(counts) + CUDA_BLOCK - 1) // CUDA_BLOCK
+    if is_cuda(device):
+        blocks = (sum(counts) + ENERGY_BLOCK - 1) // ENERGY_BLOCK
         inputs = [*counts, *state, *tets, *springs, *axes, *samples, floor_height, eps, energy_out]
-        wp.launch_tiled(hand_energy, dim=[blocks], inputs=inputs, block_dim=CUDA_BLOCK, device=device)
+        wp.launch_tiled(hand_energy, dim=[blocks], inputs=inputs, block_dim=ENERGY_BLOCK, device=device)
         return
     x, com, rot = state
     for kernel, n, args in (

@@ -10,7 +10,6 @@ flesh and bones are damped, rigid objects are not). State arrays are float64, SI
 import warp as wp
 
 from . import MODULE_OPTIONS
-
 from .object_contact import HAND_CONTACTS
 
 wp.set_module_options(MODULE_OPTIONS)

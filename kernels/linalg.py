@@ -28,6 +28,7 @@ import numpy as np
 import warp as wp
 
 from . import MODULE_OPTIONS
+from .launch import MATVEC_BLOCK, UPDATE_ROWS, is_cuda
 
 wp.set_module_options(MODULE_OPTIONS)
 
@@ -41,21 +42,6 @@ N_CG_SCALARS, N_CG_INTS = 11, 7
 def slot(it: int) -> int:
     """First of the three sums (GAMMA, DELTA, RR) gathered for iteration ``it`` (>= -1)."""
     return (it & 1) * 3
-
-
-UPDATE_ROWS = 32
-"""Rows per thread block of :func:`cg_update_lanes` and :func:`cg_begin` on CUDA, whose r.u and r.r are
-summed in the block before one atomic add instead of one per row."""
-
-
-def lanes_for(longest: int, per_lane: int, fewest: int, most: int) -> int:
-    """Threads per row of a tiled row kernel on CUDA: the power of two that leaves each thread about
-    ``per_lane`` of the longest row's entries, within ``[fewest, most]``: short rows (the hand alone)
-    get few threads, the long rows of an object coupled to every skin node many."""
-    lanes = fewest
-    while lanes < most and lanes * per_lane < longest:
-        lanes *= 2
-    return lanes
 
 
 @wp.func
@@ -97,7 +83,7 @@ def launch_rows(kernel, kernel_lanes, rows: int, inputs: list, lanes: int, devic
     """Launch ``kernel`` with a thread per row on the CPU, or ``kernel_lanes`` with ``lanes`` threads
     per row on CUDA (on the CPU a tiled launch has one thread per block, and measured slower: 6.5 ->
     7.1 ms per frame for the mat-vec, default hand)."""
-    if wp.get_device(device).is_cuda:
+    if is_cuda(device):
         wp.launch_tiled(kernel_lanes, dim=[rows], inputs=inputs, block_dim=lanes, device=device)
     else:
         wp.launch(kernel, rows, inputs, device=device)
@@ -156,11 +142,6 @@ def cg_matvec(
     if counters[CG_ACTIVE] == 0:
         return
     matvec_finish(row_times(offsets, columns, values, u, i, 0, 1), i, u, scalars, counters, w_out)
-
-
-MATVEC_BLOCK = 128
-"""Threads per CUDA block of the mat-vec (:func:`matvec_rows_kernel`): 4 rows of 32 threads for the hand
-alone, the rows' u.w summed in the block."""
 
 
 @functools.cache
@@ -391,7 +372,7 @@ class BlockCG:
 
     def _matvec(self, A) -> None:
         inputs = [A.offsets, A.columns, A.values, self.u, self.scalars, self.counters, self.w]
-        if wp.get_device(self.device).is_cuda:
+        if is_cuda(self.device):
             lanes = self.matvec_lanes
             rows = max(1, MATVEC_BLOCK // lanes)
             kernel = matvec_rows_kernel(rows, lanes)
@@ -404,7 +385,7 @@ class BlockCG:
         vectors = [precond, self.scalars, self.counters, self.w, x, self.r, self.u, self.p, self.s]
         # The CPU keeps the plain kernel: the tiled one with a thread per block, as cg_begin runs there,
         # measured 6.0-6.2 against 5.9 ms per frame (default hand, three alternating runs).
-        if wp.get_device(self.device).is_cuda:
+        if is_cuda(self.device):
             wp.launch_tiled(cg_update_lanes, dim=[(n + UPDATE_ROWS - 1) // UPDATE_ROWS], inputs=[n, *vectors], block_dim=UPDATE_ROWS, device=self.device)
         else:
             wp.launch(cg_update, n, vectors, device=self.device)
@@ -418,7 +399,7 @@ class BlockCG:
         """Launch the solve for ``x`` with block-Jacobi preconditioner ``precond`` (inverse diagonal blocks)."""
         self.scalars[0:TOL2].zero_()
         n = A.nrow
-        rows = UPDATE_ROWS if wp.get_device(self.device).is_cuda else 1
+        rows = UPDATE_ROWS if is_cuda(self.device) else 1
         inputs = [n, grad, precond, self.scalars, self.counters, x, self.r, self.u, self.p, self.s]
         wp.launch_tiled(cg_begin, dim=[(n + rows - 1) // rows], inputs=inputs, block_dim=rows, device=self.device)
         self._matvec(A)

@@ -5,7 +5,7 @@ import pytest
 import warp as wp
 import warp.sparse as wsp
 
-from softhand.kernels import linalg
+from softhand.kernels import launch, linalg
 
 DEV = "cpu"
 
@@ -225,7 +225,7 @@ def test_iteration_kernels_do_nothing_once_cg_has_stopped(system, kernel):
 
 
 def test_lanes_leave_each_thread_a_few_entries_of_the_longest_row():
-    assert linalg.lanes_for(68, 6, 32, 256) == 32  # the hand's mat-vec
-    assert linalg.lanes_for(700, 6, 32, 256) == 128  # a scene with an object
-    assert linalg.lanes_for(94, 12, 8, 128) == 8
-    assert linalg.lanes_for(10**6, 6, 32, 256) == 256
+    assert launch.lanes_for(68, 6, 32, 256) == 32  # the hand's mat-vec
+    assert launch.lanes_for(700, 6, 32, 256) == 128  # a scene with an object
+    assert launch.lanes_for(94, 12, 8, 128) == 8
+    assert launch.lanes_for(10**6, 6, 32, 256) == 256

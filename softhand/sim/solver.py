@@ -21,6 +21,7 @@ from softhand.kernels import (
     hand_energy,
     integrator,
     joint_axes,
+    launch,
     linalg,
     newton,
     object_contact,
@@ -35,10 +36,6 @@ SAMPLE_MARGIN = 0.03
 """m: an object sample looks for a skin triangle this close at the start of a frame (its contact and
 friction act only once it is below the triangle; the step bound acts from this far: 2.7 m/s of
 relative speed per 1/90 s frame)."""
-ELEMENT_BLOCK = 32
-"""Threads per CUDA block of the per-element kernels (tets, springs, axes, contacts): they are few
-(thousands) and long, so small blocks spread them over more of the GPU than Warp's default of 256
-(measurements in docs/performance.md, "Where the settings come from")."""
 CG_UNROLL = 3
 """CG iterations per pass of its device-side loop (kernels.linalg.BlockCG): fewer passes, fewer
 conditional-node launches on CUDA (docs/performance.md, "Where the settings come from")."""
@@ -272,7 +269,7 @@ class NewtonSolver:
                 wp.zeros(self.n_object_pairs, dtype=wp.vec3d, device=d),
             )
         self.body_damping = wp.array(model.body_damping, dtype=wp.float64, device=d)
-        self.element_block = ELEMENT_BLOCK if wp.get_device(d).is_cuda else 256  # 256: Warp's default
+        self.element_block = launch.element_block(d)
 
         # Linear system with a fixed sparsity pattern.
         self.n_springs = len(s["stiffness"])
@@ -307,8 +304,8 @@ class NewtonSolver:
         self.step = wp.zeros_like(self.grad)
         self.precond = wp.zeros(self.n_blocks, dtype=wp.mat33d, device=d)
         # CUDA threads per row: the rows of objects in contact scenes are ten times the hand's longest.
-        self.gather_lanes = linalg.lanes_for(int(np.diff(dest_offsets).max()), 12, 8, 128)
-        matvec_lanes = linalg.lanes_for(int(np.diff(row_offsets).max()), 6, 32, 256)
+        self.gather_lanes = launch.lanes_for(int(np.diff(dest_offsets).max()), 12, 8, 128)
+        matvec_lanes = launch.lanes_for(int(np.diff(row_offsets).max()), 6, 32, 256)
         self.cg = linalg.BlockCG(self.n_blocks, settings.max_cg, settings.cg_tol, d, matvec_lanes, CG_UNROLL)
 
         # Device-side scalars.
