@@ -10,7 +10,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from softhand.files import check_output_path
-from softhand.hand.model import RESOLUTIONS, SIDES, Hand, build_hand, load_hand
+from softhand.hand.model import BUILD_STAGES, RESOLUTIONS, SIDES, Hand, build_hand, load_hand
 from softhand.io.render import MAX_IMAGE_SIDE, VIDEO_SUFFIXES
 
 
@@ -91,7 +91,7 @@ def _cmd_build_hand(args: argparse.Namespace) -> None:
     from softhand.progress import StageBar
 
     out = check_output_path(args.out, "--out", (".npz",))
-    with StageBar("build-hand") as stages:
+    with StageBar("build-hand", stages=len(BUILD_STAGES)) as stages:
         hand = build_hand(length=args.length, side=args.side, resolution=args.resolution, progress=stages)
     hand.save(out)
     _print_summary(hand, str(out))

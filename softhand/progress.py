@@ -19,7 +19,7 @@ class StageBar:
 
     def __init__(self, name: str, stages: int | None = None, enabled: bool = True) -> None:
         self._bar = tqdm(total=stages, desc=name, unit="stage", file=sys.stderr, disable=not enabled,
-                         bar_format="{desc}: {n_fmt}/{total_fmt} stages [{elapsed}] {postfix}")  # fmt: skip
+                         bar_format="{desc}: {n_fmt}/{total_fmt} stages [{elapsed}]{postfix}")  # fmt: skip
         self._started = False
 
     def __call__(self, stage: str) -> None:

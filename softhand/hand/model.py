@@ -310,6 +310,10 @@ def _check_choice(name: str, value: str, choices) -> str:
     return value
 
 
+BUILD_STAGES = ("skin surface", "tetrahedra (fTetWild)", "skeleton and skin attachment")
+"""The stages :func:`build_hand` reports to its ``progress`` callback, in order."""
+
+
 def _require_build_dependencies() -> None:
     """Building a hand needs the ``build`` extra (pytetwild, scikit-image); say so before any work."""
     from softhand.hand.tetmesh import import_pytetwild
@@ -345,7 +349,7 @@ def build_hand(
     settings = RESOLUTIONS[resolution]
     stage = progress or (lambda name: None)
     start = time.perf_counter()
-    stage("skin surface")
+    stage(BUILD_STAGES[0])
     geometry = rest_geometry(length, proportions)
     field = skin_field(geometry, proportions, length)
     design = field.surface()
@@ -355,7 +359,7 @@ def build_hand(
     # coarse hands with 2.5-3x the usual tets, a non-manifold boundary or a sliver of skin); check each
     # result and run it again if need be.
     edge_length = settings.edge_length_fac * float(np.linalg.norm(np.ptp(surface.vertices, axis=0)))
-    stage("tetrahedra (fTetWild)")
+    stage(BUILD_STAGES[1])
     for _ in range(TETWILD_ATTEMPTS):
         vertices, tets = tetrahedralize(surface.vertices, surface.faces, settings.edge_length_fac, settings.epsilon)
         faces = boundary_faces(tets)
@@ -364,7 +368,7 @@ def build_hand(
             break
     else:
         raise RuntimeError(f"fTetWild gave no usable tet mesh in {TETWILD_ATTEMPTS} attempts (last: {defect})")
-    stage("skeleton and skin attachment")
+    stage(BUILD_STAGES[2])
     tips = _skin_tips(vertices, faces, geometry)
     skeleton = build_skeleton(geometry, tips)
     attachment = attach_skin(vertices, np.unique(faces), geometry, length)
