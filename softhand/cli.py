@@ -101,7 +101,7 @@ def _cmd_replay(args: argparse.Namespace) -> None:
     import numpy as np
 
     from softhand.checks import number, warp_device
-    from softhand.io.usd import SUFFIXES, check_recording_path
+    from softhand.io.usd import check_recording_path
     from softhand.replay import replay_recording
     from softhand.tracking.recordings import read_tracking
 
@@ -111,7 +111,8 @@ def _cmd_replay(args: argparse.Namespace) -> None:
     if args.fps is not None:
         number("--fps", args.fps, positive=True)
     warp_device("--device", args.device)
-    check_output_path(args.out, "--out", SUFFIXES)
+    hand = hand_option(args.hand)
+    check_recording_path(args.out, "--out", hand, dt, args.tetmesh)
     if args.plot:
         check_output_path(args.plot, "--plot", (".png",))
     if args.video:
@@ -120,8 +121,6 @@ def _cmd_replay(args: argparse.Namespace) -> None:
         recorded = read_tracking(args.recording, format=args.format, fps=args.fps)
     if not any(f.valid for f in recorded):
         raise ValueError(f"recording {args.recording!r} has no frame with a tracked hand")
-    hand = hand_option(args.hand)
-    check_recording_path(args.out, "--out", hand, dt, args.tetmesh)
     r = replay_recording(recorded, hand, args.out, strategy=args.strategy, dt=dt, device=args.device,
                          tetmesh=args.tetmesh, frames=args.frames, progress=True, pinch=bool(args.plot))  # fmt: skip
     if args.plot:

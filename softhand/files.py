@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import os
 import shutil
 import tempfile
@@ -30,10 +31,16 @@ def check_output_path(path: str | os.PathLike, name: str, suffixes: Sequence[str
         os.unlink(probe)
     except OSError as e:
         raise PermissionError(f"{name}: cannot write in {str(p.parent)!r} ({e.strerror})") from None
-    free = shutil.disk_usage(p.parent).free
-    if free < needed_bytes:
-        raise OSError(f"{name}: {free / 1e6:.1f} MB free in {str(p.parent)!r}, {needed_bytes / 1e6:.1f} MB needed")
+    require_free_space(p.parent, needed_bytes, name)
     return p
+
+
+def require_free_space(folder: Path, needed_bytes: int, what: str, then: str = "") -> None:
+    """An ``OSError`` (ENOSPC) ``<what>: X MB free in <folder>, Y MB needed<then>`` unless ``folder``'s
+    file system has ``needed_bytes`` free."""
+    free = shutil.disk_usage(folder).free
+    if free < needed_bytes:
+        raise OSError(errno.ENOSPC, f"{what}: {free / 1e6:.1f} MB free in {str(folder)!r}, {needed_bytes / 1e6:.1f} MB needed{then}")
 
 
 def write_atomically(path: str | os.PathLike, write: Callable[[Path], object]) -> None:

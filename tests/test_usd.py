@@ -159,9 +159,9 @@ def test_bad_paths_raise_and_a_failed_run_keeps_its_frames(hand, tmp_path):
 def test_a_failed_write_is_one_oserror_and_keeps_the_flushed_frames(hand, tmp_path, monkeypatch):
     path = tmp_path / "full.usda"
     _, rec, _ = record(hand, path, frames=2, tetmesh=False, flush_frames=2, close=False)
-    import softhand.io.usd as usd
+    import softhand.files as files
 
-    monkeypatch.setattr(usd.shutil, "disk_usage", lambda folder: type("Usage", (), {"free": 1000})())
+    monkeypatch.setattr(files.shutil, "disk_usage", lambda folder: type("Usage", (), {"free": 1000})())
     sim = rec.sim
     with pytest.raises(OSError, match="no space left") as failure:
         for _ in range(2):

@@ -260,8 +260,7 @@ def render_stage(
 ) -> np.ndarray:
     """An (height, width, 3) uint8 picture of frame ``frame`` (None: the last) of a softhand USD
     recording, seen by :func:`scene_camera`, ray cast on the Warp ``device``."""
-    scene = load_scene(path, frame)
-    return render_scene(scene, scene_camera(scene, width, height, elevation, azimuth), device)
+    return _render_frame(path, frame, width, height, device, elevation, azimuth)[0]
 
 
 def save_png(image: np.ndarray, path: str | os.PathLike) -> None:
@@ -288,9 +287,15 @@ def render_to_png(
     """Render frame ``frame`` (None: the last) of the recording ``path`` into the PNG ``out``, and return
     the time code rendered. ``out`` is checked before rendering."""
     check_png_path(out, "out")
+    image, rendered = _render_frame(path, frame, width, height, device, elevation, azimuth)
+    save_png(image, out)
+    return rendered
+
+
+def _render_frame(path, frame, width, height, device, elevation, azimuth) -> tuple[np.ndarray, float]:
+    """The picture of :func:`render_stage` and the time code it shows."""
     scene = load_scene(path, frame)
-    save_png(render_scene(scene, scene_camera(scene, width, height, elevation, azimuth), device), out)
-    return scene.frame
+    return render_scene(scene, scene_camera(scene, width, height, elevation, azimuth), device), scene.frame
 
 
 def render_video(

@@ -22,12 +22,11 @@ from __future__ import annotations
 import errno
 import os
 import re
-import shutil
 from pathlib import Path
 
 import numpy as np
 
-from softhand.files import check_output_path
+from softhand.files import check_output_path, require_free_space
 from softhand.hand.kinematics import check_pose
 from softhand.hand.model import Hand
 from softhand.io.surface import vertex_normals
@@ -56,16 +55,20 @@ def frames_folder(path: str | os.PathLike) -> Path:
     return path.with_name(path.name + FOLDER_SUFFIX)
 
 
+def frames_per_clip(dt: float) -> int:
+    """The default frames of a value clip: one simulated second of steps of ``dt`` s."""
+    return max(1, round(1.0 / dt))
+
+
 def check_recording_path(path: str | os.PathLike, name: str, hand: Hand, dt: float, tetmesh: bool = False) -> Path:
     """``path`` as a Path if a recording of ``hand`` (step ``dt``, s) can start there: a ``.usda`` or
     ``.usdc`` that can be written, with twice its first clip's uncompressed arrays free (about 4 MB
     for the default hand); errors name ``name``."""
-    p = check_output_path(path, name, SUFFIXES)
+    values_per_frame = 2 * len(np.unique(hand.surface_faces)) + (len(hand.rest_vertices) if tetmesh else 0) + 3 * 21
+    p = check_output_path(path, name, SUFFIXES, needed_bytes=2 * 12 * values_per_frame * frames_per_clip(dt))
     if UNSAFE_NAME.search(p.name):
         raise ValueError(f"{name}: a USD asset path cannot hold @, a backslash, a double quote or control characters, got {str(p)!r}")
-    frames = max(1, round(1.0 / dt))
-    values_per_frame = 2 * len(np.unique(hand.surface_faces)) + (len(hand.rest_vertices) if tetmesh else 0) + 3 * 21
-    return check_output_path(path, name, SUFFIXES, needed_bytes=2 * 12 * values_per_frame * frames)
+    return p
 
 
 class UsdRecorder:
@@ -92,7 +95,7 @@ class UsdRecorder:
         if not isinstance(sim, Simulator):
             raise ValueError(f"sim must be a softhand.Simulator, got {type(sim).__name__}")
         self.path = check_recording_path(path, "path", sim.hand, sim.dt, tetmesh)
-        self.flush_frames = max(1, round(1.0 / sim.dt)) if flush_frames is None else integer("flush_frames", flush_frames, minimum=1)
+        self.flush_frames = frames_per_clip(sim.dt) if flush_frames is None else integer("flush_frames", flush_frames, minimum=1)
         self.folder = frames_folder(self.path)
         if self.folder.exists() and not self.folder.is_dir():
             raise ValueError(f"path: {str(self.folder)!r} (the recording's frames) exists and is not a folder")
@@ -109,13 +112,12 @@ class UsdRecorder:
         hand = sim.hand
         self._skin_ids, compact = np.unique(hand.surface_faces, return_inverse=True)
         self._skin_faces = compact.reshape(-1, 3)
-        self._tip_bones = np.asarray(hand.skeleton.tip_bones)
         self._tetmesh = bool(tetmesh)
         stage = Usd.Stage.CreateInMemory()
-        self._paths = define_static_scene(stage, sim, hand.bone_transforms(hand.zero_pose()), self._tetmesh)
+        paths = define_static_scene(stage, sim, hand.bone_transforms(hand.zero_pose()), self._tetmesh)
         self._hand_parents = hand_skeleton_layout(hand.skeleton.tip_bones).parents
         self._tracked_parents = tracked_skeleton_layout().parents
-        self._varying = _varying_attributes(self._paths, len(sim.objects), self._tetmesh)
+        self._varying = _varying_attributes(paths, len(sim.objects), self._tetmesh)
 
         # In this order, the file at path names only files that exist at every instant, also when it
         # replaces an earlier recording: first an empty stage, then the old clips go, then the new scene.
@@ -234,14 +236,13 @@ class UsdRecorder:
         False: an empty stage) and the clips written so far."""
         from pxr import Sdf
 
-        clips = list(self._clips)
-        text = _root_text(self.sim.dt, self.folder.name if scene else None, clips, self._first, self._last_flushed)
+        text = _root_text(self.sim.dt, self.folder.name if scene else None, self._clips, self._first, self._last_flushed)
         layer = Sdf.Layer.CreateAnonymous(".usda")
         if not layer.ImportFromString(text):
             raise ValueError(f"path: USD could not build the root layer for {str(self.path)!r}")
         tmp = self.folder / f"{TEMPORARY_PREFIX}root{self.path.suffix.lower()}"
         self._export(layer, tmp.name, final=self.path)
-        self._root_clips = len(clips)
+        self._root_clips = len(self._clips)
 
     def _export(self, layer, name: str, size: int = 0, final: Path | None = None) -> None:
         """``layer`` (about ``size`` bytes of samples) to ``folder/name`` (or ``final``) by way of a
@@ -249,11 +250,7 @@ class UsdRecorder:
         files as they were."""
         destination = final if final is not None else self.folder / name
         tmp = self.folder / (name if name.startswith(TEMPORARY_PREFIX) else TEMPORARY_PREFIX + name)
-        needed = 2 * size + (1 << 20)
-        free = shutil.disk_usage(self.folder).free
-        if free < needed:
-            raise OSError(errno.ENOSPC, f"no space left for the recording's next frames in {str(self.folder)!r} "
-                          f"({free / 1e6:.1f} MB free, {needed / 1e6:.1f} MB needed); {self._kept()}")  # fmt: skip
+        require_free_space(self.folder, 2 * size + (1 << 20), "no space left for the recording's next frames", f"; {self._kept()}")
         try:
             if not layer.Export(str(tmp)):
                 raise OSError(errno.EIO, "USD refused the write")

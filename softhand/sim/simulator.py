@@ -254,12 +254,14 @@ class Simulator:
         carried = self._state_arrays()
         if set(state.arrays) != set(carried):
             raise ValueError(f"state: holds {sorted(state.arrays)}, this simulator carries {sorted(carried)} (another scene)")
+        checked = {}
         for name, a in carried.items():
-            values = np.asarray(state.arrays[name])
-            if values.shape != a.numpy().shape or not np.all(np.isfinite(values)):
-                raise ValueError(f"state: {name!r} has shape {values.shape} or non-finite values; this simulator's is {a.numpy().shape}")
-        for name, a in carried.items():
-            a.assign(np.ascontiguousarray(state.arrays[name], dtype=a.numpy().dtype))
+            values, like = np.asarray(state.arrays[name]), a.numpy()  # like: this array's shape and dtype as numpy sees them
+            if values.shape != like.shape or not np.all(np.isfinite(values)):
+                raise ValueError(f"state: {name!r} has shape {values.shape} or non-finite values; this simulator's is {like.shape}")
+            checked[name] = np.ascontiguousarray(values, dtype=like.dtype)
+        for name, a in carried.items():  # only once every array is known good: a bad state changes nothing
+            a.assign(checked[name])
         self.frame = int(state.frame)
         self._target_root = np.asarray(state.target_root, dtype=np.float64).copy()
         self._replace_at = None if state.replace_at is None else np.asarray(state.replace_at, dtype=np.float64).copy()

@@ -53,18 +53,17 @@ def demo_main(args) -> None:
     from softhand.cli import hand_option, naming, report_video
     from softhand.files import check_output_path
     from softhand.io.render import VIDEO_SUFFIXES
-    from softhand.io.usd import SUFFIXES, check_recording_path
+    from softhand.io.usd import check_recording_path
 
     if args.frames is not None and args.frames < 1:
         raise ValueError(f"--frames must be a positive number of frames, got {args.frames}")
     if args.object_size is not None and not (np.isfinite(args.object_size) and args.object_size > 0.0):
         raise ValueError(f"--object-size must be a positive edge length in metres, got {args.object_size:g}")
     warp_device("--device", args.device)
-    check_output_path(args.out, "--out", SUFFIXES)
-    if args.video:
-        check_output_path(args.video, "--video", VIDEO_SUFFIXES)
     hand = hand_option(args.hand)
     check_recording_path(args.out, "--out", hand, TRIAL_DT)
+    if args.video:
+        check_output_path(args.video, "--video", VIDEO_SUFFIXES)
     with naming("--length", "length"):
         r = run_demo(args.out, args.length, args.task, args.strategy, args.device, args.seed, hand=hand,
                      object_size=args.object_size, frames=args.frames, progress=True)  # fmt: skip
