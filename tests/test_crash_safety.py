@@ -98,8 +98,10 @@ def test_the_next_recording_removes_what_a_kill_left_in_the_folder(hand, tmp_pat
 def test_ctrl_c_and_sigterm_close_the_recording(tmp_path, sig, status, word):
     path = tmp_path / "demo.usda"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    # A shell's background job ignores SIGINT, and its children inherit that: give the demo Python's own.
     process = subprocess.Popen([sys.executable, "-m", "softhand.cli", "demo", "--out", str(path)],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
     try:
         wait_for_frames(path, process, 90.0)
         time.sleep(0.3)  # a few frames past the flush, still in memory

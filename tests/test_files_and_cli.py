@@ -348,3 +348,16 @@ def test_cli_usage_errors_are_one_line_too(capsys):
         assert done.value.code == 2 and len(err) == 1 and ": error: " in err[0], (argv, err)
     assert main(["demo", "--length", "-1", "--frames", "2"]) == 2
     assert "--length" in capsys.readouterr().err
+
+
+def test_pyproject_installs_every_package_of_the_tree():
+    """pyproject.toml lists its packages one by one: a subpackage left out installs without its modules."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    text = (root / "pyproject.toml").read_text(encoding="utf-8")
+    start = text.index("packages = [")
+    listed = set(re.findall(r'"(softhand[\w.]*)"', text[start : text.index("]", start)]))
+    found = {".".join(p.parent.relative_to(root).parts) for p in (root / "softhand").glob("**/__init__.py")}
+    assert found and found <= listed, f"not in pyproject.toml's packages: {sorted(found - listed)}"

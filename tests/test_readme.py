@@ -41,7 +41,7 @@ def test_readme_has_examples_and_their_files() -> None:
     blocks = python_blocks()
     assert len(blocks) >= 5
     for code in blocks:
-        assert re.search(r"^import softhand as sh$", code, re.MULTILINE), f"a block does not import softhand:\n{code}"
+        assert re.search(r"^(import softhand as sh|from softhand[.\w]* import \w+)$", code, re.MULTILINE), f"a block does not import softhand:\n{code}"
         for name in re.findall(r"""["']assets/([^"']+)["']""", code):
             assert (ROOT / "assets" / name).is_file(), f"README example reads assets/{name}, which is not in the repository"
 

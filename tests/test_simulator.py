@@ -235,9 +235,10 @@ def test_the_fist_cycle_stays_within_the_tolerance_of_a_tightly_converged_one(ha
     assert worst < 1e-4, f"{worst * 1e3:.3f} mm from the tightly converged state"
 
 
-def test_the_hessian_layout_gives_each_term_the_blocks_its_kernel_writes(hand):
-    """One list (solver._hessian_layout) gives the pattern and every term's slice of the blocks; each
-    slice holds what its kernel writes per element (the kernels' *_HESSIAN_BLOCKS)."""
+def test_each_term_gets_the_hessian_blocks_its_kernel_writes(hand):
+    """The solver's pattern is the terms' patterns one after another, and each term's slice of the
+    blocks holds what its kernel writes per element (the kernels' *_HESSIAN_BLOCKS); the springs',
+    which differ per spring, fill the rest."""
     from softhand.kernels import elasticity, floor_contact, joint_axes, object_contact, object_pair_contact
 
     box = sh.Box(half_extents=(0.01,) * 3, mass=0.01, position=(0.0, 0.1, -0.1))
@@ -245,12 +246,15 @@ def test_the_hessian_layout_gives_each_term_the_blocks_its_kernel_writes(hand):
     solver = sh.Simulator(hand, objects=[box, ball])._solver
     m = solver.model
     expected = {
-        "hess_tets": len(m.tets) * elasticity.TET_HESSIAN_BLOCKS,
-        "hess_axes": solver.n_axes * joint_axes.AXIS_HESSIAN_BLOCKS,
-        "hess_floor": solver.n_samples * floor_contact.FLOOR_HESSIAN_BLOCKS,
-        "hess_contact": solver.n_skin * solver.n_objects * object_contact.PAIR_HESSIAN_BLOCKS,
-        "hess_object_pairs": solver.n_object_pairs * object_pair_contact.OBJECT_PAIR_HESSIAN_BLOCKS,
+        "tets": len(m.tets) * elasticity.TET_HESSIAN_BLOCKS,
+        "axes": len(m.axes.stiffness) * joint_axes.AXIS_HESSIAN_BLOCKS,
+        "floor": len(m.sample_body) * floor_contact.FLOOR_HESSIAN_BLOCKS,
+        "skin_objects": len(m.skin_nodes) * 2 * object_contact.PAIR_HESSIAN_BLOCKS,
+        "object_pairs": len(m.pair_sample) * object_pair_contact.OBJECT_PAIR_HESSIAN_BLOCKS,
     }
     for name, blocks in expected.items():
-        assert len(getattr(solver, name)) == blocks > 0, name
-    assert sum(expected.values()) + len(solver.hess_springs) == len(solver.hess_values)
+        assert len(solver.term(name).hessian) == blocks > 0, name
+    assert solver.term("object_samples").hessian is None, "its blocks go straight into the matrix"
+    assert sum(expected.values()) + solver.springs.n_blocks == len(solver.hess_values)
+    with pytest.raises(KeyError, match="no energy term 'gravity'"):
+        solver.term("gravity")

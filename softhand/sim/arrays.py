@@ -33,20 +33,26 @@ class JointAxes(ArrayGroup):
 class ObjectSamples(ArrayGroup):
     """Points on the objects' surfaces (their body and position in its frame, from the centre of mass)
     with their contact stiffness and their object's friction: they touch the floor
-    (kernels/floor_contact.py, whose lagged normal force and friction anchor close the group), the skin
-    (kernels/sample_contact.py) and the other objects (kernels/object_pair_contact.py)."""
+    (kernels/floor_contact.py), the skin (kernels/sample_contact.py) and the other objects
+    (kernels/object_pair_contact.py)."""
 
     body: wp.array
     local: wp.array
     stiffness: wp.array
     friction: wp.array
-    floor_force: wp.array
-    floor_anchor: wp.array
 
     @property
     def points(self) -> tuple[wp.array, wp.array]:
         """(body, local): where the samples are."""
         return self.body, self.local
+
+
+@dataclass
+class FloorLag(ArrayGroup):
+    """What a sample's floor contact keeps from the frame's start: its normal force and friction anchor."""
+
+    force: wp.array
+    anchor: wp.array
 
 
 @dataclass

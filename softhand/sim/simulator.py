@@ -111,7 +111,7 @@ class Simulator:
                 self.material.stick_distance,
                 self.material.contact_stiffness,
             )
-        targets, groups = self._solver.springs["local_b"], self.model.groups
+        targets, groups = self._solver.springs.targets, self.model.groups
         self.control = Control(*(targets[groups[g].start : groups[g].stop] for g in ("track", "track_rot")))
         self._graph = None
         self._start_contacts = wp.zeros(N_CONTACT_STATS, dtype=wp.float64, device=self.device)
@@ -195,7 +195,7 @@ class Simulator:
         with wp.ScopedDevice(self.device):
             start_depth = 0.0
             if self.frame == 0:
-                solver.measure_contacts(self._start_contacts, with_samples=False)
+                solver.measure_contacts(self._start_contacts, with_lagged=False)
                 start_depth = float(self._start_contacts.numpy()[0])
             # The whole frame is one captured graph on either device (Newton, CG and line-search loops
             # included, as conditional nodes); on the CPU replaying it measured ~20% faster than

@@ -1,47 +1,29 @@
 """The per-frame Newton solve of the incremental potential, on the device, as a fixed launch sequence.
 
-One Newton iteration: gradient and SPD-projected Hessian blocks of every term, refilled into a BSR matrix
-of fixed sparsity, a block-Jacobi preconditioned CG solve, and a backtracking line search on the total
-energy. All decisions (CG convergence, step acceptance, Newton convergence) are made by kernels on
-device-side scalars and looped with ``wp.capture_while``, so on CUDA the whole frame is one graph.
+One Newton iteration: gradient and SPD-projected Hessian blocks of every energy term
+(:mod:`softhand.sim.terms`, iterated in one list), refilled into a BSR matrix of fixed sparsity, a
+block-Jacobi preconditioned CG solve, and a backtracking line search on the total energy. All decisions
+(CG convergence, step acceptance, Newton convergence) are made by kernels on device-side scalars and
+looped with ``wp.capture_while``, so on CUDA the whole frame is one graph.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import warp as wp
 import warp.sparse as wsp
 
 from softhand.checks import integer, number
-from softhand.kernels import (
-    elasticity,
-    floor_contact,
-    hand_energy,
-    integrator,
-    joint_axes,
-    launch,
-    linalg,
-    newton,
-    object_contact,
-    object_pair_contact,
-    sample_contact,
-    springs,
-)
-from softhand.sim.arrays import ContactLag, JointAxes, ObjectSamples, SampleLag, SkinObjectPairs
+from softhand.kernels import integrator, launch, linalg, newton, object_contact
 from softhand.sim.model import HandModel
+from softhand.sim.terms import EnergyTerm, TermContext, build_terms
+from softhand.sim.terms.fused_energy import energy_terms
 
-SAMPLE_MARGIN = 0.03
-"""m: an object sample looks for a skin triangle this close at the start of a frame (its contact and
-friction act only once it is below the triangle; the step bound acts from this far: 2.7 m/s of
-relative speed per 1/90 s frame)."""
 CG_UNROLL = 3
 """CG iterations per pass of its device-side loop (kernels.linalg.BlockCG): fewer passes, fewer
 conditional-node launches on CUDA (docs/performance.md, "Where the settings come from")."""
-ALLOWANCE_FRACTION = 0.5
-"""How deep into an object (as a fraction of its half thickness) a skin node may go in one Newton step
-or in the frame's first move (kernels.object_contact.contact_step_bound)."""
 
 
 @dataclass(frozen=True)
@@ -85,55 +67,11 @@ class SolverSettings:
             raise ValueError(f"start_extrapolation must be a number in [0, 1], got {self.start_extrapolation!r}")
 
 
-def _hessian_layout(model: HandModel, spring_arrays: dict, spring_blocks: int, device) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Block rows and columns of the Hessian blocks each term's kernel writes, by term, in the order
-    the terms' blocks follow each other in ``hess_values`` (one place: the slices come from it)."""
-    tets = model.tets
-    tet_rows = np.repeat(tets, 4, axis=1).ravel()
-    tet_cols = np.tile(tets, (1, 4)).ravel()
-    n_springs = len(model.springs["stiffness"])
-    rows = wp.zeros(spring_blocks, dtype=int, device=device)
-    cols = wp.zeros(spring_blocks, dtype=int, device=device)
-    wp.launch(
-        springs.spring_pattern,
-        n_springs,
-        [
-            spring_arrays["kind_a"], spring_arrays["index_a"], spring_arrays["kind_b"], spring_arrays["index_b"],
-            spring_arrays["hess_offset"], model.n_nodes, rows, cols,
-        ],
-        device=device,
-    )  # fmt: skip
-    ra = model.n_nodes + 2 * model.axes.body_a + 1
-    rb = model.n_nodes + 2 * model.axes.body_b + 1
-    axis_rows = np.stack([ra, ra, rb, rb], axis=1).ravel()
-    axis_cols = np.stack([ra, rb, ra, rb], axis=1).ravel()
-    ft = model.n_nodes + 2 * model.sample_body
-    floor_rows = np.stack([ft, ft, ft + 1, ft + 1], axis=1).ravel()
-    floor_cols = np.stack([ft, ft + 1, ft, ft + 1], axis=1).ravel()
-    # Skin node / object pairs: (node, object translation, object rotation) squared, row-major.
-    nodes = np.repeat(model.skin_nodes, len(model.object_shape_kind)) if len(model.object_shape_kind) else np.zeros(0, int)
-    bodies = np.tile(newton.N_BONES + np.arange(len(model.object_shape_kind)), len(model.skin_nodes))
-    slots = np.stack([nodes, model.n_nodes + 2 * bodies, model.n_nodes + 2 * bodies + 1], axis=1)
-    pair_rows = np.repeat(slots, 3, axis=1).ravel()
-    pair_cols = np.tile(slots, (1, 3)).ravel()
-    # Object sample / other object pairs: (A translation, A rotation, B translation, B rotation) squared.
-    ta = model.n_nodes + 2 * model.sample_body[model.pair_sample]
-    tb = model.n_nodes + 2 * (newton.N_BONES + model.pair_object)
-    body_slots = np.stack([ta, ta + 1, tb, tb + 1], axis=1)
-    object_rows = np.repeat(body_slots, 4, axis=1).ravel()
-    object_cols = np.tile(body_slots, (1, 4)).ravel()
-    return {
-        "tets": (tet_rows, tet_cols),
-        "springs": (rows.numpy(), cols.numpy()),
-        "axes": (axis_rows, axis_cols),
-        "floor": (floor_rows, floor_cols),
-        "contact": (pair_rows, pair_cols),
-        "object_pairs": (object_rows, object_cols),
-    }
-
-
 class NewtonSolver:
-    """Device arrays and the launch sequence of one implicit frame for a :class:`HandModel`."""
+    """Device arrays and the launch sequence of one implicit frame for a :class:`HandModel`.
+
+    The state it steps (skin nodes ``x``, bodies ``com`` and ``rot``, their last frame's values and
+    velocities) is its own arrays; everything else each term owns (:attr:`terms`)."""
 
     def __init__(
         self,
@@ -145,28 +83,27 @@ class NewtonSolver:
         contact_stiffness: float,
     ) -> None:
         self.model = model
-        self.floor_height = float(floor)
-        self.friction_eps = float(friction_eps)
         self.settings = settings
         self.device = device
         d = device
         n, nb = model.n_nodes, len(model.bodies.mass)
         self.n_nodes, self.n_bodies, self.n_blocks = n, nb, model.n_blocks
-
-        def vec(a):
-            return wp.array(np.asarray(a, dtype=np.float64).reshape(-1, 3), dtype=wp.vec3d, device=d)
+        ctx = TermContext(model, d, launch.element_block(d), float(floor), float(friction_eps), float(contact_stiffness))
+        self.terms: list[EnergyTerm] = build_terms(ctx)
+        self._energy_terms = energy_terms(self.terms, d)
+        self.tets, self.springs = self.term("tets"), self.term("springs")
 
         # State: current, previous frame, velocities, trial.
-        self.x = vec(model.rest_positions)
-        self.x_prev = vec(model.rest_positions)
+        self.x = ctx.vec3(model.rest_positions)
+        self.x_prev = ctx.vec3(model.rest_positions)
         self.v = wp.zeros(n, dtype=wp.vec3d, device=d)
         bodies = model.bodies
-        self.com = vec(bodies.rest_com)
-        self.com_prev = vec(bodies.rest_com)
+        self.com = ctx.vec3(bodies.rest_com)
+        self.com_prev = ctx.vec3(bodies.rest_com)
         self.rot = wp.array(bodies.rest_rot, dtype=wp.mat33d, device=d)
         self.rot_prev = wp.array(bodies.rest_rot, dtype=wp.mat33d, device=d)
-        self.vel = vec(bodies.velocity)
-        self.omega = vec(bodies.angular_velocity)
+        self.vel = ctx.vec3(bodies.velocity)
+        self.omega = ctx.vec3(bodies.angular_velocity)
         # The frame before's velocities, for the Newton start (SolverSettings.start_extrapolation).
         self.v_last = wp.zeros_like(self.v)
         self.vel_last = wp.zeros_like(self.vel)
@@ -174,115 +111,43 @@ class NewtonSolver:
         self.x_trial = wp.zeros_like(self.x)
         self.com_trial = wp.zeros_like(self.com)
         self.rot_trial = wp.zeros_like(self.rot)
-
-        # Static data.
-        self.tets = wp.array(model.tets, dtype=wp.vec4i, device=d)
-        self.dm_inv = wp.array(model.dm_inv, dtype=wp.mat33d, device=d)
-        self.rest_volume = wp.array(model.rest_volume, dtype=wp.float64, device=d)
-        s = model.springs
-        self.springs = {
-            "kind_a": wp.array(s["kind_a"], dtype=int, device=d),
-            "index_a": wp.array(s["index_a"], dtype=int, device=d),
-            "local_a": vec(s["local_a"]),
-            "kind_b": wp.array(s["kind_b"], dtype=int, device=d),
-            "index_b": wp.array(s["index_b"], dtype=int, device=d),
-            "local_b": vec(s["local_b"]),
-            "stiffness": wp.array(s["stiffness"], dtype=wp.float64, device=d),
-        }
-        offsets, spring_blocks = springs.hessian_offsets(s["kind_a"], s["kind_b"])
-        self.springs["hess_offset"] = wp.array(offsets, dtype=int, device=d)
-        a = model.axes
-        self.axes = JointAxes(
-            wp.array(a.body_a, dtype=int, device=d),
-            vec(a.axis_a),
-            wp.array(a.body_b, dtype=int, device=d),
-            vec(a.axis_b),
-            wp.array(a.target, dtype=wp.float64, device=d),
-            wp.array(a.stiffness, dtype=wp.float64, device=d),
-            wp.array(a.one_sided, dtype=int, device=d),
-        )
-        axes_local = model.bodies.moment_axes.transpose(0, 2, 1).reshape(-1, 3)
-        self.principal_axes = vec(axes_local)
-        self.n_samples = len(model.sample_body)
-        self.samples = ObjectSamples(
-            wp.array(model.sample_body, dtype=int, device=d),
-            vec(model.sample_local),
-            wp.array(model.sample_stiffness, dtype=wp.float64, device=d),
-            wp.array(model.sample_friction, dtype=wp.float64, device=d),
-            wp.zeros(self.n_samples, dtype=wp.float64, device=d),
-            wp.zeros(self.n_samples, dtype=wp.vec3d, device=d),
-        )
-        self.contact_stats = wp.zeros(object_contact.N_CONTACT_STATS, dtype=wp.float64, device=d)
-        n_obj = len(model.object_shape_kind)
-        self.n_skin = len(model.skin_nodes) if n_obj else 0
-        self.n_objects = n_obj
-        self.assume_contact()
-        self.contact_stiffness = float(contact_stiffness)
-        if n_obj:
-            self.contact_allowance = wp.array(ALLOWANCE_FRACTION * model.object_thickness, dtype=wp.float64, device=d)
-            shape = (self.n_skin, n_obj)
-            # Mesh objects' surfaces for the skin's distance queries (kept alive with the solver).
-            self.object_meshes = [
-                None if m is None else wp.Mesh(points=wp.array(m[0], dtype=wp.vec3, device=d), indices=wp.array(m[1].ravel(), dtype=int, device=d))
-                for m in model.object_meshes
-            ]
-            self.contact = SkinObjectPairs(
-                wp.array(model.skin_nodes, dtype=int, device=d),
-                wp.array(newton.N_BONES + np.arange(n_obj), dtype=int, device=d),
-                wp.array(model.object_shape_kind, dtype=int, device=d),
-                vec(model.object_shape_size),
-                wp.array([0 if m is None else m.id for m in self.object_meshes], dtype=wp.uint64, device=d),
-                vec(-model.object_com_local),
-                wp.array(model.object_friction, dtype=wp.float64, device=d),
-            )
-            self.contact_lag = ContactLag(
-                wp.zeros(shape, dtype=wp.float64, device=d),
-                wp.zeros(shape, dtype=wp.vec3d, device=d),
-                wp.zeros(shape, dtype=wp.vec3d, device=d),
-            )
-            # Object samples against skin triangles (kernels/sample_contact.py): faces around each skin node.
-            faces = model.surface_faces
-            local = np.searchsorted(model.skin_nodes, faces)
-            owner = local.ravel()
-            order = np.argsort(owner, kind="stable")
-            counts = np.bincount(owner, minlength=self.n_skin)
-            self.node_face_offsets = wp.array(np.concatenate([[0], np.cumsum(counts)]), dtype=int, device=d)
-            self.node_faces = wp.array((order // 3).astype(np.int32), dtype=int, device=d)
-            self.faces = wp.array(faces, dtype=wp.vec3i, device=d)
-            self.sample_lag = SampleLag(
-                wp.zeros(self.n_samples, dtype=int, device=d),
-                wp.zeros(self.n_samples, dtype=wp.vec3d, device=d),
-                wp.zeros(self.n_samples, dtype=wp.vec3d, device=d),
-                wp.zeros(self.n_samples, dtype=wp.float64, device=d),
-                wp.zeros(self.n_samples, dtype=wp.vec3d, device=d),
-            )
-        self.n_object_pairs = len(model.pair_sample)
-        if self.n_object_pairs:
-            self.object_pairs = [
-                wp.array(model.pair_sample, dtype=int, device=d), wp.array(model.pair_object, dtype=int, device=d),
-                *self.samples.points, *self.contact.shapes[1:],
-            ]  # fmt: skip
-            self.object_pair_friction = wp.array(model.pair_friction, dtype=wp.float64, device=d)
-            self.object_pair_lag = ContactLag(
-                wp.zeros(self.n_object_pairs, dtype=wp.float64, device=d),
-                wp.zeros(self.n_object_pairs, dtype=wp.vec3d, device=d),
-                wp.zeros(self.n_object_pairs, dtype=wp.vec3d, device=d),
-            )
+        self.principal_axes = ctx.vec3(bodies.moment_axes.transpose(0, 2, 1).reshape(-1, 3))
         self.body_damping = wp.array(model.body_damping, dtype=wp.float64, device=d)
-        self.element_block = launch.element_block(d)
+        self.n_objects = len(model.object_shape_kind)
+        self.contact_stats = wp.zeros(object_contact.N_CONTACT_STATS, dtype=wp.float64, device=d)
+        self.assume_contact()
+        self._build_matrix(settings)
 
-        # Linear system with a fixed sparsity pattern.
-        self.n_springs = len(s["stiffness"])
-        self.n_axes = len(a.stiffness)
-        layout = _hessian_layout(model, self.springs, spring_blocks, d)
-        sizes = [len(r) for r, _ in layout.values()]
+        # Device-side scalars.
+        ls = np.zeros(newton.N_LS_SCALARS)
+        ls[newton.TOL] = settings.newton_tol
+        self.ls = wp.array(ls, dtype=wp.float64, device=d)
+        nt = np.zeros(newton.N_NEWTON_INTS, dtype=np.int32)
+        nt[newton.N_MAX] = settings.max_newton
+        nt[newton.LS_MAX] = settings.max_line_search
+        self.nt = wp.array(nt, dtype=int, device=d)
+        self.energy_history = wp.zeros(settings.max_newton + 1, dtype=wp.float64, device=d)
+        self.inverted = wp.zeros(1, dtype=int, device=d)
+
+    def term(self, name: str) -> EnergyTerm:
+        """The term called ``name`` (``EnergyTerm.name``); a ``KeyError`` if the scene has none."""
+        for t in self.terms:
+            if t.name == name:
+                return t
+        raise KeyError(f"no energy term {name!r} in this scene; it has {', '.join(t.name for t in self.terms)}")
+
+    def _build_matrix(self, settings: SolverSettings) -> None:
+        """The Hessian's fixed sparsity pattern from every term's blocks, each term's slice of the
+        block values, the gather plan that refills the matrix, and the CG solver."""
+        d = self.device
+        patterns = [t.hessian_pattern() for t in self.terms]
+        sizes = [len(rows) for rows, _ in patterns]
         self.hess_values = wp.zeros(sum(sizes), dtype=wp.mat33d, device=d)
         ends = np.cumsum([0, *sizes])
-        hess = {name: self.hess_values[int(a) : int(b)] if b > a else None for name, a, b in zip(layout, ends[:-1], ends[1:])}
-        self.hess_tets, self.hess_springs, self.hess_axes = hess["tets"], hess["springs"], hess["axes"]
-        self.hess_floor, self.hess_contact, self.hess_object_pairs = hess["floor"], hess["contact"], hess["object_pairs"]
-        rows = np.concatenate([r for r, _ in layout.values()]).astype(np.int32)
-        cols = np.concatenate([c for _, c in layout.values()]).astype(np.int32)
+        for t, a, b in zip(self.terms, ends[:-1], ends[1:]):
+            t.hessian = self.hess_values[int(a) : int(b)] if b > a else None
+        rows = np.concatenate([r for r, _ in patterns]).astype(np.int32)
+        cols = np.concatenate([c for _, c in patterns]).astype(np.int32)
         # warp.sparse builds the pattern once; every iteration refills its values by a gather.
         self.matrix = wsp.bsr_zeros(self.n_blocks, self.n_blocks, wp.mat33d, device=d)
         wsp.bsr_set_from_triplets(
@@ -308,147 +173,34 @@ class NewtonSolver:
         matvec_lanes = launch.lanes_for(int(np.diff(row_offsets).max()), 6, 32, 256)
         self.cg = linalg.BlockCG(self.n_blocks, settings.max_cg, settings.cg_tol, d, matvec_lanes, CG_UNROLL)
 
-        # Device-side scalars.
-        ls = np.zeros(newton.N_LS_SCALARS)
-        ls[newton.TOL] = settings.newton_tol
-        self.ls = wp.array(ls, dtype=wp.float64, device=d)
-        nt = np.zeros(newton.N_NEWTON_INTS, dtype=np.int32)
-        nt[newton.N_MAX] = settings.max_newton
-        nt[newton.LS_MAX] = settings.max_line_search
-        self.nt = wp.array(nt, dtype=int, device=d)
-        self.energy_history = wp.zeros(settings.max_newton + 1, dtype=wp.float64, device=d)
-        self.inverted = wp.zeros(1, dtype=int, device=d)
-
     # --- energy terms -------------------------------------------------------------------------
     def _energy(self, x, com, rot, slot: int) -> None:
         """Total energy of the state (x, com, rot) into ``ls[slot]`` (which the caller zeroed)."""
-        m, d = self.model, self.device
         out = self.ls[slot : slot + 1]
-        sp = self.springs
-        hand_energy.launch_hand_energy(
-            (len(m.tets), self.n_springs, self.n_axes, self.n_samples),
-            (x, com, rot),
-            (self.tets, self.dm_inv, self.rest_volume, m.mu, m.lam),
-            [sp[k] for k in ("kind_a", "index_a", "local_a", "kind_b", "index_b", "local_b", "stiffness")],
-            self.axes, self.samples, self.floor_height, self.friction_eps, out, d,
-        )  # fmt: skip
-        if self.n_skin:
-            wp.launch(
-                sample_contact.sample_energy,
-                self.n_samples,
-                [
-                    *self.samples.points, self.faces, *self.sample_lag, self.samples.friction,
-                    self.contact_stiffness, self.friction_eps, x, com, rot, out,
-                ],  # fmt: skip
-                device=d,
-                block_dim=self.element_block,
-            )
-            wp.launch(
-                object_contact.contact_energy,
-                (self.n_skin, self.n_objects),
-                [*self.contact, self.contact_stiffness, self.friction_eps, *self.contact_lag, x, com, rot, out],
-                device=d,
-                block_dim=self.element_block,
-            )
-        if self.n_object_pairs:
-            wp.launch(
-                object_pair_contact.object_pair_energy,
-                self.n_object_pairs,
-                [*self.object_pairs, self.samples.stiffness, self.object_pair_friction, self.friction_eps, *self.object_pair_lag, com, rot, out],
-                device=d,
-                block_dim=self.element_block,
-            )
-
-    def _gradients(self, tet_hessians: bool) -> None:
-        """Every term's gradient into ``grad`` and Hessian blocks into ``hess_values`` (the tets' only
-        if ``tet_hessians``: they cost more than all the rest)."""
-        m, d = self.model, self.device
-        self.grad.zero_()
-        tet_inputs = [self.x, self.tets, self.dm_inv, self.rest_volume, m.mu, m.lam]
-        if tet_hessians:
-            wp.launch(elasticity.tet_gradient_hessian, len(m.tets), [*tet_inputs, 1, self.grad, self.hess_tets], device=d, block_dim=self.element_block)
-        else:
-            wp.launch(elasticity.tet_gradient, len(m.tets), [*tet_inputs, self.grad], device=d, block_dim=self.element_block)
-        sp = self.springs
-        wp.launch(
-            springs.spring_gradient_hessian,
-            self.n_springs,
-            [
-                sp["kind_a"], sp["index_a"], sp["local_a"], sp["kind_b"], sp["index_b"], sp["local_b"], sp["stiffness"],
-                self.x, self.com, self.rot, sp["hess_offset"], self.n_nodes, 1, self.grad, self.hess_springs,
-            ],
-            device=d,
-            block_dim=self.element_block,
-        )  # fmt: skip
-        wp.launch(
-            joint_axes.axis_gradient_hessian,
-            self.n_axes,
-            [*self.axes, self.rot, self.n_nodes, 1, self.grad, self.hess_axes],
-            device=d,
-            block_dim=self.element_block,
-        )
-        if self.n_samples:
-            wp.launch(
-                floor_contact.floor_gradient_hessian,
-                self.n_samples,
-                [*self.samples, self.com, self.rot, self.floor_height, self.friction_eps, self.n_nodes, 1, self.grad, self.hess_floor],
-                device=d,
-                block_dim=self.element_block,
-            )
-        if self.n_skin:
-            wp.launch(
-                object_contact.contact_gradient_hessian,
-                (self.n_skin, self.n_objects),
-                [
-                    *self.contact, self.contact_stiffness, self.friction_eps, *self.contact_lag,
-                    self.x, self.com, self.rot, self.n_nodes, self.grad, self.hess_contact,
-                ],
-                device=d,
-                block_dim=self.element_block,
-            )  # fmt: skip
-        if self.n_object_pairs:
-            wp.launch(
-                object_pair_contact.object_pair_gradient_hessian,
-                self.n_object_pairs,
-                [
-                    *self.object_pairs, self.samples.stiffness, self.object_pair_friction, self.friction_eps, *self.object_pair_lag,
-                    self.com, self.rot, self.n_nodes, self.grad, self.hess_object_pairs,
-                ],
-                device=d,
-                block_dim=self.element_block,
-            )  # fmt: skip
+        for t in self._energy_terms:
+            t.add_energy(x, com, rot, out)
 
     # --- linear solve -------------------------------------------------------------------------
-    def _sample_contacts(self, add_blocks: int) -> None:
-        # Their triangles change from frame to frame: gradient and blocks go straight into the matrix.
-        if self.n_skin:
-            A = self.matrix
-            wp.launch(
-                sample_contact.sample_gradient_hessian,
-                self.n_samples,
-                [
-                    *self.samples.points, self.faces, *self.sample_lag, self.samples.friction, self.contact_stiffness,
-                    self.friction_eps, self.x, self.com, self.rot, self.n_nodes, self.grad, add_blocks, A.offsets,
-                    A.columns, A.values,
-                ],
-                device=self.device,
-                block_dim=self.element_block,
-            )  # fmt: skip
-
     def _fresh_system(self) -> None:
         """Gradient, matrix and block-Jacobi preconditioner at the current state."""
         d, A = self.device, self.matrix
-        self._gradients(tet_hessians=True)
+        self.grad.zero_()
+        for t in self.terms:
+            t.add_gradient(self.x, self.com, self.rot, self.grad, with_hessian=True)
         linalg.launch_rows(
             linalg.gather_blocks, linalg.gather_blocks_lanes, self.nnz, [self.dest_offsets, self.source_order, self.hess_values, A.values], self.gather_lanes, d
         )
-        self._sample_contacts(add_blocks=1)
+        for t in self.terms:
+            t.add_to_matrix(self.x, self.com, self.rot, self.grad, A, add_blocks=True)
         wp.launch(linalg.invert_blocks, self.n_blocks, [A.values, self.diag_index, self.precond], device=d)
 
     def _lagged_system(self) -> None:
         """Gradient at the current state; matrix and preconditioner kept from an earlier iteration."""
-        self._gradients(tet_hessians=False)
-        self._sample_contacts(add_blocks=0)
+        self.grad.zero_()
+        for t in self.terms:
+            t.add_gradient(self.x, self.com, self.rot, self.grad, with_hessian=False)
+        for t in self.terms:
+            t.add_to_matrix(self.x, self.com, self.rot, self.grad, self.matrix, add_blocks=False)
 
     def _linear_system(self) -> None:
         wp.capture_if(self.nt[newton.HESSIAN_DUE : newton.HESSIAN_DUE + 1], self._fresh_system, self._lagged_system)
@@ -483,20 +235,17 @@ class NewtonSolver:
 
     def carried_arrays(self) -> dict[str, wp.array]:
         """Every array a frame carries over to the next, by name (:class:`softhand.sim.state.State`):
-        positions and velocities (this frame's and the last's), spring targets, the contacts' lagged
-        data and the last frame's contact figures. The rest is rebuilt each frame."""
+        positions and velocities (this frame's and the last's), the last frame's contact figures and
+        what each term lags (spring targets, contact normal forces, normals, friction anchors). The
+        rest is rebuilt each frame."""
         out = {
             "x": self.x, "x_prev": self.x_prev, "v": self.v, "v_last": self.v_last,
             "com": self.com, "com_prev": self.com_prev, "rot": self.rot, "rot_prev": self.rot_prev,
             "vel": self.vel, "omega": self.omega, "vel_last": self.vel_last, "omega_last": self.omega_last,
-            "spring_targets": self.springs["local_b"], "contact_stats": self.contact_stats,
-            "floor_normal_force": self.samples.floor_force, "floor_anchor": self.samples.floor_anchor,
+            "contact_stats": self.contact_stats,
         }  # fmt: skip
-        if self.n_skin:
-            out.update({f"contact_lag_{f.name}": getattr(self.contact_lag, f.name) for f in fields(self.contact_lag)})
-            out.update({f"sample_lag_{f.name}": getattr(self.sample_lag, f.name) for f in fields(self.sample_lag)})
-        if self.n_object_pairs:
-            out.update({f"object_pair_lag_{f.name}": getattr(self.object_pair_lag, f.name) for f in fields(self.object_pair_lag)})
+        for t in self.terms:
+            out.update(t.carried())
         return out
 
     def assume_contact(self) -> None:
@@ -506,84 +255,23 @@ class NewtonSolver:
             self.contact_stats.assign(np.array([0.0, 1.0, 0.0, 1.0]))
 
     def _bound_step(self, x, com, rot) -> None:
-        """Cap ``ls[ALPHA]`` so that ``alpha step`` from (x, com, rot) keeps skin nodes out of objects
-        and objects' samples out of the skin."""
-        if self.n_skin:
-            alpha = self.ls[newton.ALPHA : newton.ALPHA + 1]
-            wp.launch(
-                object_contact.contact_step_bound,
-                (self.n_skin, self.n_objects),
-                [*self.contact.shapes, self.contact_allowance, x, com, rot, self.step, self.n_nodes, alpha],
-                device=self.device,
-                block_dim=self.element_block,
-            )
-            wp.launch(
-                sample_contact.sample_step_bound,
-                self.n_samples,
-                [
-                    *self.samples.points, self.faces, *self.sample_lag.triangle, newton.N_BONES,
-                    self.contact_allowance, x, com, rot, self.step, self.n_nodes, alpha,
-                ],
-                device=self.device,
-                block_dim=self.element_block,
-            )  # fmt: skip
+        """Cap ``ls[ALPHA]`` so that ``alpha step`` from (x, com, rot) keeps every contact from passing through."""
+        alpha = self.ls[newton.ALPHA : newton.ALPHA + 1]
+        for t in self.terms:
+            t.bound_step(x, com, rot, self.step, alpha)
 
     def forget_contacts(self) -> None:
         """Drop every contact's friction anchor (after a reset the hand is elsewhere): the next frame
         anchors each contact where it is."""
-        self.samples.floor_force.zero_()
-        if self.n_skin:
-            self.sample_lag.force.zero_()
-            self.contact_lag.force.zero_()
-        if self.n_object_pairs:
-            self.object_pair_lag.force.zero_()
-
-    def _lag_contacts(self) -> None:
-        """The lagged contact data, from the frame's start state: each contact's normal force, normal and
-        friction anchor (kernels/friction.py), and each object sample's skin triangle."""
-        d = self.device
-        if self.n_samples:
-            wp.launch(
-                floor_contact.floor_lag,
-                self.n_samples,
-                [*self.samples.points, self.samples.stiffness, self.com_prev, self.rot_prev, self.floor_height, self.friction_eps, self.samples.floor_force, self.samples.floor_anchor],
-                device=d,
-                block_dim=self.element_block,
-            )
-        if self.n_skin:
-            wp.launch(
-                sample_contact.sample_lag,
-                self.n_samples,
-                [
-                    *self.samples.points, self.contact.nodes, self.node_face_offsets, self.node_faces, self.faces,
-                    SAMPLE_MARGIN, self.x_prev, self.com_prev, self.rot_prev, self.contact_stiffness, self.friction_eps, *self.sample_lag,
-                ],
-                device=d,
-                block_dim=self.element_block,
-            )  # fmt: skip
-            wp.launch(
-                object_contact.contact_lag,
-                (self.n_skin, self.n_objects),
-                [*self.contact.shapes, self.contact_stiffness, self.friction_eps, self.x_prev, self.com_prev, self.rot_prev, *self.contact_lag],
-                device=d,
-                block_dim=self.element_block,
-            )
-        if self.n_object_pairs:
-            wp.launch(
-                object_pair_contact.object_pair_lag,
-                self.n_object_pairs,
-                [*self.object_pairs, self.samples.stiffness, self.friction_eps, self.com_prev, self.rot_prev, *self.object_pair_lag],
-                device=d,
-                block_dim=self.element_block,
-            )
+        for t in self.terms:
+            t.forget()
 
     # --- one frame ----------------------------------------------------------------------------
     def frame(self, dt: float, damping: float, gravity: np.ndarray) -> None:
         """Launch one implicit Euler frame: inertial targets, the Newton loop, velocities (the
         control's targets are in their springs' rows already)."""
-        d, m = self.device, self.model
-        g = m.groups
-        sp_target = self.springs["local_b"]
+        d, g = self.device, self.model.groups
+        sp_target = self.springs.targets
         gvec = wp.vec3d(*gravity)
         wp.launch(integrator.node_inertia_targets, self.n_nodes, [self.x_prev, self.v, dt, damping, gvec, g["node_inertia"].start, sp_target], device=d)
         wp.launch(
@@ -592,7 +280,8 @@ class NewtonSolver:
             [self.com_prev, self.vel, self.rot_prev, self.omega, self.principal_axes, dt, self.body_damping, gvec, g["body_inertia"].start, g["body_rot_inertia"].start, sp_target],
             device=d,
         )
-        self._lag_contacts()
+        for t in self.terms:
+            t.lag(self.x_prev, self.com_prev, self.rot_prev)
         # Newton starts where the velocities and accelerations carry the state, or short of it where
         # that would pass a skin node through an object or an object's sample into the skin.
         wp.launch(
@@ -632,43 +321,13 @@ class NewtonSolver:
             device=d,
         )
         self.inverted.zero_()
-        wp.launch(elasticity.count_inverted, len(m.tets), [self.x, self.tets, self.inverted], device=d)
-        self.measure_contacts(self.contact_stats, with_samples=True)
+        self.tets.count_inverted(self.x, self.inverted)
+        self.measure_contacts(self.contact_stats, with_lagged=True)
 
-    def measure_contacts(self, stats_out: wp.array, with_samples: bool) -> None:
+    def measure_contacts(self, stats_out: wp.array, with_lagged: bool) -> None:
         """The contact figures of the current state (``kernels.object_contact.N_CONTACT_STATS``) into
-        ``stats_out``; the object samples against the skin only ``with_samples`` (their triangles
-        are chosen at a frame's start)."""
-        d = self.device
+        ``stats_out``; the terms that need their lagged data (the object samples' skin triangles,
+        chosen at a frame's start) only ``with_lagged``."""
         stats_out.zero_()
-        if self.n_samples:
-            wp.launch(
-                floor_contact.floor_penetration,
-                self.n_samples,
-                [*self.samples.points, self.com, self.rot, self.samples.stiffness, self.floor_height, stats_out],
-                device=d,
-            )
-        if self.n_skin:
-            if with_samples:
-                wp.launch(
-                    sample_contact.sample_penetration,
-                    self.n_samples,
-                    [
-                        *self.samples.points, self.faces, *self.sample_lag.triangle, self.contact_stiffness,
-                        self.x, self.com, self.rot, stats_out,
-                    ],  # fmt: skip
-                    device=d,
-                )
-            wp.launch(
-                object_contact.contact_penetration,
-                (self.n_skin, self.n_objects),
-                [*self.contact.shapes, self.contact_stiffness, self.x, self.com, self.rot, stats_out],
-                device=d,
-            )
-        if self.n_object_pairs:
-            wp.launch(
-                object_pair_contact.object_pair_penetration,
-                self.n_object_pairs,
-                [*self.object_pairs, self.samples.stiffness, self.com, self.rot, stats_out],
-                device=d,
-            )
+        for t in self.terms:
+            t.measure(self.x, self.com, self.rot, stats_out, with_lagged)

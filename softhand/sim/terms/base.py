@@ -1,0 +1,98 @@
+"""What an energy term of the implicit step is to the solver: the interface every term implements.
+
+A term owns its device arrays, the sparsity pattern of the Hessian blocks its kernel writes, and its
+launches. The solver holds a list of terms and calls each hook on all of them in list order (the order
+fixes how floating-point sums accumulate, so it is part of the result); a term leaves out the hooks it
+has no use for. Adding a term is its kernels file, its class here, and one line in :func:`build_terms`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from softhand.sim.model import HandModel
+
+
+@dataclass(frozen=True)
+class TermContext:
+    """What every term is built with.
+
+    Attributes:
+        model: the hand and scene (host arrays, never written while stepping).
+        device: where the arrays live and the kernels run.
+        block: threads per block of the per-element kernels (``kernels.launch.element_block``).
+        floor_height: m, the floor plane's height (y).
+        friction_eps: m, the slip below which friction sticks (kernels/friction.py).
+        contact_stiffness: N/m, the skin-object penalty stiffness.
+    """
+
+    model: HandModel
+    device: wp.context.Device
+    block: int
+    floor_height: float
+    friction_eps: float
+    contact_stiffness: float
+
+    @property
+    def n_nodes(self) -> int:
+        """Skin nodes: the first block rows of the unknowns; body b's rows are ``n_nodes + 2 b`` (+1)."""
+        return self.model.n_nodes
+
+    def vec3(self, values) -> wp.array:
+        """``values`` (..., 3) as a ``wp.vec3d`` array on the device."""
+        return wp.array(np.asarray(values, dtype=np.float64).reshape(-1, 3), dtype=wp.vec3d, device=self.device)
+
+    def launch(self, kernel, dim, inputs: list) -> None:
+        """A per-element launch with the context's block size."""
+        wp.launch(kernel, dim, inputs, device=self.device, block_dim=self.block)
+
+
+NO_BLOCKS = (np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int32))
+
+
+class EnergyTerm:
+    """One term of the step's energy. Every hook is a no-op here; a term overrides the ones it needs.
+
+    ``x``, ``com``, ``rot`` are the state the hook reads: skin node positions (m, ``wp.vec3d``), body
+    centres of mass (m) and rotations (``wp.mat33d``).
+    """
+
+    name = "term"
+    hessian: wp.array | None = None
+    """The term's slice of the solver's Hessian blocks, in the order of :meth:`hessian_pattern`."""
+
+    def hessian_pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        """Block rows and columns of the Hessian blocks its kernel writes into :attr:`hessian`."""
+        return NO_BLOCKS
+
+    def add_energy(self, x, com, rot, energy_out: wp.array) -> None:
+        """Add the term's energy (J) to ``energy_out[0]``."""
+
+    def add_gradient(self, x, com, rot, grad_out: wp.array, with_hessian: bool) -> None:
+        """Add its gradient to ``grad_out`` and write its blocks into :attr:`hessian`; a term whose
+        blocks are costly writes them only ``with_hessian``."""
+
+    def add_to_matrix(self, x, com, rot, grad_out: wp.array, matrix, add_blocks: bool) -> None:
+        """For a term whose pattern changes from frame to frame: add its gradient to ``grad_out`` and,
+        if ``add_blocks``, its blocks straight into ``matrix`` (whose pattern holds them already)."""
+
+    def lag(self, x, com, rot) -> None:
+        """At a frame's start (the state is the last frame's end): what the term keeps fixed over the
+        frame, such as contact normal forces and friction anchors."""
+
+    def bound_step(self, x, com, rot, step: wp.array, alpha_out: wp.array) -> None:
+        """Lower ``alpha_out[0]`` so that ``x + alpha step`` keeps the term's contacts from passing through."""
+
+    def measure(self, x, com, rot, stats_out: wp.array, lagged_valid: bool) -> None:
+        """Add its contact figures (``kernels.object_contact.N_CONTACT_STATS``) to ``stats_out``; a term
+        that needs its lagged data does so only where ``lagged_valid``."""
+
+    def forget(self) -> None:
+        """Drop what was lagged (after the hand was moved): the next frame starts afresh."""
+
+    def carried(self) -> dict[str, wp.array]:
+        """The arrays a frame carries to the next, by name (:class:`softhand.sim.state.State`)."""
+        return {}

@@ -1,0 +1,67 @@
+"""Objects against each other (kernels/object_pair_contact.py): each object's surface samples against
+every other object's shape, with penalty and lagged friction."""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+import numpy as np
+import warp as wp
+
+from softhand.kernels import newton, object_pair_contact
+from softhand.sim.arrays import ContactLag, ObjectSamples
+from softhand.sim.terms.base import EnergyTerm, TermContext
+from softhand.sim.terms.skin_contact import SkinObjectContact
+
+
+class ObjectPairContact(EnergyTerm):
+    """Every (sample of object A, object B) pair of the model (``HandModel.pair_sample/pair_object``)."""
+
+    name = "object_pairs"
+
+    def __init__(self, ctx: TermContext, samples: ObjectSamples, skin: SkinObjectContact) -> None:
+        m, d = ctx.model, ctx.device
+        self.ctx, self.samples = ctx, samples
+        self.count = len(m.pair_sample)
+        self.pairs = [
+            wp.array(m.pair_sample, dtype=int, device=d), wp.array(m.pair_object, dtype=int, device=d),
+            *samples.points, *skin.pairs.shapes[1:],
+        ]  # fmt: skip
+        self.friction = wp.array(m.pair_friction, dtype=wp.float64, device=d)
+        self.lagged = ContactLag(
+            wp.zeros(self.count, dtype=wp.float64, device=d),
+            wp.zeros(self.count, dtype=wp.vec3d, device=d),
+            wp.zeros(self.count, dtype=wp.vec3d, device=d),
+        )
+
+    def _inputs(self) -> list:
+        return [*self.pairs, self.samples.stiffness, self.friction, self.ctx.friction_eps, *self.lagged]
+
+    def hessian_pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        # (A translation, A rotation, B translation, B rotation) squared, row-major.
+        m = self.ctx.model
+        ta = m.n_nodes + 2 * m.sample_body[m.pair_sample]
+        tb = m.n_nodes + 2 * (newton.N_BONES + m.pair_object)
+        slots = np.stack([ta, ta + 1, tb, tb + 1], axis=1)
+        return np.repeat(slots, 4, axis=1).ravel(), np.tile(slots, (1, 4)).ravel()
+
+    def add_energy(self, x, com, rot, energy_out) -> None:
+        self.ctx.launch(object_pair_contact.object_pair_energy, self.count, [*self._inputs(), com, rot, energy_out])
+
+    def add_gradient(self, x, com, rot, grad_out, with_hessian) -> None:
+        inputs = [*self._inputs(), com, rot, self.ctx.n_nodes, grad_out, self.hessian]
+        self.ctx.launch(object_pair_contact.object_pair_gradient_hessian, self.count, inputs)
+
+    def lag(self, x, com, rot) -> None:
+        c = self.ctx
+        c.launch(object_pair_contact.object_pair_lag, self.count, [*self.pairs, self.samples.stiffness, c.friction_eps, com, rot, *self.lagged])
+
+    def measure(self, x, com, rot, stats_out, lagged_valid) -> None:
+        inputs = [*self.pairs, self.samples.stiffness, com, rot, stats_out]
+        wp.launch(object_pair_contact.object_pair_penetration, self.count, inputs, device=self.ctx.device)
+
+    def forget(self) -> None:
+        self.lagged.force.zero_()
+
+    def carried(self) -> dict[str, wp.array]:
+        return {f"object_pair_lag_{f.name}": getattr(self.lagged, f.name) for f in fields(self.lagged)}

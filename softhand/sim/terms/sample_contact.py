@@ -1,0 +1,85 @@
+"""The objects' surface samples against the skin's triangles (kernels/sample_contact.py): what keeps an
+object's edges and corners out of the skin, which the skin nodes' contact alone does not see."""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+import numpy as np
+import warp as wp
+
+from softhand.kernels import newton, sample_contact
+from softhand.sim.arrays import ObjectSamples, SampleLag
+from softhand.sim.terms.base import EnergyTerm, TermContext
+from softhand.sim.terms.skin_contact import SkinObjectContact
+
+SAMPLE_MARGIN = 0.03
+"""m: an object sample looks for a skin triangle this close at the start of a frame (its contact and
+friction act only once it is below the triangle; the step bound acts from this far: 2.7 m/s of
+relative speed per 1/90 s frame)."""
+
+
+class SampleContact(EnergyTerm):
+    """Every object sample against the skin triangle nearest it at the frame's start. The triangle
+    changes from frame to frame, so its blocks go straight into the matrix (:meth:`add_to_matrix`),
+    whose pattern holds every object's rows and the skin nodes' already (``SkinObjectContact``)."""
+
+    name = "object_samples"
+
+    def __init__(self, ctx: TermContext, samples: ObjectSamples, skin: SkinObjectContact) -> None:
+        m, d = ctx.model, ctx.device
+        self.ctx, self.samples, self.skin = ctx, samples, skin
+        self.count = len(samples.body)
+        # The faces around each skin node, for the search of the nearest triangle.
+        faces = m.surface_faces
+        owner = np.searchsorted(m.skin_nodes, faces).ravel()
+        order = np.argsort(owner, kind="stable")
+        counts = np.bincount(owner, minlength=len(m.skin_nodes))
+        self.node_face_offsets = wp.array(np.concatenate([[0], np.cumsum(counts)]), dtype=int, device=d)
+        self.node_faces = wp.array((order // 3).astype(np.int32), dtype=int, device=d)
+        self.faces = wp.array(faces, dtype=wp.vec3i, device=d)
+        self.lagged = SampleLag(
+            wp.zeros(self.count, dtype=int, device=d),
+            wp.zeros(self.count, dtype=wp.vec3d, device=d),
+            wp.zeros(self.count, dtype=wp.vec3d, device=d),
+            wp.zeros(self.count, dtype=wp.float64, device=d),
+            wp.zeros(self.count, dtype=wp.vec3d, device=d),
+        )
+
+    def _inputs(self) -> list:
+        c = self.ctx
+        return [*self.samples.points, self.faces, *self.lagged, self.samples.friction, c.contact_stiffness, c.friction_eps]
+
+    def add_energy(self, x, com, rot, energy_out) -> None:
+        self.ctx.launch(sample_contact.sample_energy, self.count, [*self._inputs(), x, com, rot, energy_out])
+
+    def add_to_matrix(self, x, com, rot, grad_out, matrix, add_blocks) -> None:
+        inputs = [*self._inputs(), x, com, rot, self.ctx.n_nodes, grad_out, int(add_blocks), matrix.offsets, matrix.columns, matrix.values]
+        self.ctx.launch(sample_contact.sample_gradient_hessian, self.count, inputs)
+
+    def lag(self, x, com, rot) -> None:
+        c = self.ctx
+        inputs = [
+            *self.samples.points, self.skin.pairs.nodes, self.node_face_offsets, self.node_faces, self.faces,
+            SAMPLE_MARGIN, x, com, rot, c.contact_stiffness, c.friction_eps, *self.lagged,
+        ]  # fmt: skip
+        c.launch(sample_contact.sample_lag, self.count, inputs)
+
+    def bound_step(self, x, com, rot, step, alpha_out) -> None:
+        inputs = [
+            *self.samples.points, self.faces, *self.lagged.triangle, newton.N_BONES,
+            self.skin.allowance, x, com, rot, step, self.ctx.n_nodes, alpha_out,
+        ]  # fmt: skip
+        self.ctx.launch(sample_contact.sample_step_bound, self.count, inputs)
+
+    def measure(self, x, com, rot, stats_out, lagged_valid) -> None:
+        if lagged_valid:
+            c = self.ctx
+            inputs = [*self.samples.points, self.faces, *self.lagged.triangle, c.contact_stiffness, x, com, rot, stats_out]
+            wp.launch(sample_contact.sample_penetration, self.count, inputs, device=c.device)
+
+    def forget(self) -> None:
+        self.lagged.force.zero_()
+
+    def carried(self) -> dict[str, wp.array]:
+        return {f"sample_lag_{f.name}": getattr(self.lagged, f.name) for f in fields(self.lagged)}

@@ -1,0 +1,87 @@
+"""Skin nodes against the objects' shapes (kernels/object_contact.py): penalty and lagged friction."""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+import numpy as np
+import warp as wp
+
+from softhand.kernels import newton, object_contact
+from softhand.sim.arrays import ContactLag, SkinObjectPairs
+from softhand.sim.terms.base import EnergyTerm, TermContext
+
+ALLOWANCE_FRACTION = 0.5
+"""How deep into an object (as a fraction of its half thickness) a skin node may go in one Newton step
+or in the frame's first move (kernels.object_contact.contact_step_bound)."""
+
+
+class SkinObjectContact(EnergyTerm):
+    """Every skin surface node against every object: one (node, object) pair per thread."""
+
+    name = "skin_objects"
+
+    def __init__(self, ctx: TermContext) -> None:
+        m, d = ctx.model, ctx.device
+        self.ctx = ctx
+        n_obj = len(m.object_shape_kind)
+        self.shape = (len(m.skin_nodes), n_obj)
+        # Mesh objects' surfaces for the distance queries (kept alive with the term).
+        self.meshes = [
+            None if mesh is None
+            else wp.Mesh(points=wp.array(mesh[0], dtype=wp.vec3, device=d), indices=wp.array(mesh[1].ravel(), dtype=int, device=d))
+            for mesh in m.object_meshes
+        ]  # fmt: skip
+        self.pairs = SkinObjectPairs(
+            wp.array(m.skin_nodes, dtype=int, device=d),
+            wp.array(newton.N_BONES + np.arange(n_obj), dtype=int, device=d),
+            wp.array(m.object_shape_kind, dtype=int, device=d),
+            ctx.vec3(m.object_shape_size),
+            wp.array([0 if mesh is None else mesh.id for mesh in self.meshes], dtype=wp.uint64, device=d),
+            ctx.vec3(-m.object_com_local),
+            wp.array(m.object_friction, dtype=wp.float64, device=d),
+        )
+        self.allowance = wp.array(ALLOWANCE_FRACTION * m.object_thickness, dtype=wp.float64, device=d)
+        self.lagged = ContactLag(
+            wp.zeros(self.shape, dtype=wp.float64, device=d),
+            wp.zeros(self.shape, dtype=wp.vec3d, device=d),
+            wp.zeros(self.shape, dtype=wp.vec3d, device=d),
+        )
+
+    def _friction(self) -> list:
+        return [self.ctx.contact_stiffness, self.ctx.friction_eps, *self.lagged]
+
+    def hessian_pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        # (node, object translation, object rotation) squared, row-major.
+        m = self.ctx.model
+        n_nodes, n_obj = self.shape
+        nodes = np.repeat(m.skin_nodes, n_obj)
+        bodies = np.tile(newton.N_BONES + np.arange(n_obj), n_nodes)
+        slots = np.stack([nodes, m.n_nodes + 2 * bodies, m.n_nodes + 2 * bodies + 1], axis=1)
+        return np.repeat(slots, 3, axis=1).ravel(), np.tile(slots, (1, 3)).ravel()
+
+    def add_energy(self, x, com, rot, energy_out) -> None:
+        self.ctx.launch(object_contact.contact_energy, self.shape, [*self.pairs, *self._friction(), x, com, rot, energy_out])
+
+    def add_gradient(self, x, com, rot, grad_out, with_hessian) -> None:
+        inputs = [*self.pairs, *self._friction(), x, com, rot, self.ctx.n_nodes, grad_out, self.hessian]
+        self.ctx.launch(object_contact.contact_gradient_hessian, self.shape, inputs)
+
+    def lag(self, x, com, rot) -> None:
+        c = self.ctx
+        c.launch(object_contact.contact_lag, self.shape, [*self.pairs.shapes, c.contact_stiffness, c.friction_eps, x, com, rot, *self.lagged])
+
+    def bound_step(self, x, com, rot, step, alpha_out) -> None:
+        inputs = [*self.pairs.shapes, self.allowance, x, com, rot, step, self.ctx.n_nodes, alpha_out]
+        self.ctx.launch(object_contact.contact_step_bound, self.shape, inputs)
+
+    def measure(self, x, com, rot, stats_out, lagged_valid) -> None:
+        c = self.ctx
+        inputs = [*self.pairs.shapes, c.contact_stiffness, x, com, rot, stats_out]
+        wp.launch(object_contact.contact_penetration, self.shape, inputs, device=c.device)
+
+    def forget(self) -> None:
+        self.lagged.force.zero_()
+
+    def carried(self) -> dict[str, wp.array]:
+        return {f"contact_lag_{f.name}": getattr(self.lagged, f.name) for f in fields(self.lagged)}
