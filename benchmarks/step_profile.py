@@ -62,7 +62,9 @@ def main() -> None:
             wp.synchronize_device()
             wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
             start = time.perf_counter()
-            solver.frame(sim.dt, sim.material.damping, sim.gravity)
+            k = sim._current  # the simulator's state pair: step from one into the other, then swap
+            solver.step(sim._states[k], sim._states[1 - k], sim.control)
+            sim._current = 1 - k
             wp.synchronize_device()
             launched_ms.append((time.perf_counter() - start) * 1e3)
             for r in wp.timing_end():

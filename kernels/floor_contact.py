@@ -40,21 +40,23 @@ def floor_lag(
     body_rot: wp.array(dtype=wp.mat33d),
     floor: wp.float64,
     eps: wp.float64,
-    normal_force: wp.array(dtype=wp.float64),
-    anchor: wp.array(dtype=wp.vec3d),
+    normal_force_in: wp.array(dtype=wp.float64),
+    anchor_in: wp.array(dtype=wp.vec3d),
+    normal_force_out: wp.array(dtype=wp.float64),
+    anchor_out: wp.array(dtype=wp.vec3d),
 ):
-    """At the start of a frame: each sample's normal force, and its friction anchor, kept (or dragged
-    behind, :func:`kernels.friction.slide_anchor`) if the sample was in contact at the last frame's
-    start too, else set where the sample is."""
+    """At the start of a frame (the state is the last frame's end): each sample's normal force, and its
+    friction anchor, kept (or dragged behind, :func:`kernels.friction.slide_anchor`) if the sample was
+    in contact at the last frame's start too (``_in``), else set where the sample is."""
     i = wp.tid()
     b = sample_body[i]
     p = body_com[b] + body_rot[b] * sample_local[i]
     lam = stiffness[i] * wp.max(floor - p[1], wp.float64(0.0))
-    if lam > wp.float64(0.0) and normal_force[i] > wp.float64(0.0):
-        anchor[i] = anchor[i] + slide_anchor(_tangential(p - anchor[i]), eps)
+    if lam > wp.float64(0.0) and normal_force_in[i] > wp.float64(0.0):
+        anchor_out[i] = anchor_in[i] + slide_anchor(_tangential(p - anchor_in[i]), eps)
     else:
-        anchor[i] = p
-    normal_force[i] = lam
+        anchor_out[i] = p
+    normal_force_out[i] = lam
 
 
 @wp.func

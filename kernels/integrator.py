@@ -145,33 +145,37 @@ def apply_step(
 
 @wp.kernel
 def finish_nodes(
-    x: wp.array(dtype=wp.vec3d), x_prev: wp.array(dtype=wp.vec3d), dt: wp.float64, v: wp.array(dtype=wp.vec3d), v_last_out: wp.array(dtype=wp.vec3d)
+    x_in: wp.array(dtype=wp.vec3d),
+    v_in: wp.array(dtype=wp.vec3d),
+    x_out: wp.array(dtype=wp.vec3d),
+    dt: wp.float64,
+    v_out: wp.array(dtype=wp.vec3d),
+    v_last_out: wp.array(dtype=wp.vec3d),
 ):
-    """The last frame's v into ``v_last_out``, v = (x - x_n)/h, then x_n = x."""
+    """The frame's node velocities ``v_out = (x_out - x_in) / h``; the frame before's, ``v_in``, into ``v_last_out``."""
     i = wp.tid()
-    v_last_out[i] = v[i]
-    v[i] = (x[i] - x_prev[i]) / dt
-    x_prev[i] = x[i]
+    v_last_out[i] = v_in[i]
+    v_out[i] = (x_out[i] - x_in[i]) / dt
 
 
 @wp.kernel
 def finish_bodies(
-    com: wp.array(dtype=wp.vec3d),
-    rot: wp.array(dtype=wp.mat33d),
-    com_prev: wp.array(dtype=wp.vec3d),
-    rot_prev: wp.array(dtype=wp.mat33d),
+    com_in: wp.array(dtype=wp.vec3d),
+    rot_in: wp.array(dtype=wp.mat33d),
+    vel_in: wp.array(dtype=wp.vec3d),
+    omega_in: wp.array(dtype=wp.vec3d),
+    com_out: wp.array(dtype=wp.vec3d),
+    rot_out: wp.array(dtype=wp.mat33d),
     dt: wp.float64,
-    vel: wp.array(dtype=wp.vec3d),
-    omega: wp.array(dtype=wp.vec3d),
+    vel_out: wp.array(dtype=wp.vec3d),
+    omega_out: wp.array(dtype=wp.vec3d),
     vel_last_out: wp.array(dtype=wp.vec3d),
     omega_last_out: wp.array(dtype=wp.vec3d),
 ):
-    """The last frame's velocities into the ``_last_out`` arrays, v = (c - c_n)/h, w = log(R R_n^T)/h,
-    then the current state becomes the previous one."""
+    """The frame's body velocities ``v = (c_out - c_in) / h``, ``w = log(R_out R_in^T) / h``; the frame
+    before's (``_in``) into the ``_last_out`` arrays."""
     b = wp.tid()
-    vel_last_out[b] = vel[b]
-    omega_last_out[b] = omega[b]
-    vel[b] = (com[b] - com_prev[b]) / dt
-    omega[b] = rotation_log(rot[b] * wp.transpose(rot_prev[b])) / dt
-    com_prev[b] = com[b]
-    rot_prev[b] = rot[b]
+    vel_last_out[b] = vel_in[b]
+    omega_last_out[b] = omega_in[b]
+    vel_out[b] = (com_out[b] - com_in[b]) / dt
+    omega_out[b] = rotation_log(rot_out[b] * wp.transpose(rot_in[b])) / dt

@@ -103,13 +103,15 @@ def contact_lag(
     x: wp.array(dtype=wp.vec3d),
     body_com: wp.array(dtype=wp.vec3d),
     body_rot: wp.array(dtype=wp.mat33d),
-    normal_force: wp.array2d(dtype=wp.float64),
+    normal_force_in: wp.array2d(dtype=wp.float64),
+    material_point_in: wp.array2d(dtype=wp.vec3d),
+    normal_force_out: wp.array2d(dtype=wp.float64),
     normal_out: wp.array2d(dtype=wp.vec3d),
-    material_point: wp.array2d(dtype=wp.vec3d),
+    material_point_out: wp.array2d(dtype=wp.vec3d),
 ):
     """At the start of a frame, per (node, object): normal force, world normal, and the friction
     anchor: kept (or dragged behind, :func:`kernels.friction.slide_anchor`) if the pair was in contact
-    at the last frame's start too, else the object's material point under the node."""
+    at the last frame's start too (``_in``), else the object's material point under the node."""
     i, o = wp.tid()
     b = object_body[o]
     R = body_rot[b]
@@ -118,11 +120,11 @@ def contact_lag(
     depth = -shape_sdf(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
     n = R * shape_normal(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
     lam = stiffness * wp.max(depth, wp.float64(0.0))
-    if lam > wp.float64(0.0) and normal_force[i, o] > wp.float64(0.0):
-        material_point[i, o] = slide_body_anchor(material_point[i, o], d, R, n, eps)
+    if lam > wp.float64(0.0) and normal_force_in[i, o] > wp.float64(0.0):
+        material_point_out[i, o] = slide_body_anchor(material_point_in[i, o], d, R, n, eps)
     else:
-        material_point[i, o] = p
-    normal_force[i, o] = lam
+        material_point_out[i, o] = p
+    normal_force_out[i, o] = lam
     normal_out[i, o] = n
 
 

@@ -53,23 +53,23 @@ def object_pair_lag(
     sample_local: wp.array(dtype=wp.vec3d), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
     shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
     stiffness: wp.array(dtype=wp.float64), eps: wp.float64, body_com: wp.array(dtype=wp.vec3d),
-    body_rot: wp.array(dtype=wp.mat33d), normal_force: wp.array(dtype=wp.float64), normal_out: wp.array(dtype=wp.vec3d),
-    anchor: wp.array(dtype=wp.vec3d),
+    body_rot: wp.array(dtype=wp.mat33d), normal_force_in: wp.array(dtype=wp.float64), anchor_in: wp.array(dtype=wp.vec3d),
+    normal_force_out: wp.array(dtype=wp.float64), normal_out: wp.array(dtype=wp.vec3d), anchor_out: wp.array(dtype=wp.vec3d),
 ):  # fmt: skip
     """At the start of a frame, per pair: normal force, normal and friction anchor (kept, or dragged
     behind by :func:`kernels.friction.slide_anchor`, if the pair was in contact at the last frame's
-    start too; else B's material point under the sample)."""
+    start too (``_in``); else B's material point under the sample)."""
     k = wp.tid()
     depth, n, a, d, R = _pair_geometry(
         k, pair_sample, pair_object, sample_body, sample_local, object_body, shape_kind, shape_size, shape_mesh,
         shape_offset, body_com, body_rot,
     )  # fmt: skip
     lam = stiffness[pair_sample[k]] * wp.max(depth, wp.float64(0.0))
-    if lam > wp.float64(0.0) and normal_force[k] > wp.float64(0.0):
-        anchor[k] = slide_body_anchor(anchor[k], d, R, n, eps)
+    if lam > wp.float64(0.0) and normal_force_in[k] > wp.float64(0.0):
+        anchor_out[k] = slide_body_anchor(anchor_in[k], d, R, n, eps)
     else:
-        anchor[k] = wp.transpose(R) * d
-    normal_force[k] = lam
+        anchor_out[k] = wp.transpose(R) * d
+    normal_force_out[k] = lam
     normal_out[k] = n
 
 

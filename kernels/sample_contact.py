@@ -83,26 +83,30 @@ def sample_lag(
     body_rot: wp.array(dtype=wp.mat33d),
     stiffness: wp.float64,
     eps: wp.float64,
-    face: wp.array(dtype=int),
+    face_in: wp.array(dtype=int),
+    weights_in: wp.array(dtype=wp.vec3d),
+    normal_force_in: wp.array(dtype=wp.float64),
+    anchor_offset_in: wp.array(dtype=wp.vec3d),
+    face_out: wp.array(dtype=int),
     normal_out: wp.array(dtype=wp.vec3d),
-    weights: wp.array(dtype=wp.vec3d),
-    normal_force: wp.array(dtype=wp.float64),
-    anchor_offset: wp.array(dtype=wp.vec3d),
+    weights_out: wp.array(dtype=wp.vec3d),
+    normal_force_out: wp.array(dtype=wp.float64),
+    anchor_offset_out: wp.array(dtype=wp.vec3d),
 ):
     """Per sample: the nearest skin triangle within ``margin`` (or -1), its normal, the weights of the
     sample's closest point on it, the normal force, and the friction anchor as an offset from that
-    point: where the anchor of the last frame's start is now on the skin (kept, or dragged behind by
-    :func:`kernels.friction.slide_anchor`) if the sample was in contact then too, else the sample's
-    own offset (no pull)."""
+    point: where the anchor of the last frame's start (``_in``) is now on the skin (kept, or dragged
+    behind by :func:`kernels.friction.slide_anchor`) if the sample was in contact then too, else the
+    sample's own offset (no pull). A sample with no triangle gets zeros."""
     s = wp.tid()
     b = sample_body[s]
     p = body_com[b] + body_rot[b] * sample_local[s]
-    anchored = face[s] >= 0 and normal_force[s] > wp.float64(0.0)
+    anchored = face_in[s] >= 0 and normal_force_in[s] > wp.float64(0.0)
     anchor = p
     if anchored:
-        f = faces[face[s]]
-        w = weights[s]
-        anchor = w[0] * x[f[0]] + w[1] * x[f[1]] + w[2] * x[f[2]] + anchor_offset[s]
+        f = faces[face_in[s]]
+        w = weights_in[s]
+        anchor = w[0] * x[f[0]] + w[1] * x[f[1]] + w[2] * x[f[2]] + anchor_offset_in[s]
     best = int(-1)
     best_d2 = margin * margin
     for k in range(skin_nodes.shape[0]):
@@ -111,8 +115,11 @@ def sample_lag(
         if d2 < best_d2:
             best_d2 = d2
             best = k
-    face[s] = -1
-    normal_force[s] = wp.float64(0.0)
+    face_out[s] = -1
+    normal_force_out[s] = wp.float64(0.0)
+    normal_out[s] = wp.vec3d()
+    weights_out[s] = wp.vec3d()
+    anchor_offset_out[s] = wp.vec3d()
     if best < 0:
         return
     best_face = int(-1)
@@ -129,21 +136,21 @@ def sample_lag(
         if d2 <= best_d2:
             best_d2 = d2
             best_face = node_faces[j]
-            weights[s] = w
+            weights_out[s] = w
             normal_out[s] = wp.normalize(wp.cross(xb - xa, xc - xa))
             q_best = q
-    face[s] = best_face
+    face_out[s] = best_face
     if best_face < 0:
         return
     n = normal_out[s]
     lam = stiffness * wp.max(-wp.dot(n, p - q_best), wp.float64(0.0))
-    normal_force[s] = lam
+    normal_force_out[s] = lam
     if lam > wp.float64(0.0) and anchored:
         u = (wp.identity(3, dtype=wp.float64) - wp.outer(n, n)) * (p - anchor)
         anchor = anchor + slide_anchor(u, eps)
     else:
         anchor = p
-    anchor_offset[s] = anchor - q_best
+    anchor_offset_out[s] = anchor - q_best
 
 
 @wp.func

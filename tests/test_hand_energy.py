@@ -14,14 +14,16 @@ DEV = "cpu"
 
 def test_one_launch_sums_every_term_of_the_hand_and_the_floor(hand):
     box = sh.Box(half_extents=(0.02, 0.02, 0.02), mass=0.05, position=(0.0, 0.019, -0.12))  # 1 mm into the floor
-    solver = sh.Simulator(hand, objects=[box], device=DEV)._solver
+    sim = sh.Simulator(hand, objects=[box], device=DEV)
+    solver, s = sim._solver, sim._state
     rng = np.random.default_rng(0)
-    solver.x.assign(solver.x.numpy() + rng.normal(scale=1e-3, size=(solver.n_nodes, 3)))
-    solver.com.assign(solver.com.numpy() + rng.normal(scale=1e-3, size=(solver.n_bodies, 3)))
+    s.x.assign(s.x.numpy() + rng.normal(scale=1e-3, size=(solver.n_nodes, 3)))
+    s.com.assign(s.com.numpy() + rng.normal(scale=1e-3, size=(solver.n_bodies, 3)))
     floor = solver.term("floor")
-    floor.lagged.force.assign(np.full(floor.count, 0.5))  # lagged normal forces (N), so friction counts
-    floor.lagged.anchor.assign(floor.lagged.anchor.numpy() + [2e-4, 0.0, 0.0])
-    state = (solver.x, solver.com, solver.rot)
+    lag = s.lagged["floor"]
+    lag.force.assign(np.full(floor.count, 0.5))  # lagged normal forces (N), so friction counts
+    lag.anchor.assign(lag.anchor.numpy() + [2e-4, 0.0, 0.0])
+    state = (s.x, s.com, s.rot, s.lagged)
     fused = solver.terms[: len(FUSED)]
     assert tuple(type(t) for t in fused) == FUSED
     terms = []
@@ -31,7 +33,8 @@ def test_one_launch_sums_every_term_of_the_hand_and_the_floor(hand):
         terms.append(out.numpy()[0])
     assert all(e > 0.0 for e in terms), terms
     counts = [t.count for t in fused]
-    inputs = [*state, *(a for t in fused for a in t.energy_inputs()), *FusedHandEnergy(fused).constants]
+    one = FusedHandEnergy(fused)
+    inputs = [s.x, s.com, s.rot, *one.energy_inputs(s.lagged), *one.constants]
 
     def one_launch(counts):  # CUDA's path, a thread per block here
         total = wp.zeros(1, dtype=wp.float64, device=DEV)

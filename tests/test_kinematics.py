@@ -13,7 +13,10 @@ MIRROR = np.diag([-1.0, 1.0, 1.0])
 
 
 def test_skeleton_layout(hand):
-    assert hand.bone_names[0] == "wrist" and len(hand.bone_names) == 16
+    from softhand.hand.anthropometry import N_BONES
+    from softhand.kernels import newton
+
+    assert hand.bone_names[0] == "wrist" and len(hand.bone_names) == N_BONES == newton.N_BONES == 16
     np.testing.assert_array_equal(hand.parents, [-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 0, 10, 11, 0, 13, 14])
     assert hand.n_dofs == len(hand.dof_names) == hand.dof_limits.shape[0] == 27
     assert hand.dof_names[:6] == ("root_tx", "root_ty", "root_tz", "root_rx", "root_ry", "root_rz")

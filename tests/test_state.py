@@ -43,7 +43,7 @@ def test_a_restored_pinch_continues_bitwise_with_its_friction_anchors(hand):
         sim.set_target(q)
         sim.step()
     state = sim.get_state()
-    lagged_force = state.arrays["contact_lag_force"].sum() + state.arrays["sample_lag_force"].sum()
+    lagged_force = state.arrays["skin_objects_lag_force"].sum() + state.arrays["object_samples_lag_force"].sum()
     assert lagged_force > 0.1  # N: the pads press on the cube, their friction anchors are set
     _, fresh = grasp_task(hand, "pinch")
     fresh.set_state(state.copy())
@@ -53,6 +53,28 @@ def test_a_restored_pinch_continues_bitwise_with_its_friction_anchors(hand):
             s.step()
     np.testing.assert_array_equal(fresh.object_transforms(), sim.object_transforms())
     np.testing.assert_array_equal(fresh.vertices(), sim.vertices())
+
+
+def test_a_step_reads_state_in_and_writes_all_of_state_out(hand):
+    """NewtonSolver.step(state_in, state_out, control) is a function of state_in and the control: mid-pinch,
+    two steps from one state into two states that held different data give the same state, and
+    state_in is left as it was."""
+    plan, sim = grasp_task(hand, "pinch")
+    sim.reset(plan.target(0.0))
+    for k in range(150):
+        sim.set_target(plan.target(k * sim.dt))
+        sim.step()
+    solver, state_in = sim._solver, sim._state
+    before = {k: a.numpy().copy() for k, a in state_in.arrays().items()}
+    stale, fresh = sim._states[1 - sim._current], solver.new_state()  # the state two frames back, and the start
+    for out in (stale, fresh):
+        solver.step(state_in, out, sim.control)
+    for name, a in fresh.arrays().items():
+        np.testing.assert_array_equal(a.numpy(), stale.arrays()[name].numpy(), err_msg=name)
+        np.testing.assert_array_equal(state_in.arrays()[name].numpy(), before[name], err_msg=name)
+    assert not np.array_equal(fresh.x.numpy(), before["x"]), "the step moved the hand"
+    with pytest.raises(ValueError, match="another state"):
+        solver.step(state_in, state_in, sim.control)
 
 
 def test_bad_states_are_refused_and_change_nothing(hand, tmp_path):

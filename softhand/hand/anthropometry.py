@@ -185,10 +185,10 @@ def palm_metacarpals(joint_positions: np.ndarray, length: float) -> list[tuple[n
 def rest_geometry(length: float, proportions: HandProportions = DEFAULT_PROPORTIONS) -> RestGeometry:
     """Rest-pose joint centres, bone axes and skin capsules of a right hand ``length`` metres long."""
     L = float(length)
-    joints = np.zeros((16, 3))
-    ends = np.zeros((16, 3))
-    dirs = np.zeros((16, 3))
-    dorsal = np.zeros((16, 3))
+    joints = np.zeros((N_BONES, 3))
+    ends = np.zeros((N_BONES, 3))
+    dirs = np.zeros((N_BONES, 3))
+    dorsal = np.zeros((N_BONES, 3))
     radii = np.zeros(N_BONES)
     tips = np.zeros((5, 3))
     segments: list[Segment | None] = [None] * N_BONES

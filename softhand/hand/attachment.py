@@ -33,7 +33,7 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.n
 
 def _relative_distances(vertices: np.ndarray, geometry: RestGeometry, length: float) -> np.ndarray:
     """(16, N) distance of every node to each bone's axis divided by the skin radius there."""
-    rel = np.empty((16, len(vertices)))
+    rel = np.empty((N_BONES, len(vertices)))
     for b, seg in enumerate(geometry.segments, start=1):
         d, t = _segment_distance(vertices, seg.start, seg.end)
         rel[b] = d / (seg.r_start + t * (seg.r_end - seg.r_start))

@@ -88,8 +88,8 @@ def check_pose(skeleton: Skeleton, q: np.ndarray, name: str = "q") -> np.ndarray
 def forward_kinematics(skeleton: Skeleton, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World rotations (16, 3, 3), bone origins (16, 3) and world joint-DOF axes (n_joint_dofs, 3)."""
     q = check_pose(skeleton, q)
-    rot = np.empty((16, 3, 3))
-    pos = np.empty((16, 3))
+    rot = np.empty((N_BONES, 3, 3))
+    pos = np.empty((N_BONES, 3))
     axes_world = np.empty_like(skeleton.dof_axes)
     rot[0] = exp_so3(q[3:6])
     pos[0] = q[0:3]
@@ -112,7 +112,7 @@ def forward_kinematics(skeleton: Skeleton, q: np.ndarray) -> tuple[np.ndarray, n
 def bone_transforms(skeleton: Skeleton, q: np.ndarray) -> np.ndarray:
     """(16, 4, 4) world transforms of the bone frames at pose ``q``."""
     rot, pos, _ = forward_kinematics(skeleton, q)
-    out = np.zeros((16, 4, 4))
+    out = np.zeros((N_BONES, 4, 4))
     out[:, :3, :3] = rot
     out[:, :3, 3] = pos
     out[:, 3, 3] = 1.0
@@ -169,7 +169,7 @@ def joint_angles(skeleton: Skeleton, transforms: np.ndarray) -> np.ndarray:
     exactly where each joint's rotation lies on its axes (as in every kinematic pose); for a simulated
     hand, whose joints are soft, the nearest angles. The root is the wrist's translation and rotation."""
     T = np.asarray(transforms, dtype=np.float64)
-    if T.shape != (16, 4, 4) or not np.all(np.isfinite(T)):
+    if T.shape != (N_BONES, 4, 4) or not np.all(np.isfinite(T)):
         raise ValueError(f"transforms must be finite with shape (16, 4, 4), got {T.shape}")
     q = np.zeros(skeleton.n_dofs)
     q[0:3] = T[0, :3, 3]

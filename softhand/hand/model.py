@@ -560,17 +560,17 @@ def _check_consistent(hand: Hand, path: Path) -> None:
     if not (np.isfinite(hand.length) and hand.length > 0.0):
         problems.append("length")
     if (
-        sk.joint_positions.shape != (16, 3) or sk.dof_limits.shape != (hand.n_dofs, 2)
+        sk.joint_positions.shape != (N_BONES, 3) or sk.dof_limits.shape != (hand.n_dofs, 2)
         or not _indices_within(sk.dof_bones, (n_joint_dofs,), N_BONES) or not _finite_of_shape(sk.dof_axes, (n_joint_dofs, 3))
         or not _indices_within(sk.tip_bones, (5,), N_BONES) or not _finite_of_shape(sk.tip_local, (5, 3))
-        or not _finite_of_shape(sk.joint_positions, (16, 3))
+        or not _finite_of_shape(sk.joint_positions, (N_BONES, 3))
     ):  # fmt: skip
         problems.append("skeleton")
     at = hand.attachment
     if not (_indices_within(at.nodes, (len(at.nodes),), n) and _indices_within(at.bones, (len(at.nodes),), N_BONES)
             and _finite_of_shape(at.local, (len(at.nodes), 3))):  # fmt: skip
         problems.append("attachment")
-    if not (_finite_of_shape(hand.bone_ends, (16, 3)) and _finite_of_shape(hand.bone_radii, (16,))):
+    if not (_finite_of_shape(hand.bone_ends, (N_BONES, 3)) and _finite_of_shape(hand.bone_radii, (N_BONES,))):
         problems.append("bones")
     if problems:
         raise ValueError(f"path: {str(path)!r} holds an inconsistent hand ({', '.join(problems)})")

@@ -304,8 +304,8 @@ class _FitSolver:
         self.device = device
         n_dofs = sk.n_dofs
         starts = np.searchsorted(sk.dof_bones, np.arange(17)).astype(np.int32)
-        tip_of_bone = np.full(16, -1)
-        bone_from, bone_to = np.zeros(16, dtype=np.int32), np.zeros(16, dtype=np.int32)
+        tip_of_bone = np.full(N_BONES, -1)
+        bone_from, bone_to = np.zeros(N_BONES, dtype=np.int32), np.zeros(N_BONES, dtype=np.int32)
         for k, digit in enumerate(TIP_ORDER):
             b = FINGER_BONE_START[digit]
             tip_of_bone[b : b + 3] = k

@@ -9,22 +9,19 @@ from softhand.hand.anthropometry import N_BONES
 
 
 class Control:
-    """The target pose as the tracking springs use it, written only by :meth:`set`: each bone's target
-    centre of mass and its target axes (the columns of its target rotation).
-
-    The arrays are the tracking springs' anchor rows of the solver's spring targets (views, so a new
-    target costs no launch inside the frame); the rest of that array is the frame's own inertial targets.
+    """The target pose as the tracking springs use it: each bone's target centre of mass and its target
+    axes (the columns of its target rotation), on the device. A step reads it at its start
+    (:meth:`NewtonSolver.step <softhand.sim.solver.NewtonSolver.step>`); :meth:`set` writes it.
 
     Args:
-        bone_com: (N_BONES,) ``wp.vec3d`` rows the bones' target centres go to.
-        bone_axes: (3 N_BONES,) ``wp.vec3d`` rows their target axes go to.
+        device: where the arrays live.
     """
 
-    def __init__(self, bone_com: wp.array, bone_axes: wp.array) -> None:
-        if len(bone_com) != N_BONES or len(bone_axes) != 3 * N_BONES:
-            raise ValueError(f"a control has {N_BONES} bone targets and {3 * N_BONES} axes, got {len(bone_com)} and {len(bone_axes)}")
-        self.bone_com = bone_com
-        self.bone_axes = bone_axes
+    def __init__(self, device) -> None:
+        self.bone_com = wp.zeros(N_BONES, dtype=wp.vec3d, device=device)
+        """(N_BONES,) m, the bones' target centres of mass."""
+        self.bone_axes = wp.zeros(3 * N_BONES, dtype=wp.vec3d, device=device)
+        """(3 N_BONES,) their target axes, bone by bone."""
 
     def set(self, com: np.ndarray, rotations: np.ndarray) -> None:
         """Targets from each bone's centre of mass ``com`` (N_BONES, 3), m, and rotation
@@ -32,3 +29,7 @@ class Control:
         axes = np.transpose(rotations, (0, 2, 1)).reshape(-1, 3)  # R e_k for k = 0, 1, 2 (columns of R)
         self.bone_com.assign(np.ascontiguousarray(com, dtype=np.float64))
         self.bone_axes.assign(np.ascontiguousarray(axes, dtype=np.float64))
+
+    def arrays(self) -> dict[str, wp.array]:
+        """Its arrays by the names a :class:`~softhand.sim.state.State` keeps them under."""
+        return {"control_bone_com": self.bone_com, "control_bone_axes": self.bone_axes}

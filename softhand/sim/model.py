@@ -145,9 +145,9 @@ def _cylinder_parts(hand: Hand) -> list[list[tuple[np.ndarray, np.ndarray, float
 def bone_bodies(hand: Hand) -> Bodies:
     """Mass, centre of mass and principal second moments of each bone, from cylinders of bone."""
     mass = np.zeros(N_BONES)
-    com = np.zeros((16, 3))
-    axes = np.zeros((16, 3, 3))
-    moments = np.zeros((16, 3))
+    com = np.zeros((N_BONES, 3))
+    axes = np.zeros((N_BONES, 3, 3))
+    moments = np.zeros((N_BONES, 3))
     for b, cylinders in enumerate(_cylinder_parts(hand)):
         ms, cs, Js = [], [], []
         for start, end, r in cylinders:
@@ -166,8 +166,8 @@ def bone_bodies(hand: Hand) -> Bodies:
         w, v = np.linalg.eigh(J)
         moments[b] = w
         axes[b] = v
-    zero = np.zeros((16, 3))
-    return Bodies(mass, com, np.broadcast_to(np.eye(3), (16, 3, 3)).copy(), axes, moments, zero, zero.copy())
+    zero = np.zeros((N_BONES, 3))
+    return Bodies(mass, com, np.broadcast_to(np.eye(3), (N_BONES, 3, 3)).copy(), axes, moments, zero, zero.copy())
 
 
 def object_bodies(objects) -> Bodies:
@@ -340,7 +340,7 @@ def build_hand_model(hand: Hand, material: Material, dt: float, objects=(), fric
     n = hand.n_vertices
     bones = np.arange(N_BONES)
     zero = np.zeros(3)
-    body_damping = np.concatenate([np.full(16, material.damping), np.zeros(n_bodies - 16)])
+    body_damping = np.concatenate([np.full(N_BONES, material.damping), np.zeros(n_bodies - N_BONES)])
     inertia = (1.0 + material.damping * dt) / dt**2
     body_inertia = (1.0 + body_damping * dt) / dt**2
 
@@ -363,10 +363,10 @@ def build_hand_model(hand: Hand, material: Material, dt: float, objects=(), fric
         "track_rot": s.add(
             springs.BODY_VECTOR,
             np.repeat(bones, 3),
-            np.tile(np.eye(3), (16, 1)),
+            np.tile(np.eye(3), (N_BONES, 1)),
             springs.FIXED,
             0,
-            np.tile(np.eye(3), (16, 1)),
+            np.tile(np.eye(3), (N_BONES, 1)),
             # sum_k k/2 |R e_k - R_t e_k|^2 = k |d|^2 for a small turn d: k = stiffness / 2.
             0.5 * material.track_rotation_stiffness,
         ),

@@ -110,10 +110,16 @@ class Simulator:
                 self.floor,
                 self.material.stick_distance,
                 self.material.contact_stiffness,
+                self.dt,
+                self.material.damping,
+                self.gravity,
             )
-        targets, groups = self._solver.springs.targets, self.model.groups
-        self.control = Control(*(targets[groups[g].start : groups[g].stop] for g in ("track", "track_rot")))
-        self._graph = None
+            # The state and the next: each step reads one and writes the other, then they swap; the
+            # frame is one captured graph per direction.
+            self._states = [self._solver.new_state(), self._solver.new_state()]
+        self._current = 0
+        self.control = Control(self.device)
+        self._graphs: list = [None, None]
         self._start_contacts = wp.zeros(N_CONTACT_STATS, dtype=wp.float64, device=self.device)
         self._joint_minus_com = hand.joint_positions - self.model.bodies.rest_com[:N_BONES]
         self._target_root = np.zeros(3)
@@ -148,8 +154,8 @@ class Simulator:
         R = exp_so3(q[3:6])
         t = q[0:3]
         self._place_hand(self.model.rest_positions @ R.T + t, self.model.bodies.rest_com[:N_BONES] @ R.T + t,
-                         np.broadcast_to(R, (16, 3, 3)))  # fmt: skip
-        self._solver.assume_contact()
+                         np.broadcast_to(R, (N_BONES, 3, 3)))  # fmt: skip
+        self._solver.assume_contact(self._state)
         self.frame = 0
         self.stats = {}
         self.set_target(q)
@@ -161,32 +167,26 @@ class Simulator:
         current = self.bone_transforms()[0]
         turn = root[:3, :3] @ current[:3, :3].T
         shift = root[:3, 3] - turn @ current[:3, 3]
-        solver = self._solver
-        self._place_hand(self.vertices() @ turn.T + shift, solver.com.numpy()[:N_BONES] @ turn.T + shift,
-                         np.einsum("ij,bjk->bik", turn, solver.rot.numpy()[:N_BONES]))  # fmt: skip
+        state = self._state
+        self._place_hand(self.vertices() @ turn.T + shift, state.com.numpy()[:N_BONES] @ turn.T + shift,
+                         np.einsum("ij,bjk->bik", turn, state.rot.numpy()[:N_BONES]))  # fmt: skip
 
     def _place_hand(self, x: np.ndarray, com: np.ndarray, rot: np.ndarray) -> None:
-        """Put the skin nodes at ``x`` (N, 3) and the 16 bones' centres and rotations at ``com`` (16, 3)
-        and ``rot`` (16, 3, 3), as this frame and the last (zero velocity); drop the contacts' friction
-        anchors. Objects stay."""
-        solver, d = self._solver, self.device
-        zero = np.zeros((16, 3))
-        for dest, values, dtype in (
-            (solver.x, x, wp.vec3d), (solver.x_prev, x, wp.vec3d), (solver.com, com, wp.vec3d),
-            (solver.com_prev, com, wp.vec3d), (solver.rot, rot, wp.mat33d), (solver.rot_prev, rot, wp.mat33d),
-            (solver.vel, zero, wp.vec3d), (solver.omega, zero, wp.vec3d),
-            (solver.vel_last, zero, wp.vec3d), (solver.omega_last, zero, wp.vec3d),
-        ):  # fmt: skip
-            wp.copy(dest, wp.array(values, dtype=dtype, device=d), count=len(values))
-        solver.v.zero_()
-        solver.v_last.zero_()
-        solver.forget_contacts()
+        """Put the skin nodes at ``x`` (N, 3) and the bones' centres and rotations at ``com``
+        (N_BONES, 3) and ``rot`` (N_BONES, 3, 3) at rest; drop the contacts' friction anchors. Objects stay."""
+        self._state.place(x, com, rot)
+        self._solver.forget_contacts(self._state)
+
+    @property
+    def _state(self):
+        """The current state (a :class:`~softhand.sim.step_state.StepState`): what the next step starts from."""
+        return self._states[self._current]
 
     def step(self) -> None:
         """Advance one frame of ``dt`` seconds. In the first frame (and the first after :meth:`reset`)
         a ``RuntimeWarning`` says if a contact is deeper than :data:`START_PENETRATION_WARNING` at its
         start or end: the scene started with an object inside the hand, the floor or another object."""
-        solver = self._solver
+        solver, k = self._solver, self._current
         start = time.perf_counter()
         replaced = self._replace_at is not None
         if replaced:
@@ -195,22 +195,24 @@ class Simulator:
         with wp.ScopedDevice(self.device):
             start_depth = 0.0
             if self.frame == 0:
-                solver.measure_contacts(self._start_contacts, with_lagged=False)
+                solver.measure_contacts(self._state, self._start_contacts, with_lagged=False)
                 start_depth = float(self._start_contacts.numpy()[0])
             # The whole frame is one captured graph on either device (Newton, CG and line-search loops
             # included, as conditional nodes); on the CPU replaying it measured ~20% faster than
             # launching (default hand, 39 -> 31 ms per frame) with bitwise equal results.
-            if self._graph is None:
+            state_in, state_out = self._states[k], self._states[1 - k]
+            if self._graphs[k] is None:
                 with wp.ScopedCapture(self.device) as capture:
-                    solver.frame(self.dt, self.material.damping, self.gravity)
-                self._graph = capture.graph
-            wp.capture_launch(self._graph)
+                    solver.step(state_in, state_out, self.control)
+                self._graphs[k] = capture.graph
+            wp.capture_launch(self._graphs[k])
             nt = solver.nt.numpy()
             ls = solver.ls.numpy()
             cg_int = solver.cg.counters.numpy()
             inverted = int(solver.inverted.numpy()[0])
-            contact = solver.contact_stats.numpy()
+            contact = state_out.contact_stats.numpy()
             history = solver.energy_history.numpy()[: int(nt[newton.N_ITER]) + 1].copy()
+        self._current = 1 - k
         self.frame += 1
         self.stats = {
             "newton_iterations": int(nt[newton.N_ITER]),
@@ -268,19 +270,19 @@ class Simulator:
         self.stats = {}
 
     def _state_arrays(self) -> dict[str, wp.array]:
-        """The solver's carried arrays and the control in force, by name."""
-        return {**self._solver.carried_arrays(), "control_bone_com": self.control.bone_com, "control_bone_axes": self.control.bone_axes}
+        """The current state's arrays and the control in force, by name."""
+        return {**self._state.arrays(), **self.control.arrays()}
 
     # --- reading the state ----------------------------------------------------------------------
     def vertices(self) -> np.ndarray:
         """(N, 3) tet node positions (m), a copy."""
-        return self._solver.x.numpy().copy()
+        return self._state.x.numpy().copy()
 
     def bone_transforms(self) -> np.ndarray:
-        """(16, 4, 4) world transforms of the bone frames (origin at each bone's proximal joint)."""
-        R = self._solver.rot.numpy()[:N_BONES]
-        com = self._solver.com.numpy()[:N_BONES]
-        T = np.zeros((16, 4, 4))
+        """(N_BONES, 4, 4) world transforms of the bone frames (origin at each bone's proximal joint)."""
+        R = self._state.rot.numpy()[:N_BONES]
+        com = self._state.com.numpy()[:N_BONES]
+        T = np.zeros((N_BONES, 4, 4))
         T[:, :3, :3] = R
         T[:, :3, 3] = com + np.einsum("bij,bj->bi", R, self._joint_minus_com)
         T[:, 3, 3] = 1.0
@@ -289,8 +291,8 @@ class Simulator:
     def object_transforms(self) -> np.ndarray:
         """(n_objects, 4, 4) world transforms of the objects' frames."""
         n = len(self.objects)
-        R = self._solver.rot.numpy()[N_BONES:].reshape(n, 3, 3)
-        com = self._solver.com.numpy()[N_BONES:].reshape(n, 3)
+        R = self._state.rot.numpy()[N_BONES:].reshape(n, 3, 3)
+        com = self._state.com.numpy()[N_BONES:].reshape(n, 3)
         T = np.zeros((n, 4, 4))
         T[:, :3, :3] = R
         T[:, :3, 3] = com - np.einsum("bij,bj->bi", R, self.model.object_com_local)

@@ -16,8 +16,10 @@ import warp as wp
 import warp.sparse as wsp
 
 from softhand.checks import integer, number
-from softhand.kernels import integrator, launch, linalg, newton, object_contact
+from softhand.kernels import integrator, launch, linalg, newton
+from softhand.sim.control import Control
 from softhand.sim.model import HandModel
+from softhand.sim.step_state import StepState
 from softhand.sim.terms import EnergyTerm, TermContext, build_terms
 from softhand.sim.terms.fused_energy import energy_terms
 
@@ -68,10 +70,23 @@ class SolverSettings:
 
 
 class NewtonSolver:
-    """Device arrays and the launch sequence of one implicit frame for a :class:`HandModel`.
+    """The launch sequence of one implicit frame for a :class:`HandModel`: :meth:`step` reads a state
+    and the control and writes the next state (:class:`~softhand.sim.step_state.StepState`), as Newton's
+    ``solver.step(state_in, state_out, control, ...)`` does. The model's arrays live in the energy terms
+    (:attr:`terms`) and are not written while stepping; the solver's own arrays are the frame's scratch
+    (trial positions, gradient, matrix, the spring targets of the frame, the loop scalars).
 
-    The state it steps (skin nodes ``x``, bodies ``com`` and ``rot``, their last frame's values and
-    velocities) is its own arrays; everything else each term owns (:attr:`terms`)."""
+    Args:
+        model: the hand and scene.
+        settings: iteration budget and tolerances.
+        device: where it runs.
+        floor: m, the floor's height.
+        friction_eps: m, the slip below which friction sticks.
+        contact_stiffness: N/m, the skin-object penalty stiffness.
+        dt: s, the step (the model's stiffnesses were built for it).
+        damping: mass-proportional damping of the skin nodes, 1/s.
+        gravity: (3,) m/s^2.
+    """
 
     def __init__(
         self,
@@ -81,41 +96,29 @@ class NewtonSolver:
         floor: float,
         friction_eps: float,
         contact_stiffness: float,
+        dt: float,
+        damping: float,
+        gravity: np.ndarray,
     ) -> None:
         self.model = model
         self.settings = settings
         self.device = device
+        self.dt, self.damping, self.gravity = float(dt), float(damping), wp.vec3d(*gravity)
         d = device
         n, nb = model.n_nodes, len(model.bodies.mass)
         self.n_nodes, self.n_bodies, self.n_blocks = n, nb, model.n_blocks
-        ctx = TermContext(model, d, launch.element_block(d), float(floor), float(friction_eps), float(contact_stiffness))
-        self.terms: list[EnergyTerm] = build_terms(ctx)
+        self.ctx = TermContext(model, d, launch.element_block(d), float(floor), float(friction_eps), float(contact_stiffness))
+        self.terms: list[EnergyTerm] = build_terms(self.ctx)
         self._energy_terms = energy_terms(self.terms, d)
         self.tets, self.springs = self.term("tets"), self.term("springs")
-
-        # State: current, previous frame, velocities, trial.
-        self.x = ctx.vec3(model.rest_positions)
-        self.x_prev = ctx.vec3(model.rest_positions)
-        self.v = wp.zeros(n, dtype=wp.vec3d, device=d)
-        bodies = model.bodies
-        self.com = ctx.vec3(bodies.rest_com)
-        self.com_prev = ctx.vec3(bodies.rest_com)
-        self.rot = wp.array(bodies.rest_rot, dtype=wp.mat33d, device=d)
-        self.rot_prev = wp.array(bodies.rest_rot, dtype=wp.mat33d, device=d)
-        self.vel = ctx.vec3(bodies.velocity)
-        self.omega = ctx.vec3(bodies.angular_velocity)
-        # The frame before's velocities, for the Newton start (SolverSettings.start_extrapolation).
-        self.v_last = wp.zeros_like(self.v)
-        self.vel_last = wp.zeros_like(self.vel)
-        self.omega_last = wp.zeros_like(self.omega)
-        self.x_trial = wp.zeros_like(self.x)
-        self.com_trial = wp.zeros_like(self.com)
-        self.rot_trial = wp.zeros_like(self.rot)
-        self.principal_axes = ctx.vec3(bodies.moment_axes.transpose(0, 2, 1).reshape(-1, 3))
-        self.body_damping = wp.array(model.body_damping, dtype=wp.float64, device=d)
         self.n_objects = len(model.object_shape_kind)
-        self.contact_stats = wp.zeros(object_contact.N_CONTACT_STATS, dtype=wp.float64, device=d)
-        self.assume_contact()
+
+        # The frame's scratch: Newton's trial state, the bodies' principal axes and damping.
+        self.x_trial = wp.zeros(n, dtype=wp.vec3d, device=d)
+        self.com_trial = wp.zeros(nb, dtype=wp.vec3d, device=d)
+        self.rot_trial = wp.zeros(nb, dtype=wp.mat33d, device=d)
+        self.principal_axes = self.ctx.vec3(model.bodies.moment_axes.transpose(0, 2, 1).reshape(-1, 3))
+        self.body_damping = wp.array(model.body_damping, dtype=wp.float64, device=d)
         self._build_matrix(settings)
 
         # Device-side scalars.
@@ -128,6 +131,20 @@ class NewtonSolver:
         self.nt = wp.array(nt, dtype=int, device=d)
         self.energy_history = wp.zeros(settings.max_newton + 1, dtype=wp.float64, device=d)
         self.inverted = wp.zeros(1, dtype=int, device=d)
+
+    def new_state(self) -> StepState:
+        """A state of this scene at its start: the hand at rest in its rest pose, the objects where and
+        as fast as the model places them, no contact lagged."""
+        m = self.model
+        lagged = {t.name: lag for t in self.terms if (lag := t.new_lag()) is not None}
+        state = StepState(self.n_nodes, self.n_bodies, lagged, self.device)
+        state.x.assign(m.rest_positions)
+        state.com.assign(m.bodies.rest_com)
+        state.rot.assign(m.bodies.rest_rot)
+        state.vel.assign(m.bodies.velocity)
+        state.omega.assign(m.bodies.angular_velocity)
+        self.assume_contact(state)
+        return state
 
     def term(self, name: str) -> EnergyTerm:
         """The term called ``name`` (``EnergyTerm.name``); a ``KeyError`` if the scene has none."""
@@ -166,7 +183,7 @@ class NewtonSolver:
         self.source_order = wp.array(source_order, dtype=int, device=d)
         self.diag_index = wp.array(diag_index, dtype=int, device=d)
         self.grad = wp.zeros(self.n_blocks, dtype=wp.vec3d, device=d)
-        self.step = wp.zeros_like(self.grad)
+        self.direction = wp.zeros_like(self.grad)
         self.precond = wp.zeros(self.n_blocks, dtype=wp.mat33d, device=d)
         # CUDA threads per row: the rows of objects in contact scenes are ten times the hand's longest.
         self.gather_lanes = launch.lanes_for(int(np.diff(dest_offsets).max()), 12, 8, 128)
@@ -176,158 +193,148 @@ class NewtonSolver:
     # --- energy terms -------------------------------------------------------------------------
     def _energy(self, x, com, rot, slot: int) -> None:
         """Total energy of the state (x, com, rot) into ``ls[slot]`` (which the caller zeroed)."""
-        out = self.ls[slot : slot + 1]
+        out, lagged = self.ls[slot : slot + 1], self._out.lagged
         for t in self._energy_terms:
-            t.add_energy(x, com, rot, out)
+            t.add_energy(x, com, rot, lagged, out)
 
     # --- linear solve -------------------------------------------------------------------------
     def _fresh_system(self) -> None:
-        """Gradient, matrix and block-Jacobi preconditioner at the current state."""
-        d, A = self.device, self.matrix
+        """Gradient, matrix and block-Jacobi preconditioner at the current iterate."""
+        d, A, s = self.device, self.matrix, self._out
         self.grad.zero_()
         for t in self.terms:
-            t.add_gradient(self.x, self.com, self.rot, self.grad, with_hessian=True)
+            t.add_gradient(s.x, s.com, s.rot, s.lagged, self.grad, with_hessian=True)
         linalg.launch_rows(
             linalg.gather_blocks, linalg.gather_blocks_lanes, self.nnz, [self.dest_offsets, self.source_order, self.hess_values, A.values], self.gather_lanes, d
         )
         for t in self.terms:
-            t.add_to_matrix(self.x, self.com, self.rot, self.grad, A, add_blocks=True)
+            t.add_to_matrix(s.x, s.com, s.rot, s.lagged, self.grad, A, add_blocks=True)
         wp.launch(linalg.invert_blocks, self.n_blocks, [A.values, self.diag_index, self.precond], device=d)
 
     def _lagged_system(self) -> None:
-        """Gradient at the current state; matrix and preconditioner kept from an earlier iteration."""
+        """Gradient at the current iterate; matrix and preconditioner kept from an earlier iteration."""
+        s = self._out
         self.grad.zero_()
         for t in self.terms:
-            t.add_gradient(self.x, self.com, self.rot, self.grad, with_hessian=False)
+            t.add_gradient(s.x, s.com, s.rot, s.lagged, self.grad, with_hessian=False)
         for t in self.terms:
-            t.add_to_matrix(self.x, self.com, self.rot, self.grad, self.matrix, add_blocks=False)
+            t.add_to_matrix(s.x, s.com, s.rot, s.lagged, self.grad, self.matrix, add_blocks=False)
 
     def _linear_system(self) -> None:
         wp.capture_if(self.nt[newton.HESSIAN_DUE : newton.HESSIAN_DUE + 1], self._fresh_system, self._lagged_system)
 
     # --- line search --------------------------------------------------------------------------
     def _line_search_trial(self) -> None:
-        d = self.device
+        d, s = self.device, self._out
         wp.launch(
             newton.trial_state,
             self.n_nodes + self.n_bodies,
-            [self.ls, self.nt, self.grad, self.x, self.com, self.rot, self.step, self.n_nodes, self.x_trial, self.com_trial, self.rot_trial],
+            [self.ls, self.nt, self.grad, s.x, s.com, s.rot, self.direction, self.n_nodes, self.x_trial, self.com_trial, self.rot_trial],
             device=d,
         )
         self._energy(self.x_trial, self.com_trial, self.rot_trial, newton.E_TRIAL)
         wp.launch(newton.line_search_decide, 1, [self.ls, self.nt], device=d)
 
     def _newton_iteration(self) -> None:
-        d = self.device
+        d, s = self.device, self._out
         self._linear_system()
-        self.cg.launch(self.matrix, self.precond, self.grad, self.step)
-        self._bound_step(self.x, self.com, self.rot)
+        self.cg.launch(self.matrix, self.precond, self.grad, self.direction)
+        self._bound_step(s.x, s.com, s.rot)
         # The first trial is taken outside the loop: on CUDA each loop pass costs a launch of its own.
         self._line_search_trial()
         wp.capture_while(self.nt[newton.LS_CONTINUE : newton.LS_CONTINUE + 1], self._line_search_trial)
         wp.launch(
             newton.accept_trial,
             self.n_nodes + self.n_bodies,
-            [self.ls, self.nt, self.step, self.n_nodes, self.x_trial, self.com_trial, self.rot_trial, self.x, self.com, self.rot],
+            [self.ls, self.nt, self.direction, self.n_nodes, self.x_trial, self.com_trial, self.rot_trial, s.x, s.com, s.rot],
             device=d,
         )
-        wp.launch(newton.newton_decide, 1, [self.ls, self.nt, self.energy_history, self.contact_stats, self.settings.hessian_period], device=d)
+        # Whether the matrix is due depends on the contacts of the frame before (the state stepped from).
+        wp.launch(newton.newton_decide, 1, [self.ls, self.nt, self.energy_history, self._in.contact_stats, self.settings.hessian_period], device=d)
 
-    def carried_arrays(self) -> dict[str, wp.array]:
-        """Every array a frame carries over to the next, by name (:class:`softhand.sim.state.State`):
-        positions and velocities (this frame's and the last's), the last frame's contact figures and
-        what each term lags (spring targets, contact normal forces, normals, friction anchors). The
-        rest is rebuilt each frame."""
-        out = {
-            "x": self.x, "x_prev": self.x_prev, "v": self.v, "v_last": self.v_last,
-            "com": self.com, "com_prev": self.com_prev, "rot": self.rot, "rot_prev": self.rot_prev,
-            "vel": self.vel, "omega": self.omega, "vel_last": self.vel_last, "omega_last": self.omega_last,
-            "contact_stats": self.contact_stats,
-        }  # fmt: skip
-        for t in self.terms:
-            out.update(t.carried())
-        return out
-
-    def assume_contact(self) -> None:
-        """Count the frame before the first (and a reset) as one with contacts when there are objects,
-        so that the first frame runs plain Newton (``kernels.newton.hessian_due``)."""
+    def assume_contact(self, state: StepState) -> None:
+        """Count the frame before ``state`` as one with contacts when there are objects, so that the
+        next frame (the first, or the first after a reset) runs plain Newton (``kernels.newton.hessian_due``)."""
         if self.n_objects:
-            self.contact_stats.assign(np.array([0.0, 1.0, 0.0, 1.0]))
+            state.contact_stats.assign(np.array([0.0, 1.0, 0.0, 1.0]))
 
     def _bound_step(self, x, com, rot) -> None:
         """Cap ``ls[ALPHA]`` so that ``alpha step`` from (x, com, rot) keeps every contact from passing through."""
-        alpha = self.ls[newton.ALPHA : newton.ALPHA + 1]
+        alpha, lagged = self.ls[newton.ALPHA : newton.ALPHA + 1], self._out.lagged
         for t in self.terms:
-            t.bound_step(x, com, rot, self.step, alpha)
+            t.bound_step(x, com, rot, lagged, self.direction, alpha)
 
-    def forget_contacts(self) -> None:
-        """Drop every contact's friction anchor (after a reset the hand is elsewhere): the next frame
-        anchors each contact where it is."""
+    def forget_contacts(self, state: StepState) -> None:
+        """Drop every contact's friction anchor in ``state`` (after a reset the hand is elsewhere): the
+        next frame anchors each contact where it is."""
         for t in self.terms:
-            t.forget()
+            t.forget(state.lagged)
 
-    # --- one frame ----------------------------------------------------------------------------
-    def frame(self, dt: float, damping: float, gravity: np.ndarray) -> None:
-        """Launch one implicit Euler frame: inertial targets, the Newton loop, velocities (the
-        control's targets are in their springs' rows already)."""
-        d, g = self.device, self.model.groups
-        sp_target = self.springs.targets
-        gvec = wp.vec3d(*gravity)
-        wp.launch(integrator.node_inertia_targets, self.n_nodes, [self.x_prev, self.v, dt, damping, gvec, g["node_inertia"].start, sp_target], device=d)
+    # --- one frame ---------------------------------------------------------------------------
+    def step(self, state_in: StepState, state_out: StepState, control: Control) -> None:
+        """Launch one implicit Euler frame from ``state_in`` toward ``control``'s targets into
+        ``state_out`` (another state of this scene; ``state_in`` is only read): the frame's spring
+        targets, the contacts' lag, the Newton loop, the velocities and the contact figures."""
+        if state_in is state_out:
+            raise ValueError("state_out must be another state than state_in")
+        self._in, self._out = s0, s1 = state_in, state_out
+        d, g, dt, n = self.device, self.model.groups, self.dt, self.n_nodes
+        targets = self.springs.targets
+        wp.launch(integrator.node_inertia_targets, n, [s0.x, s0.v, dt, self.damping, self.gravity, g["node_inertia"].start, targets], device=d)
         wp.launch(
             integrator.body_inertia_targets,
             self.n_bodies,
-            [self.com_prev, self.vel, self.rot_prev, self.omega, self.principal_axes, dt, self.body_damping, gvec, g["body_inertia"].start, g["body_rot_inertia"].start, sp_target],
+            [
+                s0.com, s0.vel, s0.rot, s0.omega, self.principal_axes, dt, self.body_damping, self.gravity,
+                g["body_inertia"].start, g["body_rot_inertia"].start, targets,
+            ],  # fmt: skip
             device=d,
         )
+        wp.copy(targets, control.bone_com, dest_offset=g["track"].start, count=len(control.bone_com))
+        wp.copy(targets, control.bone_axes, dest_offset=g["track_rot"].start, count=len(control.bone_axes))
         for t in self.terms:
-            t.lag(self.x_prev, self.com_prev, self.rot_prev)
+            t.update_lag(s0.x, s0.com, s0.rot, s0.lagged, s1.lagged)
         # Newton starts where the velocities and accelerations carry the state, or short of it where
         # that would pass a skin node through an object or an object's sample into the skin.
         wp.launch(
             integrator.carried_step,
-            self.n_nodes + self.n_bodies,
+            n + self.n_bodies,
             [
-                self.v, self.vel, self.omega, self.v_last, self.vel_last, self.omega_last, dt, float(self.settings.start_extrapolation),
-                self.contact_stats, self.n_nodes, self.step,
+                s0.v, s0.vel, s0.omega, s0.v_last, s0.vel_last, s0.omega_last, dt, float(self.settings.start_extrapolation),
+                s0.contact_stats, n, self.direction,
             ],  # fmt: skip
             device=d,
         )
         wp.launch(newton.line_search_begin, 1, [self.ls, self.nt], device=d)
-        self._bound_step(self.x_prev, self.com_prev, self.rot_prev)
+        self._bound_step(s0.x, s0.com, s0.rot)
         wp.launch(
             integrator.apply_step,
-            self.n_nodes + self.n_bodies,
-            [self.x_prev, self.com_prev, self.rot_prev, self.step, self.ls[newton.ALPHA : newton.ALPHA + 1], self.n_nodes, self.x, self.com, self.rot],
+            n + self.n_bodies,
+            [s0.x, s0.com, s0.rot, self.direction, self.ls[newton.ALPHA : newton.ALPHA + 1], n, s1.x, s1.com, s1.rot],
             device=d,
         )
         self.cg.counters[linalg.CG_TOTAL : linalg.CG_TOTAL + 1].zero_()
         self.ls[newton.E0 : newton.E_TRIAL + 1].zero_()
-        self._energy(self.x, self.com, self.rot, newton.E0)
-        self._energy(self.x_prev, self.com_prev, self.rot_prev, newton.E_TRIAL)
-        wp.launch(
-            newton.keep_better_start,
-            self.n_nodes + self.n_bodies,
-            [self.ls, self.n_nodes, self.x_prev, self.com_prev, self.rot_prev, self.x, self.com, self.rot],
-            device=d,
-        )
+        self._energy(s1.x, s1.com, s1.rot, newton.E0)
+        self._energy(s0.x, s0.com, s0.rot, newton.E_TRIAL)
+        wp.launch(newton.keep_better_start, n + self.n_bodies, [self.ls, n, s0.x, s0.com, s0.rot, s1.x, s1.com, s1.rot], device=d)
         wp.launch(newton.newton_begin, 1, [self.ls, self.nt, self.energy_history], device=d)
         wp.capture_while(self.nt[newton.N_CONTINUE : newton.N_CONTINUE + 1], self._newton_iteration)
-        wp.launch(integrator.finish_nodes, self.n_nodes, [self.x, self.x_prev, dt, self.v, self.v_last], device=d)
+        wp.launch(integrator.finish_nodes, n, [s0.x, s0.v, s1.x, dt, s1.v, s1.v_last], device=d)
         wp.launch(
             integrator.finish_bodies,
             self.n_bodies,
-            [self.com, self.rot, self.com_prev, self.rot_prev, dt, self.vel, self.omega, self.vel_last, self.omega_last],
+            [s0.com, s0.rot, s0.vel, s0.omega, s1.com, s1.rot, dt, s1.vel, s1.omega, s1.vel_last, s1.omega_last],
             device=d,
         )
         self.inverted.zero_()
-        self.tets.count_inverted(self.x, self.inverted)
-        self.measure_contacts(self.contact_stats, with_lagged=True)
+        self.tets.count_inverted(s1.x, self.inverted)
+        self.measure_contacts(s1, s1.contact_stats, with_lagged=True)
 
-    def measure_contacts(self, stats_out: wp.array, with_lagged: bool) -> None:
-        """The contact figures of the current state (``kernels.object_contact.N_CONTACT_STATS``) into
+    def measure_contacts(self, state: StepState, stats_out: wp.array, with_lagged: bool) -> None:
+        """The contact figures of ``state`` (``kernels.object_contact.N_CONTACT_STATS``) into
         ``stats_out``; the terms that need their lagged data (the object samples' skin triangles,
         chosen at a frame's start) only ``with_lagged``."""
         stats_out.zero_()
         for t in self.terms:
-            t.measure(self.x, self.com, self.rot, stats_out, with_lagged)
+            t.measure(state.x, state.com, state.rot, state.lagged, stats_out, with_lagged)

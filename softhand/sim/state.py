@@ -1,9 +1,9 @@
-"""``State``: a copy of everything a simulation carries from one frame to the next.
+"""``State``: a host copy of everything a simulation carries from one frame to the next.
 
-The node and body positions and velocities (this frame's and the last's), the spring targets (the
-inertial targets of the last frame, and the bone targets of the control in force,
-:meth:`~softhand.sim.simulator.Simulator.set_target`), the contacts' lagged data (normal forces, normals, friction anchors, the skin triangle of each
-object sample) and the last frame's contact figures, which decide how the next frame starts.
+The device state (:class:`~softhand.sim.step_state.StepState`: node and body positions and velocities,
+this frame's and the last's, the contacts' lagged data and the last frame's contact figures, which
+decide how the next frame starts) and the control in force (the bone targets of
+:meth:`~softhand.sim.simulator.Simulator.set_target`), with the frame count and the last target's root.
 ``Simulator.set_state(sim.get_state())`` on a simulator of the same hand, objects and settings continues
 bit for bit where the copy was taken.
 """
@@ -18,7 +18,8 @@ import numpy as np
 from softhand.checks import file_path
 from softhand.files import check_output_path, write_atomically
 
-STATE_FORMAT_VERSION = 1
+STATE_FORMAT_VERSION = 2
+"""2: the state of a step that reads one state and writes another (no previous-frame copies, no spring targets)."""
 
 
 @dataclass

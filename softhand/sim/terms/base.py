@@ -8,11 +8,13 @@ has no use for. Adding a term is its kernels file, its class here, and one line 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 import warp as wp
 
+from softhand.sim.arrays import ArrayGroup
 from softhand.sim.model import HandModel
 
 
@@ -56,43 +58,45 @@ NO_BLOCKS = (np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int32))
 class EnergyTerm:
     """One term of the step's energy. Every hook is a no-op here; a term overrides the ones it needs.
 
-    ``x``, ``com``, ``rot`` are the state the hook reads: skin node positions (m, ``wp.vec3d``), body
-    centres of mass (m) and rotations (``wp.mat33d``).
+    ``x``, ``com``, ``rot`` are the positions a hook reads: skin nodes (m, ``wp.vec3d``), body centres
+    of mass (m) and rotations (``wp.mat33d``). ``lagged`` is the state's lagged arrays by term name
+    (:attr:`softhand.sim.step_state.StepState.lagged`); a term reads its own, ``lagged[self.name]``.
     """
 
     name = "term"
     hessian: wp.array | None = None
     """The term's slice of the solver's Hessian blocks, in the order of :meth:`hessian_pattern`."""
 
+    def new_lag(self) -> ArrayGroup | None:
+        """Zeroed arrays for what the term carries from one frame to the next (a state holds them), or None."""
+        return None
+
     def hessian_pattern(self) -> tuple[np.ndarray, np.ndarray]:
         """Block rows and columns of the Hessian blocks its kernel writes into :attr:`hessian`."""
         return NO_BLOCKS
 
-    def add_energy(self, x, com, rot, energy_out: wp.array) -> None:
+    def add_energy(self, x, com, rot, lagged: Mapping[str, ArrayGroup], energy_out: wp.array) -> None:
         """Add the term's energy (J) to ``energy_out[0]``."""
 
-    def add_gradient(self, x, com, rot, grad_out: wp.array, with_hessian: bool) -> None:
+    def add_gradient(self, x, com, rot, lagged: Mapping[str, ArrayGroup], grad_out: wp.array, with_hessian: bool) -> None:
         """Add its gradient to ``grad_out`` and write its blocks into :attr:`hessian`; a term whose
         blocks are costly writes them only ``with_hessian``."""
 
-    def add_to_matrix(self, x, com, rot, grad_out: wp.array, matrix, add_blocks: bool) -> None:
+    def add_to_matrix(self, x, com, rot, lagged: Mapping[str, ArrayGroup], grad_out: wp.array, matrix, add_blocks: bool) -> None:
         """For a term whose pattern changes from frame to frame: add its gradient to ``grad_out`` and,
         if ``add_blocks``, its blocks straight into ``matrix`` (whose pattern holds them already)."""
 
-    def lag(self, x, com, rot) -> None:
-        """At a frame's start (the state is the last frame's end): what the term keeps fixed over the
-        frame, such as contact normal forces and friction anchors."""
+    def update_lag(self, x, com, rot, lagged_in: Mapping[str, ArrayGroup], lagged_out: Mapping[str, ArrayGroup]) -> None:
+        """At a frame's start, from the state it starts from (positions and ``lagged_in``): what the
+        term keeps fixed over the frame, such as contact normal forces and friction anchors, into
+        ``lagged_out``."""
 
-    def bound_step(self, x, com, rot, step: wp.array, alpha_out: wp.array) -> None:
+    def bound_step(self, x, com, rot, lagged: Mapping[str, ArrayGroup], step: wp.array, alpha_out: wp.array) -> None:
         """Lower ``alpha_out[0]`` so that ``x + alpha step`` keeps the term's contacts from passing through."""
 
-    def measure(self, x, com, rot, stats_out: wp.array, lagged_valid: bool) -> None:
+    def measure(self, x, com, rot, lagged: Mapping[str, ArrayGroup], stats_out: wp.array, lagged_valid: bool) -> None:
         """Add its contact figures (``kernels.object_contact.N_CONTACT_STATS``) to ``stats_out``; a term
         that needs its lagged data does so only where ``lagged_valid``."""
 
-    def forget(self) -> None:
-        """Drop what was lagged (after the hand was moved): the next frame starts afresh."""
-
-    def carried(self) -> dict[str, wp.array]:
-        """The arrays a frame carries to the next, by name (:class:`softhand.sim.state.State`)."""
-        return {}
+    def forget(self, lagged: Mapping[str, ArrayGroup]) -> None:
+        """Drop what it lagged (after the hand was moved): the next frame starts afresh."""

@@ -30,10 +30,10 @@ class ElasticTets(EnergyTerm):
         tets = self.ctx.model.tets
         return np.repeat(tets, 4, axis=1).ravel(), np.tile(tets, (1, 4)).ravel()
 
-    def add_energy(self, x, com, rot, energy_out) -> None:
+    def add_energy(self, x, com, rot, lagged, energy_out) -> None:
         wp.launch(elasticity.tet_energy, self.count, [x, *self.energy_inputs(), energy_out], device=self.ctx.device)
 
-    def add_gradient(self, x, com, rot, grad_out, with_hessian) -> None:
+    def add_gradient(self, x, com, rot, lagged, grad_out, with_hessian) -> None:
         if with_hessian:
             self.ctx.launch(elasticity.tet_gradient_hessian, self.count, [x, *self.energy_inputs(), 1, grad_out, self.hessian])
         else:

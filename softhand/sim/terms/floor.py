@@ -18,42 +18,42 @@ class FloorContact(EnergyTerm):
     def __init__(self, ctx: TermContext, samples: ObjectSamples) -> None:
         self.ctx, self.samples = ctx, samples
         self.count = len(samples.body)
-        d = ctx.device
-        self.lagged = FloorLag(wp.zeros(self.count, dtype=wp.float64, device=d), wp.zeros(self.count, dtype=wp.vec3d, device=d))
 
-    def energy_inputs(self) -> list:
+    def new_lag(self) -> FloorLag:
+        d = self.ctx.device
+        return FloorLag(wp.zeros(self.count, dtype=wp.float64, device=d), wp.zeros(self.count, dtype=wp.vec3d, device=d))
+
+    def energy_inputs(self, lagged) -> list:
         """The arrays before the state as ``kernels.floor_contact.floor_energy`` takes them."""
-        return [*self.samples, *self.lagged]
+        return [*self.samples, *lagged[self.name]]
 
     def hessian_pattern(self) -> tuple[np.ndarray, np.ndarray]:
         m = self.ctx.model
         t = m.n_nodes + 2 * m.sample_body
         return np.stack([t, t, t + 1, t + 1], axis=1).ravel(), np.stack([t, t + 1, t, t + 1], axis=1).ravel()
 
-    def add_energy(self, x, com, rot, energy_out) -> None:
+    def add_energy(self, x, com, rot, lagged, energy_out) -> None:
         if self.count:
             c = self.ctx
-            wp.launch(floor_contact.floor_energy, self.count, [*self.energy_inputs(), com, rot, c.floor_height, c.friction_eps, energy_out], device=c.device)
+            inputs = [*self.energy_inputs(lagged), com, rot, c.floor_height, c.friction_eps, energy_out]
+            wp.launch(floor_contact.floor_energy, self.count, inputs, device=c.device)
 
-    def add_gradient(self, x, com, rot, grad_out, with_hessian) -> None:
+    def add_gradient(self, x, com, rot, lagged, grad_out, with_hessian) -> None:
         if self.count:
             c = self.ctx
-            inputs = [*self.energy_inputs(), com, rot, c.floor_height, c.friction_eps, c.n_nodes, 1, grad_out, self.hessian]
+            inputs = [*self.energy_inputs(lagged), com, rot, c.floor_height, c.friction_eps, c.n_nodes, 1, grad_out, self.hessian]
             c.launch(floor_contact.floor_gradient_hessian, self.count, inputs)
 
-    def lag(self, x, com, rot) -> None:
+    def update_lag(self, x, com, rot, lagged_in, lagged_out) -> None:
         if self.count:
             c, s = self.ctx, self.samples
-            inputs = [*s.points, s.stiffness, com, rot, c.floor_height, c.friction_eps, *self.lagged]
+            inputs = [*s.points, s.stiffness, com, rot, c.floor_height, c.friction_eps, *lagged_in[self.name], *lagged_out[self.name]]
             c.launch(floor_contact.floor_lag, self.count, inputs)
 
-    def measure(self, x, com, rot, stats_out, lagged_valid) -> None:
+    def measure(self, x, com, rot, lagged, stats_out, lagged_valid) -> None:
         if self.count:
             c, s = self.ctx, self.samples
             wp.launch(floor_contact.floor_penetration, self.count, [*s.points, com, rot, s.stiffness, c.floor_height, stats_out], device=c.device)
 
-    def forget(self) -> None:
-        self.lagged.force.zero_()
-
-    def carried(self) -> dict[str, wp.array]:
-        return {"floor_normal_force": self.lagged.force, "floor_anchor": self.lagged.anchor}
+    def forget(self, lagged) -> None:
+        lagged[self.name].force.zero_()

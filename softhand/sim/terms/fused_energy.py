@@ -34,9 +34,14 @@ class FusedHandEnergy(EnergyTerm):
         ctx = terms[0].ctx
         self.constants = [ctx.floor_height, ctx.friction_eps]
 
-    def add_energy(self, x, com, rot, energy_out) -> None:
+    def energy_inputs(self, lagged) -> list:
+        """The four terms' arrays in the kernel's order (the floor's lagged forces and anchors from ``lagged``)."""
+        tets, springs, axes, floor = self.terms
+        return [*tets.energy_inputs(), *springs.energy_inputs(), *axes.energy_inputs(), *floor.energy_inputs(lagged)]
+
+    def add_energy(self, x, com, rot, lagged, energy_out) -> None:
         blocks = (sum(self.counts) + ENERGY_BLOCK - 1) // ENERGY_BLOCK
-        inputs = [*self.counts, x, com, rot, *(a for t in self.terms for a in t.energy_inputs()), *self.constants, energy_out]
+        inputs = [*self.counts, x, com, rot, *self.energy_inputs(lagged), *self.constants, energy_out]
         wp.launch_tiled(hand_energy.hand_energy, dim=[blocks], inputs=inputs, block_dim=ENERGY_BLOCK, device=self.device)
 
 

@@ -39,8 +39,8 @@ class JointAxisTerms(EnergyTerm):
         rb = m.n_nodes + 2 * m.axes.body_b + 1
         return np.stack([ra, ra, rb, rb], axis=1).ravel(), np.stack([ra, rb, ra, rb], axis=1).ravel()
 
-    def add_energy(self, x, com, rot, energy_out) -> None:
+    def add_energy(self, x, com, rot, lagged, energy_out) -> None:
         wp.launch(joint_axes.axis_energy, self.count, [*self.axes, rot, energy_out], device=self.ctx.device)
 
-    def add_gradient(self, x, com, rot, grad_out, with_hessian) -> None:
+    def add_gradient(self, x, com, rot, lagged, grad_out, with_hessian) -> None:
         self.ctx.launch(joint_axes.axis_gradient_hessian, self.count, [*self.axes, rot, self.ctx.n_nodes, 1, grad_out, self.hessian])

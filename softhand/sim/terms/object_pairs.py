@@ -3,8 +3,6 @@ every other object's shape, with penalty and lagged friction."""
 
 from __future__ import annotations
 
-from dataclasses import fields
-
 import numpy as np
 import warp as wp
 
@@ -28,14 +26,13 @@ class ObjectPairContact(EnergyTerm):
             *samples.points, *skin.pairs.shapes[1:],
         ]  # fmt: skip
         self.friction = wp.array(m.pair_friction, dtype=wp.float64, device=d)
-        self.lagged = ContactLag(
-            wp.zeros(self.count, dtype=wp.float64, device=d),
-            wp.zeros(self.count, dtype=wp.vec3d, device=d),
-            wp.zeros(self.count, dtype=wp.vec3d, device=d),
-        )
 
-    def _inputs(self) -> list:
-        return [*self.pairs, self.samples.stiffness, self.friction, self.ctx.friction_eps, *self.lagged]
+    def new_lag(self) -> ContactLag:
+        d, n = self.ctx.device, self.count
+        return ContactLag(wp.zeros(n, dtype=wp.float64, device=d), wp.zeros(n, dtype=wp.vec3d, device=d), wp.zeros(n, dtype=wp.vec3d, device=d))
+
+    def _inputs(self, lagged) -> list:
+        return [*self.pairs, self.samples.stiffness, self.friction, self.ctx.friction_eps, *lagged[self.name]]
 
     def hessian_pattern(self) -> tuple[np.ndarray, np.ndarray]:
         # (A translation, A rotation, B translation, B rotation) squared, row-major.
@@ -45,23 +42,21 @@ class ObjectPairContact(EnergyTerm):
         slots = np.stack([ta, ta + 1, tb, tb + 1], axis=1)
         return np.repeat(slots, 4, axis=1).ravel(), np.tile(slots, (1, 4)).ravel()
 
-    def add_energy(self, x, com, rot, energy_out) -> None:
-        self.ctx.launch(object_pair_contact.object_pair_energy, self.count, [*self._inputs(), com, rot, energy_out])
+    def add_energy(self, x, com, rot, lagged, energy_out) -> None:
+        self.ctx.launch(object_pair_contact.object_pair_energy, self.count, [*self._inputs(lagged), com, rot, energy_out])
 
-    def add_gradient(self, x, com, rot, grad_out, with_hessian) -> None:
-        inputs = [*self._inputs(), com, rot, self.ctx.n_nodes, grad_out, self.hessian]
+    def add_gradient(self, x, com, rot, lagged, grad_out, with_hessian) -> None:
+        inputs = [*self._inputs(lagged), com, rot, self.ctx.n_nodes, grad_out, self.hessian]
         self.ctx.launch(object_pair_contact.object_pair_gradient_hessian, self.count, inputs)
 
-    def lag(self, x, com, rot) -> None:
-        c = self.ctx
-        c.launch(object_pair_contact.object_pair_lag, self.count, [*self.pairs, self.samples.stiffness, c.friction_eps, com, rot, *self.lagged])
+    def update_lag(self, x, com, rot, lagged_in, lagged_out) -> None:
+        c, lag_in = self.ctx, lagged_in[self.name]
+        inputs = [*self.pairs, self.samples.stiffness, c.friction_eps, com, rot, lag_in.force, lag_in.anchor, *lagged_out[self.name]]
+        c.launch(object_pair_contact.object_pair_lag, self.count, inputs)
 
-    def measure(self, x, com, rot, stats_out, lagged_valid) -> None:
+    def measure(self, x, com, rot, lagged, stats_out, lagged_valid) -> None:
         inputs = [*self.pairs, self.samples.stiffness, com, rot, stats_out]
         wp.launch(object_pair_contact.object_pair_penetration, self.count, inputs, device=self.ctx.device)
 
-    def forget(self) -> None:
-        self.lagged.force.zero_()
-
-    def carried(self) -> dict[str, wp.array]:
-        return {f"object_pair_lag_{f.name}": getattr(self.lagged, f.name) for f in fields(self.lagged)}
+    def forget(self, lagged) -> None:
+        lagged[self.name].force.zero_()

@@ -3,8 +3,6 @@ object's edges and corners out of the skin, which the skin nodes' contact alone 
 
 from __future__ import annotations
 
-from dataclasses import fields
-
 import numpy as np
 import warp as wp
 
@@ -38,48 +36,49 @@ class SampleContact(EnergyTerm):
         self.node_face_offsets = wp.array(np.concatenate([[0], np.cumsum(counts)]), dtype=int, device=d)
         self.node_faces = wp.array((order // 3).astype(np.int32), dtype=int, device=d)
         self.faces = wp.array(faces, dtype=wp.vec3i, device=d)
-        self.lagged = SampleLag(
-            wp.zeros(self.count, dtype=int, device=d),
-            wp.zeros(self.count, dtype=wp.vec3d, device=d),
-            wp.zeros(self.count, dtype=wp.vec3d, device=d),
-            wp.zeros(self.count, dtype=wp.float64, device=d),
-            wp.zeros(self.count, dtype=wp.vec3d, device=d),
-        )
 
-    def _inputs(self) -> list:
+    def new_lag(self) -> SampleLag:
+        d, n = self.ctx.device, self.count
+        return SampleLag(
+            wp.zeros(n, dtype=int, device=d), wp.zeros(n, dtype=wp.vec3d, device=d), wp.zeros(n, dtype=wp.vec3d, device=d),
+            wp.zeros(n, dtype=wp.float64, device=d), wp.zeros(n, dtype=wp.vec3d, device=d),
+        )  # fmt: skip
+
+    def _inputs(self, lagged) -> list:
         c = self.ctx
-        return [*self.samples.points, self.faces, *self.lagged, self.samples.friction, c.contact_stiffness, c.friction_eps]
+        return [*self.samples.points, self.faces, *lagged[self.name], self.samples.friction, c.contact_stiffness, c.friction_eps]
 
-    def add_energy(self, x, com, rot, energy_out) -> None:
-        self.ctx.launch(sample_contact.sample_energy, self.count, [*self._inputs(), x, com, rot, energy_out])
+    def add_energy(self, x, com, rot, lagged, energy_out) -> None:
+        self.ctx.launch(sample_contact.sample_energy, self.count, [*self._inputs(lagged), x, com, rot, energy_out])
 
-    def add_to_matrix(self, x, com, rot, grad_out, matrix, add_blocks) -> None:
-        inputs = [*self._inputs(), x, com, rot, self.ctx.n_nodes, grad_out, int(add_blocks), matrix.offsets, matrix.columns, matrix.values]
+    def add_to_matrix(self, x, com, rot, lagged, grad_out, matrix, add_blocks) -> None:
+        inputs = [
+            *self._inputs(lagged), x, com, rot, self.ctx.n_nodes, grad_out, int(add_blocks),
+            matrix.offsets, matrix.columns, matrix.values,
+        ]  # fmt: skip
         self.ctx.launch(sample_contact.sample_gradient_hessian, self.count, inputs)
 
-    def lag(self, x, com, rot) -> None:
-        c = self.ctx
+    def update_lag(self, x, com, rot, lagged_in, lagged_out) -> None:
+        c, lag_in = self.ctx, lagged_in[self.name]
         inputs = [
             *self.samples.points, self.skin.pairs.nodes, self.node_face_offsets, self.node_faces, self.faces,
-            SAMPLE_MARGIN, x, com, rot, c.contact_stiffness, c.friction_eps, *self.lagged,
+            SAMPLE_MARGIN, x, com, rot, c.contact_stiffness, c.friction_eps,
+            lag_in.face, lag_in.weights, lag_in.force, lag_in.anchor, *lagged_out[self.name],
         ]  # fmt: skip
         c.launch(sample_contact.sample_lag, self.count, inputs)
 
-    def bound_step(self, x, com, rot, step, alpha_out) -> None:
+    def bound_step(self, x, com, rot, lagged, step, alpha_out) -> None:
         inputs = [
-            *self.samples.points, self.faces, *self.lagged.triangle, newton.N_BONES,
+            *self.samples.points, self.faces, *lagged[self.name].triangle, newton.N_BONES,
             self.skin.allowance, x, com, rot, step, self.ctx.n_nodes, alpha_out,
         ]  # fmt: skip
         self.ctx.launch(sample_contact.sample_step_bound, self.count, inputs)
 
-    def measure(self, x, com, rot, stats_out, lagged_valid) -> None:
+    def measure(self, x, com, rot, lagged, stats_out, lagged_valid) -> None:
         if lagged_valid:
             c = self.ctx
-            inputs = [*self.samples.points, self.faces, *self.lagged.triangle, c.contact_stiffness, x, com, rot, stats_out]
+            inputs = [*self.samples.points, self.faces, *lagged[self.name].triangle, c.contact_stiffness, x, com, rot, stats_out]
             wp.launch(sample_contact.sample_penetration, self.count, inputs, device=c.device)
 
-    def forget(self) -> None:
-        self.lagged.force.zero_()
-
-    def carried(self) -> dict[str, wp.array]:
-        return {f"sample_lag_{f.name}": getattr(self.lagged, f.name) for f in fields(self.lagged)}
+    def forget(self, lagged) -> None:
+        lagged[self.name].force.zero_()

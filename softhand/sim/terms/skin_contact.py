@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import fields
-
 import numpy as np
 import warp as wp
 
@@ -42,14 +40,14 @@ class SkinObjectContact(EnergyTerm):
             wp.array(m.object_friction, dtype=wp.float64, device=d),
         )
         self.allowance = wp.array(ALLOWANCE_FRACTION * m.object_thickness, dtype=wp.float64, device=d)
-        self.lagged = ContactLag(
-            wp.zeros(self.shape, dtype=wp.float64, device=d),
-            wp.zeros(self.shape, dtype=wp.vec3d, device=d),
-            wp.zeros(self.shape, dtype=wp.vec3d, device=d),
-        )
 
-    def _friction(self) -> list:
-        return [self.ctx.contact_stiffness, self.ctx.friction_eps, *self.lagged]
+    def new_lag(self) -> ContactLag:
+        d = self.ctx.device
+        return ContactLag(wp.zeros(self.shape, dtype=wp.float64, device=d), wp.zeros(self.shape, dtype=wp.vec3d, device=d),
+                          wp.zeros(self.shape, dtype=wp.vec3d, device=d))  # fmt: skip
+
+    def _friction(self, lagged) -> list:
+        return [self.ctx.contact_stiffness, self.ctx.friction_eps, *lagged[self.name]]
 
     def hessian_pattern(self) -> tuple[np.ndarray, np.ndarray]:
         # (node, object translation, object rotation) squared, row-major.
@@ -60,28 +58,26 @@ class SkinObjectContact(EnergyTerm):
         slots = np.stack([nodes, m.n_nodes + 2 * bodies, m.n_nodes + 2 * bodies + 1], axis=1)
         return np.repeat(slots, 3, axis=1).ravel(), np.tile(slots, (1, 3)).ravel()
 
-    def add_energy(self, x, com, rot, energy_out) -> None:
-        self.ctx.launch(object_contact.contact_energy, self.shape, [*self.pairs, *self._friction(), x, com, rot, energy_out])
+    def add_energy(self, x, com, rot, lagged, energy_out) -> None:
+        self.ctx.launch(object_contact.contact_energy, self.shape, [*self.pairs, *self._friction(lagged), x, com, rot, energy_out])
 
-    def add_gradient(self, x, com, rot, grad_out, with_hessian) -> None:
-        inputs = [*self.pairs, *self._friction(), x, com, rot, self.ctx.n_nodes, grad_out, self.hessian]
+    def add_gradient(self, x, com, rot, lagged, grad_out, with_hessian) -> None:
+        inputs = [*self.pairs, *self._friction(lagged), x, com, rot, self.ctx.n_nodes, grad_out, self.hessian]
         self.ctx.launch(object_contact.contact_gradient_hessian, self.shape, inputs)
 
-    def lag(self, x, com, rot) -> None:
-        c = self.ctx
-        c.launch(object_contact.contact_lag, self.shape, [*self.pairs.shapes, c.contact_stiffness, c.friction_eps, x, com, rot, *self.lagged])
+    def update_lag(self, x, com, rot, lagged_in, lagged_out) -> None:
+        c, lag_in, lag_out = self.ctx, lagged_in[self.name], lagged_out[self.name]
+        inputs = [*self.pairs.shapes, c.contact_stiffness, c.friction_eps, x, com, rot, lag_in.force, lag_in.anchor, *lag_out]
+        c.launch(object_contact.contact_lag, self.shape, inputs)
 
-    def bound_step(self, x, com, rot, step, alpha_out) -> None:
+    def bound_step(self, x, com, rot, lagged, step, alpha_out) -> None:
         inputs = [*self.pairs.shapes, self.allowance, x, com, rot, step, self.ctx.n_nodes, alpha_out]
         self.ctx.launch(object_contact.contact_step_bound, self.shape, inputs)
 
-    def measure(self, x, com, rot, stats_out, lagged_valid) -> None:
+    def measure(self, x, com, rot, lagged, stats_out, lagged_valid) -> None:
         c = self.ctx
         inputs = [*self.pairs.shapes, c.contact_stiffness, x, com, rot, stats_out]
         wp.launch(object_contact.contact_penetration, self.shape, inputs, device=c.device)
 
-    def forget(self) -> None:
-        self.lagged.force.zero_()
-
-    def carried(self) -> dict[str, wp.array]:
-        return {f"contact_lag_{f.name}": getattr(self.lagged, f.name) for f in fields(self.lagged)}
+    def forget(self, lagged) -> None:
+        lagged[self.name].force.zero_()

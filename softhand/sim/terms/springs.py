@@ -14,8 +14,9 @@ ARRAYS = ("kind_a", "index_a", "local_a", "kind_b", "index_b", "local_b", "stiff
 
 
 class Springs(EnergyTerm):
-    """Every spring of the model. Their fixed ends (``local_b`` of the rows whose ``kind_b`` is FIXED) are
-    the frame's inertial targets and the control's bone targets: :attr:`targets`."""
+    """Every spring of the model. The fixed ends of the inertia and tracking springs (:attr:`targets`)
+    are the frame's own data, not the model's: each frame's start writes them from the state it starts
+    from (inertial targets) and from the control (bone targets)."""
 
     name = "springs"
 
@@ -51,12 +52,9 @@ class Springs(EnergyTerm):
         )
         return rows.numpy(), cols.numpy()
 
-    def add_energy(self, x, com, rot, energy_out) -> None:
+    def add_energy(self, x, com, rot, lagged, energy_out) -> None:
         wp.launch(springs.spring_energy, self.count, [*self.energy_inputs(), x, com, rot, energy_out], device=self.ctx.device)
 
-    def add_gradient(self, x, com, rot, grad_out, with_hessian) -> None:
+    def add_gradient(self, x, com, rot, lagged, grad_out, with_hessian) -> None:
         inputs = [*self.energy_inputs(), x, com, rot, self.hess_offset, self.ctx.n_nodes, 1, grad_out, self.hessian]
         self.ctx.launch(springs.spring_gradient_hessian, self.count, inputs)
-
-    def carried(self) -> dict[str, wp.array]:
-        return {"spring_targets": self.targets}

@@ -1,0 +1,66 @@
+"""``StepState``: the device arrays of one simulation state, what a step reads (``state_in``) and
+writes (``state_out``).
+
+Skin node positions and velocities, body centres of mass, rotations and velocities (this frame's and
+the last's, for the Newton start), the contact figures of the frame that produced it (which decide how
+the next frame starts) and what each energy term lags from one frame to the next (contact normal
+forces, normals and friction anchors). :class:`softhand.sim.state.State` is its copy on the host.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import fields
+
+import numpy as np
+import warp as wp
+
+from softhand.kernels.object_contact import N_CONTACT_STATS
+from softhand.sim.arrays import ArrayGroup
+
+MOTION = {
+    "x": ("nodes", wp.vec3d), "v": ("nodes", wp.vec3d), "v_last": ("nodes", wp.vec3d),
+    "com": ("bodies", wp.vec3d), "rot": ("bodies", wp.mat33d), "vel": ("bodies", wp.vec3d),
+    "omega": ("bodies", wp.vec3d), "vel_last": ("bodies", wp.vec3d), "omega_last": ("bodies", wp.vec3d),
+}  # fmt: skip
+"""The motion arrays: name -> (what they are per, dtype). Positions in m, velocities in m/s and rad/s."""
+
+
+class StepState:
+    """One state on the device.
+
+    Attributes:
+        x, v, v_last: (n_nodes,) skin node positions, velocities and the frame before's velocities.
+        com, rot, vel, omega, vel_last, omega_last: (n_bodies,) the same for the bodies (bones, then
+            objects): centres of mass, rotations, linear and angular velocities.
+        contact_stats: (N_CONTACT_STATS,) the contact figures measured at the end of the frame.
+        lagged: each energy term's lagged arrays by term name (``EnergyTerm.new_lag``).
+    """
+
+    def __init__(self, n_nodes: int, n_bodies: int, lagged: Mapping[str, ArrayGroup], device) -> None:
+        counts = {"nodes": n_nodes, "bodies": n_bodies}
+        for name, (per, dtype) in MOTION.items():
+            setattr(self, name, wp.zeros(counts[per], dtype=dtype, device=device))
+        self.contact_stats = wp.zeros(N_CONTACT_STATS, dtype=wp.float64, device=device)
+        self.lagged = dict(lagged)
+
+    def arrays(self) -> dict[str, wp.array]:
+        """Every array by name: the motion's, ``contact_stats`` and ``{term}_lag_{field}``."""
+        out = {name: getattr(self, name) for name in MOTION}
+        out["contact_stats"] = self.contact_stats
+        for term, group in self.lagged.items():
+            out.update({f"{term}_lag_{f.name}": getattr(group, f.name) for f in fields(group)})
+        return out
+
+    def place(self, x: np.ndarray, com: np.ndarray, rot: np.ndarray) -> None:
+        """Put the skin nodes at ``x`` (n_nodes, 3) m and the first ``len(com)`` bodies at ``com`` (m)
+        and ``rot`` (3x3), all at rest; the other bodies (objects) stay as they are."""
+        d, n = self.x.device, len(com)
+        self.x.assign(np.ascontiguousarray(x, dtype=np.float64))
+        self.v.zero_()
+        self.v_last.zero_()
+        wp.copy(self.com, wp.array(np.ascontiguousarray(com, dtype=np.float64), dtype=wp.vec3d, device=d), count=n)
+        wp.copy(self.rot, wp.array(np.ascontiguousarray(rot, dtype=np.float64), dtype=wp.mat33d, device=d), count=n)
+        zero = wp.zeros(n, dtype=wp.vec3d, device=d)
+        for a in (self.vel, self.omega, self.vel_last, self.omega_last):
+            wp.copy(a, zero, count=n)
