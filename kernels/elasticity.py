@@ -79,12 +79,15 @@ def tet_energy_at(
 
 @wp.kernel
 def tet_energy(
-    x_in: wp.array(dtype=wp.vec3d),
+    # Model:
     tets: wp.array(dtype=wp.vec4i),
     dm_inv: wp.array(dtype=wp.mat33d),
     rest_volume: wp.array(dtype=wp.float64),
     mu: wp.float64,
     lam: wp.float64,
+    # Data in:
+    x_in: wp.array(dtype=wp.vec3d),
+    # Data out:
     energy_out: wp.array(dtype=wp.float64),
 ):
     """Add every tet's elastic energy (J) to ``energy_out[0]``."""
@@ -93,7 +96,12 @@ def tet_energy(
 
 @wp.kernel
 def count_inverted(
-    x_in: wp.array(dtype=wp.vec3d), tets: wp.array(dtype=wp.vec4i), count_out: wp.array(dtype=int)
+    # Model:
+    tets: wp.array(dtype=wp.vec4i),
+    # Data in:
+    x_in: wp.array(dtype=wp.vec3d),
+    # Data out:
+    count_out: wp.array(dtype=int),
 ):
     """Count tets with non-positive volume."""
     t = wp.tid()
@@ -158,12 +166,15 @@ def _add_tet_gradient(
 
 @wp.kernel
 def tet_gradient(
-    x_in: wp.array(dtype=wp.vec3d),
+    # Model:
     tets: wp.array(dtype=wp.vec4i),
     dm_inv: wp.array(dtype=wp.mat33d),
     rest_volume: wp.array(dtype=wp.float64),
     mu: wp.float64,
     lam: wp.float64,
+    # Data in:
+    x_in: wp.array(dtype=wp.vec3d),
+    # Data out:
     grad_out: wp.array(dtype=wp.vec3d),
 ):
     """Per tet: add its gradient to ``grad_out`` (the gradient part of :func:`tet_gradient_hessian`)."""
@@ -182,13 +193,17 @@ def _pair_matrix(U: wp.mat33d, V: wp.mat33d, i: int, j: int, sign: wp.float64):
 
 @wp.kernel
 def tet_gradient_hessian(
-    x_in: wp.array(dtype=wp.vec3d),
+    # Model:
     tets: wp.array(dtype=wp.vec4i),
     dm_inv: wp.array(dtype=wp.mat33d),
     rest_volume: wp.array(dtype=wp.float64),
     mu: wp.float64,
     lam: wp.float64,
+    # Data in:
+    x_in: wp.array(dtype=wp.vec3d),
+    # In:
     project_spd: int,
+    # Data out:
     grad_out: wp.array(dtype=wp.vec3d),
     hess_out: wp.array(dtype=wp.mat33d),
 ):

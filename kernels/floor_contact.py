@@ -33,15 +33,18 @@ def _tangential(v: wp.vec3d):
 
 @wp.kernel
 def floor_lag(
+    # Model:
     sample_body: wp.array(dtype=int),
     sample_local: wp.array(dtype=wp.vec3d),
     stiffness: wp.array(dtype=wp.float64),
-    body_com: wp.array(dtype=wp.vec3d),
-    body_rot: wp.array(dtype=wp.mat33d),
     floor: wp.float64,
     eps: wp.float64,
+    # Data in:
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
     normal_force_in: wp.array(dtype=wp.float64),
     anchor_in: wp.array(dtype=wp.vec3d),
+    # Data out:
     normal_force_out: wp.array(dtype=wp.float64),
     anchor_out: wp.array(dtype=wp.vec3d),
 ):
@@ -50,7 +53,7 @@ def floor_lag(
     in contact at the last frame's start too (``_in``), else set where the sample is."""
     i = wp.tid()
     b = sample_body[i]
-    p = body_com[b] + body_rot[b] * sample_local[i]
+    p = body_com_in[b] + body_rot_in[b] * sample_local[i]
     lam = stiffness[i] * wp.max(floor - p[1], wp.float64(0.0))
     if lam > wp.float64(0.0) and normal_force_in[i] > wp.float64(0.0):
         anchor_out[i] = anchor_in[i] + slide_anchor(_tangential(p - anchor_in[i]), eps)
@@ -66,72 +69,79 @@ def floor_energy_at(
     sample_local: wp.array(dtype=wp.vec3d),
     stiffness: wp.array(dtype=wp.float64),
     friction: wp.array(dtype=wp.float64),
-    normal_force: wp.array(dtype=wp.float64),
-    anchor: wp.array(dtype=wp.vec3d),
-    body_com: wp.array(dtype=wp.vec3d),
-    body_rot: wp.array(dtype=wp.mat33d),
+    normal_force_in: wp.array(dtype=wp.float64),
+    anchor_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
     floor: wp.float64,
     eps: wp.float64,
 ) -> wp.float64:
     """Sample ``i``'s contact and friction energy (J)."""
     b = sample_body[i]
-    p = body_com[b] + body_rot[b] * sample_local[i]
+    p = body_com_in[b] + body_rot_in[b] * sample_local[i]
     depth = wp.max(floor - p[1], wp.float64(0.0))
     e = wp.float64(0.5) * stiffness[i] * depth * depth
-    lam = normal_force[i]
+    lam = normal_force_in[i]
     if lam > wp.float64(0.0):
-        e += friction[i] * lam * friction_f0(wp.length(_tangential(p - anchor[i])), eps)
+        e += friction[i] * lam * friction_f0(wp.length(_tangential(p - anchor_in[i])), eps)
     return e
 
 
 @wp.kernel
 def floor_energy(
+    # Model:
     sample_body: wp.array(dtype=int),
     sample_local: wp.array(dtype=wp.vec3d),
     stiffness: wp.array(dtype=wp.float64),
     friction: wp.array(dtype=wp.float64),
-    normal_force: wp.array(dtype=wp.float64),
-    anchor: wp.array(dtype=wp.vec3d),
-    body_com: wp.array(dtype=wp.vec3d),
-    body_rot: wp.array(dtype=wp.mat33d),
     floor: wp.float64,
     eps: wp.float64,
+    # Data in:
+    normal_force_in: wp.array(dtype=wp.float64),
+    anchor_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    # Data out:
     energy_out: wp.array(dtype=wp.float64),
 ):
-    e = floor_energy_at(wp.tid(), sample_body, sample_local, stiffness, friction, normal_force, anchor, body_com, body_rot, floor, eps)
+    e = floor_energy_at(wp.tid(), sample_body, sample_local, stiffness, friction, normal_force_in, anchor_in, body_com_in, body_rot_in, floor, eps)
     wp.atomic_add(energy_out, 0, e)
 
 
 @wp.kernel
 def floor_gradient_hessian(
+    # Model:
     sample_body: wp.array(dtype=int),
     sample_local: wp.array(dtype=wp.vec3d),
     stiffness: wp.array(dtype=wp.float64),
     friction: wp.array(dtype=wp.float64),
-    normal_force: wp.array(dtype=wp.float64),
-    anchor: wp.array(dtype=wp.vec3d),
-    body_com: wp.array(dtype=wp.vec3d),
-    body_rot: wp.array(dtype=wp.mat33d),
     floor: wp.float64,
     eps: wp.float64,
     n_nodes: int,
+    # Data in:
+    normal_force_in: wp.array(dtype=wp.float64),
+    anchor_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    # In:
     project_spd: int,
+    # Data out:
     grad_out: wp.array(dtype=wp.vec3d),
     hess_out: wp.array(dtype=wp.mat33d),
 ):
     i = wp.tid()
     b = sample_body[i]
-    a = body_rot[b] * sample_local[i]
-    p = body_com[b] + a
+    a = body_rot_in[b] * sample_local[i]
+    p = body_com_in[b] + a
     f = wp.vec3d()
     K = wp.mat33d()
     depth = floor - p[1]
     if depth > wp.float64(0.0):
         f[1] = -stiffness[i] * depth
         K[1, 1] = stiffness[i]
-    lam = normal_force[i]
+    lam = normal_force_in[i]
     if lam > wp.float64(0.0):
-        ef, ff, Kf = friction_terms(_tangential(p - anchor[i]), wp.diag(ZERO_Y), friction[i] * lam, eps)
+        ef, ff, Kf = friction_terms(_tangential(p - anchor_in[i]), wp.diag(ZERO_Y), friction[i] * lam, eps)
         f = f + ff
         K = K + Kf
     t_dof = n_nodes + 2 * b
@@ -149,19 +159,22 @@ def floor_gradient_hessian(
 
 @wp.kernel
 def floor_penetration(
+    # Model:
     sample_body: wp.array(dtype=int),
     sample_local: wp.array(dtype=wp.vec3d),
-    body_com: wp.array(dtype=wp.vec3d),
-    body_rot: wp.array(dtype=wp.mat33d),
     stiffness: wp.array(dtype=wp.float64),
     floor: wp.float64,
+    # Data in:
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    # Data out:
     stats_out: wp.array(dtype=wp.float64),
 ):
     """stats_out[0] = deepest penetration (m), stats_out[1] += samples in contact, stats_out[2] +=
     their normal force (N)."""
     i = wp.tid()
     b = sample_body[i]
-    depth = floor - (body_com[b] + body_rot[b] * sample_local[i])[1]
+    depth = floor - (body_com_in[b] + body_rot_in[b] * sample_local[i])[1]
     if depth > wp.float64(0.0):
         wp.atomic_max(stats_out, 0, depth)
         wp.atomic_add(stats_out, 1, wp.float64(1.0))

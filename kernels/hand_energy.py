@@ -22,13 +22,11 @@ wp.set_module_options(MODULE_OPTIONS)
 
 @wp.kernel
 def hand_energy(
+    # Model:
     n_tets: int,
     n_springs: int,
     n_axes: int,
     n_floor: int,
-    x: wp.array(dtype=wp.vec3d),
-    body_com: wp.array(dtype=wp.vec3d),
-    body_rot: wp.array(dtype=wp.mat33d),
     tets: wp.array(dtype=wp.vec4i),
     dm_inv: wp.array(dtype=wp.mat33d),
     rest_volume: wp.array(dtype=wp.float64),
@@ -52,10 +50,15 @@ def hand_energy(
     sample_local: wp.array(dtype=wp.vec3d),
     floor_stiffness: wp.array(dtype=wp.float64),
     floor_friction: wp.array(dtype=wp.float64),
-    normal_force: wp.array(dtype=wp.float64),
-    anchor: wp.array(dtype=wp.vec3d),
     floor: wp.float64,
     eps: wp.float64,
+    # Data in:
+    x_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    normal_force_in: wp.array(dtype=wp.float64),
+    anchor_in: wp.array(dtype=wp.vec3d),
+    # Data out:
     energy_out: wp.array(dtype=wp.float64),
 ):
     """Add the energy (J) of every tet, spring, axis term and floor sample to ``energy_out[0]``
@@ -64,20 +67,20 @@ def hand_energy(
     i = block * wp.block_dim() + lane
     e = wp.float64(0.0)
     if i < n_tets:
-        e = tet_energy_at(i, x, tets, dm_inv, rest_volume, mu, lam)
+        e = tet_energy_at(i, x_in, tets, dm_inv, rest_volume, mu, lam)
     else:
         i -= n_tets
         if i < n_springs:
-            e = spring_energy_at(i, kind_a, index_a, local_a, kind_b, index_b, local_b, spring_stiffness, x, body_com, body_rot)
+            e = spring_energy_at(i, kind_a, index_a, local_a, kind_b, index_b, local_b, spring_stiffness, x_in, body_com_in, body_rot_in)
         else:
             i -= n_springs
             if i < n_axes:
-                e = axis_energy_at(i, axis_body_a, axis_a, axis_body_b, axis_b, axis_target, axis_stiffness, one_sided, body_rot)
+                e = axis_energy_at(i, axis_body_a, axis_a, axis_body_b, axis_b, axis_target, axis_stiffness, one_sided, body_rot_in)
             else:
                 i -= n_axes
                 if i < n_floor:
                     e = floor_energy_at(
-                        i, sample_body, sample_local, floor_stiffness, floor_friction, normal_force, anchor, body_com, body_rot, floor, eps
+                        i, sample_body, sample_local, floor_stiffness, floor_friction, normal_force_in, anchor_in, body_com_in, body_rot_in, floor, eps
                     )
     total = wp.tile_sum(wp.tile(e, preserve_type=True))[0]
     if lane == 0:

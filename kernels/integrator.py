@@ -36,41 +36,47 @@ def rotation_log(R: wp.mat33d):
 
 @wp.kernel
 def node_inertia_targets(
-    x_prev: wp.array(dtype=wp.vec3d),
-    v_prev: wp.array(dtype=wp.vec3d),
+    # Model:
     dt: wp.float64,
     damping: wp.float64,
     gravity: wp.vec3d,
     offset: int,
+    # Data in:
+    x_in: wp.array(dtype=wp.vec3d),
+    v_in: wp.array(dtype=wp.vec3d),
+    # Out:
     target_out: wp.array(dtype=wp.vec3d),
 ):
     """Inertial targets of the nodes."""
     i = wp.tid()
     s = wp.float64(1.0) / (wp.float64(1.0) + damping * dt)
-    target_out[offset + i] = x_prev[i] + s * (dt * v_prev[i] + dt * dt * gravity)
+    target_out[offset + i] = x_in[i] + s * (dt * v_in[i] + dt * dt * gravity)
 
 
 @wp.kernel
 def body_inertia_targets(
-    com_prev: wp.array(dtype=wp.vec3d),
-    vel_prev: wp.array(dtype=wp.vec3d),
-    rot_prev: wp.array(dtype=wp.mat33d),
-    omega_prev: wp.array(dtype=wp.vec3d),
+    # Model:
     principal_axes: wp.array(dtype=wp.vec3d),
     dt: wp.float64,
     damping: wp.array(dtype=wp.float64),
     gravity: wp.vec3d,
     translation_offset: int,
     rotation_offset: int,
+    # Data in:
+    com_in: wp.array(dtype=wp.vec3d),
+    vel_in: wp.array(dtype=wp.vec3d),
+    rot_in: wp.array(dtype=wp.mat33d),
+    omega_in: wp.array(dtype=wp.vec3d),
+    # Out:
     target_out: wp.array(dtype=wp.vec3d),
 ):
     """Inertial targets of the bodies."""
     b = wp.tid()
     ch = damping[b] * dt
     s = wp.float64(1.0) / (wp.float64(1.0) + ch)
-    target_out[translation_offset + b] = com_prev[b] + s * (dt * vel_prev[b] + dt * dt * gravity)
-    R = rot_prev[b]
-    R_pred = rotation_exp(dt * omega_prev[b]) * R
+    target_out[translation_offset + b] = com_in[b] + s * (dt * vel_in[b] + dt * dt * gravity)
+    R = rot_in[b]
+    R_pred = rotation_exp(dt * omega_in[b]) * R
     for k in range(3):
         e = principal_axes[3 * b + k]
         target_out[rotation_offset + 3 * b + k] = s * (R_pred * e + ch * (R * e))
@@ -78,38 +84,41 @@ def body_inertia_targets(
 
 @wp.kernel
 def carried_step(
-    v: wp.array(dtype=wp.vec3d),
-    vel: wp.array(dtype=wp.vec3d),
-    omega: wp.array(dtype=wp.vec3d),
-    v_last: wp.array(dtype=wp.vec3d),
-    vel_last: wp.array(dtype=wp.vec3d),
-    omega_last: wp.array(dtype=wp.vec3d),
+    # Model:
     dt: wp.float64,
     extrapolation: wp.float64,
-    contact_stats: wp.array(dtype=wp.float64),
     n_nodes: int,
+    # Data in:
+    v_in: wp.array(dtype=wp.vec3d),
+    vel_in: wp.array(dtype=wp.vec3d),
+    omega_in: wp.array(dtype=wp.vec3d),
+    v_last_in: wp.array(dtype=wp.vec3d),
+    vel_last_in: wp.array(dtype=wp.vec3d),
+    omega_last_in: wp.array(dtype=wp.vec3d),
+    contact_stats_in: wp.array(dtype=wp.float64),
+    # Out:
     step_out: wp.array(dtype=wp.vec3d),
 ):
     """The step from the last state to where the velocities carry it in ``dt`` (the Newton start, once
-    :func:`apply_step` applies it): ``h (v + c (v - v_last))`` per node and, with v and w, per body,
+    :func:`apply_step` applies it): ``h (v_in + c (v_in - v_last_in))`` per node and, with v_in and w, per body,
     where ``c`` is ``extrapolation`` (1 keeps the last frame's acceleration) unless the last frame had
-    contacts of the skin (``contact_stats[HAND_CONTACTS]``), and 0 (the velocity only) if it had."""
+    contacts of the skin (``contact_stats_in[HAND_CONTACTS]``), and 0 (the velocity only) if it had."""
     i = wp.tid()
-    c = wp.where(contact_stats[HAND_CONTACTS] == wp.float64(0.0), extrapolation, wp.float64(0.0))
+    c = wp.where(contact_stats_in[HAND_CONTACTS] == wp.float64(0.0), extrapolation, wp.float64(0.0))
     if i < n_nodes:
-        step_out[i] = dt * (v[i] + c * (v[i] - v_last[i]))
+        step_out[i] = dt * (v_in[i] + c * (v_in[i] - v_last_in[i]))
     else:
         b = i - n_nodes
-        step_out[n_nodes + 2 * b] = dt * (vel[b] + c * (vel[b] - vel_last[b]))
-        step_out[n_nodes + 2 * b + 1] = dt * (omega[b] + c * (omega[b] - omega_last[b]))
+        step_out[n_nodes + 2 * b] = dt * (vel_in[b] + c * (vel_in[b] - vel_last_in[b]))
+        step_out[n_nodes + 2 * b + 1] = dt * (omega_in[b] + c * (omega_in[b] - omega_last_in[b]))
 
 
 @wp.func
 def step_state(
     i: int,
-    x: wp.array(dtype=wp.vec3d),
-    com: wp.array(dtype=wp.vec3d),
-    rot: wp.array(dtype=wp.mat33d),
+    x_in: wp.array(dtype=wp.vec3d),
+    com_in: wp.array(dtype=wp.vec3d),
+    rot_in: wp.array(dtype=wp.mat33d),
     step: wp.array(dtype=wp.vec3d),
     alpha: wp.float64,
     n_nodes: int,
@@ -120,35 +129,42 @@ def step_state(
     """Node ``i`` (or body ``i - n_nodes``) of the state ``y + alpha step``: nodes and centres of mass
     add, rotations turn by exp(alpha d)."""
     if i < n_nodes:
-        x_out[i] = x[i] + alpha * step[i]
+        x_out[i] = x_in[i] + alpha * step[i]
     else:
         b = i - n_nodes
-        com_out[b] = com[b] + alpha * step[n_nodes + 2 * b]
-        rot_out[b] = rotation_exp(alpha * step[n_nodes + 2 * b + 1]) * rot[b]
+        com_out[b] = com_in[b] + alpha * step[n_nodes + 2 * b]
+        rot_out[b] = rotation_exp(alpha * step[n_nodes + 2 * b + 1]) * rot_in[b]
 
 
 @wp.kernel
 def apply_step(
-    x: wp.array(dtype=wp.vec3d),
-    com: wp.array(dtype=wp.vec3d),
-    rot: wp.array(dtype=wp.mat33d),
+    # Model:
+    n_nodes: int,
+    # Data in:
+    x_in: wp.array(dtype=wp.vec3d),
+    com_in: wp.array(dtype=wp.vec3d),
+    rot_in: wp.array(dtype=wp.mat33d),
+    # In:
     step: wp.array(dtype=wp.vec3d),
     alpha: wp.array(dtype=wp.float64),
-    n_nodes: int,
+    # Data out:
     x_out: wp.array(dtype=wp.vec3d),
     com_out: wp.array(dtype=wp.vec3d),
     rot_out: wp.array(dtype=wp.mat33d),
 ):
     """The state ``y + alpha[0] step`` (:func:`step_state`), a thread per node and per body."""
-    step_state(wp.tid(), x, com, rot, step, alpha[0], n_nodes, x_out, com_out, rot_out)
+    step_state(wp.tid(), x_in, com_in, rot_in, step, alpha[0], n_nodes, x_out, com_out, rot_out)
 
 
 @wp.kernel
 def finish_nodes(
+    # Model:
+    dt: wp.float64,
+    # Data in:
     x_in: wp.array(dtype=wp.vec3d),
     v_in: wp.array(dtype=wp.vec3d),
+    # Data out:
     x_out: wp.array(dtype=wp.vec3d),
-    dt: wp.float64,
     v_out: wp.array(dtype=wp.vec3d),
     v_last_out: wp.array(dtype=wp.vec3d),
 ):
@@ -160,13 +176,16 @@ def finish_nodes(
 
 @wp.kernel
 def finish_bodies(
+    # Model:
+    dt: wp.float64,
+    # Data in:
     com_in: wp.array(dtype=wp.vec3d),
     rot_in: wp.array(dtype=wp.mat33d),
     vel_in: wp.array(dtype=wp.vec3d),
     omega_in: wp.array(dtype=wp.vec3d),
+    # Data out:
     com_out: wp.array(dtype=wp.vec3d),
     rot_out: wp.array(dtype=wp.mat33d),
-    dt: wp.float64,
     vel_out: wp.array(dtype=wp.vec3d),
     omega_out: wp.array(dtype=wp.vec3d),
     vel_last_out: wp.array(dtype=wp.vec3d),

@@ -55,16 +55,17 @@ def axis_energy_at(
     target: wp.array(dtype=wp.float64),
     stiffness: wp.array(dtype=wp.float64),
     one_sided: wp.array(dtype=int),
-    body_rot: wp.array(dtype=wp.mat33d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
 ) -> wp.float64:
     """Term ``t``'s energy (J)."""
-    c = wp.dot(body_rot[body_a[t]] * axis_a[t], body_rot[body_b[t]] * axis_b[t])
+    c = wp.dot(body_rot_in[body_a[t]] * axis_a[t], body_rot_in[body_b[t]] * axis_b[t])
     e = _excess(c, target[t], one_sided[t])
     return wp.float64(0.5) * stiffness[t] * e * e
 
 
 @wp.kernel
 def axis_energy(
+    # Model:
     body_a: wp.array(dtype=int),
     axis_a: wp.array(dtype=wp.vec3d),
     body_b: wp.array(dtype=int),
@@ -72,14 +73,17 @@ def axis_energy(
     target: wp.array(dtype=wp.float64),
     stiffness: wp.array(dtype=wp.float64),
     one_sided: wp.array(dtype=int),
-    body_rot: wp.array(dtype=wp.mat33d),
+    # Data in:
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    # Data out:
     energy_out: wp.array(dtype=wp.float64),
 ):
-    wp.atomic_add(energy_out, 0, axis_energy_at(wp.tid(), body_a, axis_a, body_b, axis_b, target, stiffness, one_sided, body_rot))
+    wp.atomic_add(energy_out, 0, axis_energy_at(wp.tid(), body_a, axis_a, body_b, axis_b, target, stiffness, one_sided, body_rot_in))
 
 
 @wp.kernel
 def axis_gradient_hessian(
+    # Model:
     body_a: wp.array(dtype=int),
     axis_a: wp.array(dtype=wp.vec3d),
     body_b: wp.array(dtype=int),
@@ -87,16 +91,19 @@ def axis_gradient_hessian(
     target: wp.array(dtype=wp.float64),
     stiffness: wp.array(dtype=wp.float64),
     one_sided: wp.array(dtype=int),
-    body_rot: wp.array(dtype=wp.mat33d),
     n_nodes: int,
+    # Data in:
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    # In:
     project_spd: int,
+    # Data out:
     grad_out: wp.array(dtype=wp.vec3d),
     hess_out: wp.array(dtype=wp.mat33d),
 ):
     """Add each term's gradient to the two rotation blocks of ``grad_out``; write its 4 Hessian blocks."""
     t = wp.tid()
-    u = body_rot[body_a[t]] * axis_a[t]
-    w = body_rot[body_b[t]] * axis_b[t]
+    u = body_rot_in[body_a[t]] * axis_a[t]
+    w = body_rot_in[body_b[t]] * axis_b[t]
     c = wp.dot(u, w)
     slope = _penalty_slope(c, target[t], stiffness[t], one_sided[t])
     curvature = _penalty_curvature(c, target[t], stiffness[t], one_sided[t])

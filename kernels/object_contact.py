@@ -92,6 +92,7 @@ def shape_normal(kind: int, size: wp.vec3d, mesh: wp.uint64, p: wp.vec3d):
 
 @wp.kernel
 def contact_lag(
+    # Model:
     skin_nodes: wp.array(dtype=int),
     object_body: wp.array(dtype=int),
     shape_kind: wp.array(dtype=int),
@@ -100,11 +101,13 @@ def contact_lag(
     shape_offset: wp.array(dtype=wp.vec3d),
     stiffness: wp.float64,
     eps: wp.float64,
-    x: wp.array(dtype=wp.vec3d),
-    body_com: wp.array(dtype=wp.vec3d),
-    body_rot: wp.array(dtype=wp.mat33d),
+    # Data in:
+    x_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
     normal_force_in: wp.array2d(dtype=wp.float64),
     material_point_in: wp.array2d(dtype=wp.vec3d),
+    # Data out:
     normal_force_out: wp.array2d(dtype=wp.float64),
     normal_out: wp.array2d(dtype=wp.vec3d),
     material_point_out: wp.array2d(dtype=wp.vec3d),
@@ -114,8 +117,8 @@ def contact_lag(
     at the last frame's start too (``_in``), else the object's material point under the node."""
     i, o = wp.tid()
     b = object_body[o]
-    R = body_rot[b]
-    d = x[skin_nodes[i]] - body_com[b]
+    R = body_rot_in[b]
+    d = x_in[skin_nodes[i]] - body_com_in[b]
     p = wp.transpose(R) * d
     depth = -shape_sdf(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
     n = R * shape_normal(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
@@ -130,19 +133,29 @@ def contact_lag(
 
 @wp.func
 def _pair_terms(
-    i: int, o: int, skin_nodes: wp.array(dtype=int), object_body: wp.array(dtype=int),
-    shape_kind: wp.array(dtype=int), shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64),
+    i: int,
+    o: int,
+    skin_nodes: wp.array(dtype=int),
+    object_body: wp.array(dtype=int),
+    shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d),
+    shape_mesh: wp.array(dtype=wp.uint64),
     shape_offset: wp.array(dtype=wp.vec3d),
-    friction: wp.array(dtype=wp.float64), stiffness: wp.float64, eps: wp.float64,
-    normal_force: wp.array2d(dtype=wp.float64), lag_normal: wp.array2d(dtype=wp.vec3d),
-    material_point: wp.array2d(dtype=wp.vec3d),
-    x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
-):  # fmt: skip
+    friction: wp.array(dtype=wp.float64),
+    stiffness: wp.float64,
+    eps: wp.float64,
+    normal_force_in: wp.array2d(dtype=wp.float64),
+    normal_in: wp.array2d(dtype=wp.vec3d),
+    material_point_in: wp.array2d(dtype=wp.vec3d),
+    x_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+):
     """Energy of a pair, and the world-space gradient and Gauss–Newton Hessian of its normal part
-    (``fn``, ``Kn``; lever ``d = x - c``) and of its friction part (``ff``, ``Kf``; lever ``a = R r``)."""
+    (``fn``, ``Kn``; lever ``d = x_in - c``) and of its friction part (``ff``, ``Kf``; lever ``a = R r``)."""
     b = object_body[o]
-    R = body_rot[b]
-    d = x[skin_nodes[i]] - body_com[b]
+    R = body_rot_in[b]
+    d = x_in[skin_nodes[i]] - body_com_in[b]
     p = wp.transpose(R) * d
     depth = -shape_sdf(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
     e = wp.float64(0.0)
@@ -153,12 +166,12 @@ def _pair_terms(
         e = wp.float64(0.5) * stiffness * depth * depth
         fn = -stiffness * depth * n
         Kn = stiffness * wp.outer(n, n)
-    a = R * material_point[i, o]
+    a = R * material_point_in[i, o]
     ff = wp.vec3d()
     Kf = wp.mat33d()
-    lam = normal_force[i, o]
+    lam = normal_force_in[i, o]
     if lam > wp.float64(0.0):
-        nl = lag_normal[i, o]
+        nl = normal_in[i, o]
         T = wp.identity(3, dtype=wp.float64) - wp.outer(nl, nl)
         ef, ff, Kf = friction_terms(T * (d - a), T, friction[o] * lam, eps)
         e += ef
@@ -167,37 +180,63 @@ def _pair_terms(
 
 @wp.kernel
 def contact_energy(
-    skin_nodes: wp.array(dtype=int), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
-    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
+    # Model:
+    skin_nodes: wp.array(dtype=int),
+    object_body: wp.array(dtype=int),
+    shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d),
+    shape_mesh: wp.array(dtype=wp.uint64),
+    shape_offset: wp.array(dtype=wp.vec3d),
     friction: wp.array(dtype=wp.float64),
-    stiffness: wp.float64, eps: wp.float64, normal_force: wp.array2d(dtype=wp.float64),
-    lag_normal: wp.array2d(dtype=wp.vec3d), material_point: wp.array2d(dtype=wp.vec3d),
-    x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
+    stiffness: wp.float64,
+    eps: wp.float64,
+    # Data in:
+    normal_force_in: wp.array2d(dtype=wp.float64),
+    normal_in: wp.array2d(dtype=wp.vec3d),
+    material_point_in: wp.array2d(dtype=wp.vec3d),
+    x_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    # Data out:
     energy_out: wp.array(dtype=wp.float64),
-):  # fmt: skip
+):
     i, o = wp.tid()
     e, fn, Kn, ff, Kf, d, a = _pair_terms(
         i, o, skin_nodes, object_body, shape_kind, shape_size, shape_mesh, shape_offset, friction, stiffness, eps,
-        normal_force, lag_normal, material_point, x, body_com, body_rot,
+        normal_force_in, normal_in, material_point_in, x_in, body_com_in, body_rot_in,
     )  # fmt: skip
     wp.atomic_add(energy_out, 0, e)
 
 
 @wp.kernel
 def contact_gradient_hessian(
-    skin_nodes: wp.array(dtype=int), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
-    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
+    # Model:
+    skin_nodes: wp.array(dtype=int),
+    object_body: wp.array(dtype=int),
+    shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d),
+    shape_mesh: wp.array(dtype=wp.uint64),
+    shape_offset: wp.array(dtype=wp.vec3d),
     friction: wp.array(dtype=wp.float64),
-    stiffness: wp.float64, eps: wp.float64, normal_force: wp.array2d(dtype=wp.float64),
-    lag_normal: wp.array2d(dtype=wp.vec3d), material_point: wp.array2d(dtype=wp.vec3d),
-    x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
-    n_nodes: int, grad_out: wp.array(dtype=wp.vec3d), hess_out: wp.array(dtype=wp.mat33d),
-):  # fmt: skip
+    stiffness: wp.float64,
+    eps: wp.float64,
+    n_nodes: int,
+    # Data in:
+    normal_force_in: wp.array2d(dtype=wp.float64),
+    normal_in: wp.array2d(dtype=wp.vec3d),
+    material_point_in: wp.array2d(dtype=wp.vec3d),
+    x_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    # Data out:
+    grad_out: wp.array(dtype=wp.vec3d),
+    hess_out: wp.array(dtype=wp.mat33d),
+):
     """Gradient into the node and the object's blocks; 9 Gauss–Newton Hessian blocks per pair."""
     i, o = wp.tid()
     e, fn, Kn, ff, Kf, d, a = _pair_terms(
         i, o, skin_nodes, object_body, shape_kind, shape_size, shape_mesh, shape_offset, friction, stiffness, eps,
-        normal_force, lag_normal, material_point, x, body_com, body_rot,
+        normal_force_in, normal_in, material_point_in, x_in, body_com_in, body_rot_in,
     )  # fmt: skip
     b = object_body[o]
     node = skin_nodes[i]
@@ -207,7 +246,7 @@ def contact_gradient_hessian(
     wp.atomic_add(grad_out, node, f)
     wp.atomic_add(grad_out, t_dof, -f)
     wp.atomic_add(grad_out, t_dof + 1, wp.cross(fn, d) + wp.cross(ff, a))
-    # J = [I, -I, [lever]x] over (node, object translation, object rotation), per part.
+    # J = [I, -I, [lever]x_in] over (node, object translation, object rotation), per part.
     Jn = wp.skew(d)
     Jf = wp.skew(a)
     KJ = Kn * Jn + Kf * Jf
@@ -225,27 +264,39 @@ def contact_gradient_hessian(
 
 @wp.kernel
 def contact_step_bound(
-    skin_nodes: wp.array(dtype=int), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
-    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
+    # Model:
+    skin_nodes: wp.array(dtype=int),
+    object_body: wp.array(dtype=int),
+    shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d),
+    shape_mesh: wp.array(dtype=wp.uint64),
+    shape_offset: wp.array(dtype=wp.vec3d),
     allowance: wp.array(dtype=wp.float64),
-    x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
-    step: wp.array(dtype=wp.vec3d), n_nodes: int, alpha_out: wp.array(dtype=wp.float64),
-):  # fmt: skip
+    n_nodes: int,
+    # Data in:
+    x_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    # In:
+    step: wp.array(dtype=wp.vec3d),
+    # Data out:
+    alpha_out: wp.array(dtype=wp.float64),
+):
     """Lower ``alpha_out[0]`` so that no skin node goes into an object along ``alpha step`` by more than
     ``allowance`` past its surface, or past where the node is if it is already inside (continuous
     collision: a fast hand cannot pass through a small object in one step).
 
     The analytic shapes are convex, so their signed distance lies above its tangent plane:
-    ``sdf(p + w) >= sdf(p) + n . w``, with ``w = dx - dc - dtheta x (x - c)`` the node's motion
+    ``sdf(p + w) >= sdf(p) + n . w``, with ``w = dx - dc - dtheta x_in (x_in - c)`` the node's motion
     relative to the object (first order in the rotation); for a mesh only ``sdf(p + w) >= sdf(p) - |w|``
     holds. Every node has at least ``allowance`` of room: bounding a node inside by its depth would
     let a node that a squeeze has pressed to that depth hold every step at ~0, the whole hand frozen
     with its tracking energy rising (a pinched mesh cube, 2.5 mm deep, froze 0.4 s that way)."""
     i, o = wp.tid()
     b = object_body[o]
-    R = body_rot[b]
+    R = body_rot_in[b]
     node = skin_nodes[i]
-    d = x[node] - body_com[b]
+    d = x_in[node] - body_com_in[b]
     p = wp.transpose(R) * d - shape_offset[o]
     phi = shape_sdf(shape_kind[o], shape_size[o], shape_mesh[o], p)
     room = wp.max(phi, wp.float64(0.0)) + allowance[o]
@@ -260,16 +311,26 @@ def contact_step_bound(
 
 @wp.kernel
 def contact_penetration(
-    skin_nodes: wp.array(dtype=int), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
-    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
-    stiffness: wp.float64, x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d),
-    body_rot: wp.array(dtype=wp.mat33d), stats_out: wp.array(dtype=wp.float64),
-):  # fmt: skip
+    # Model:
+    skin_nodes: wp.array(dtype=int),
+    object_body: wp.array(dtype=int),
+    shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d),
+    shape_mesh: wp.array(dtype=wp.uint64),
+    shape_offset: wp.array(dtype=wp.vec3d),
+    stiffness: wp.float64,
+    # Data in:
+    x_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    # Data out:
+    stats_out: wp.array(dtype=wp.float64),
+):
     """stats_out[0] = deepest penetration (m), stats_out[1] and stats_out[3] += pairs in contact,
     stats_out[2] += their normal force (N)."""
     i, o = wp.tid()
     b = object_body[o]
-    p = wp.transpose(body_rot[b]) * (x[skin_nodes[i]] - body_com[b])
+    p = wp.transpose(body_rot_in[b]) * (x_in[skin_nodes[i]] - body_com_in[b])
     depth = -shape_sdf(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
     if depth > wp.float64(0.0):
         wp.atomic_max(stats_out, 0, depth)

@@ -29,18 +29,26 @@ OBJECT_PAIR_HESSIAN_BLOCKS = 16
 
 @wp.func
 def _pair_geometry(
-    k: int, pair_sample: wp.array(dtype=int), pair_object: wp.array(dtype=int), sample_body: wp.array(dtype=int),
-    sample_local: wp.array(dtype=wp.vec3d), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
-    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
-    body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
-):  # fmt: skip
+    k: int,
+    pair_sample: wp.array(dtype=int),
+    pair_object: wp.array(dtype=int),
+    sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d),
+    object_body: wp.array(dtype=int),
+    shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d),
+    shape_mesh: wp.array(dtype=wp.uint64),
+    shape_offset: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+):
     """(depth (m, positive inside), world normal of B's surface, a = R_A r_s, d = p - c_B, B's rotation)."""
     s = pair_sample[k]
     o = pair_object[k]
-    a = body_rot[sample_body[s]] * sample_local[s]
+    a = body_rot_in[sample_body[s]] * sample_local[s]
     b = object_body[o]
-    R = body_rot[b]
-    d = body_com[sample_body[s]] + a - body_com[b]
+    R = body_rot_in[b]
+    d = body_com_in[sample_body[s]] + a - body_com_in[b]
     local = wp.transpose(R) * d - shape_offset[o]
     depth = -shape_sdf(shape_kind[o], shape_size[o], shape_mesh[o], local)
     n = R * shape_normal(shape_kind[o], shape_size[o], shape_mesh[o], local)
@@ -49,20 +57,35 @@ def _pair_geometry(
 
 @wp.kernel
 def object_pair_lag(
-    pair_sample: wp.array(dtype=int), pair_object: wp.array(dtype=int), sample_body: wp.array(dtype=int),
-    sample_local: wp.array(dtype=wp.vec3d), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
-    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
-    stiffness: wp.array(dtype=wp.float64), eps: wp.float64, body_com: wp.array(dtype=wp.vec3d),
-    body_rot: wp.array(dtype=wp.mat33d), normal_force_in: wp.array(dtype=wp.float64), anchor_in: wp.array(dtype=wp.vec3d),
-    normal_force_out: wp.array(dtype=wp.float64), normal_out: wp.array(dtype=wp.vec3d), anchor_out: wp.array(dtype=wp.vec3d),
-):  # fmt: skip
+    # Model:
+    pair_sample: wp.array(dtype=int),
+    pair_object: wp.array(dtype=int),
+    sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d),
+    object_body: wp.array(dtype=int),
+    shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d),
+    shape_mesh: wp.array(dtype=wp.uint64),
+    shape_offset: wp.array(dtype=wp.vec3d),
+    stiffness: wp.array(dtype=wp.float64),
+    eps: wp.float64,
+    # Data in:
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    normal_force_in: wp.array(dtype=wp.float64),
+    anchor_in: wp.array(dtype=wp.vec3d),
+    # Data out:
+    normal_force_out: wp.array(dtype=wp.float64),
+    normal_out: wp.array(dtype=wp.vec3d),
+    anchor_out: wp.array(dtype=wp.vec3d),
+):
     """At the start of a frame, per pair: normal force, normal and friction anchor (kept, or dragged
     behind by :func:`kernels.friction.slide_anchor`, if the pair was in contact at the last frame's
     start too (``_in``); else B's material point under the sample)."""
     k = wp.tid()
     depth, n, a, d, R = _pair_geometry(
         k, pair_sample, pair_object, sample_body, sample_local, object_body, shape_kind, shape_size, shape_mesh,
-        shape_offset, body_com, body_rot,
+        shape_offset, body_com_in, body_rot_in,
     )  # fmt: skip
     lam = stiffness[pair_sample[k]] * wp.max(depth, wp.float64(0.0))
     if lam > wp.float64(0.0) and normal_force_in[k] > wp.float64(0.0):
@@ -75,18 +98,30 @@ def object_pair_lag(
 
 @wp.func
 def _pair_terms(
-    k: int, pair_sample: wp.array(dtype=int), pair_object: wp.array(dtype=int), sample_body: wp.array(dtype=int),
-    sample_local: wp.array(dtype=wp.vec3d), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
-    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
-    stiffness: wp.array(dtype=wp.float64), friction: wp.array(dtype=wp.float64), eps: wp.float64,
-    normal_force: wp.array(dtype=wp.float64), lag_normal: wp.array(dtype=wp.vec3d), anchor: wp.array(dtype=wp.vec3d),
-    body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
-):  # fmt: skip
+    k: int,
+    pair_sample: wp.array(dtype=int),
+    pair_object: wp.array(dtype=int),
+    sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d),
+    object_body: wp.array(dtype=int),
+    shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d),
+    shape_mesh: wp.array(dtype=wp.uint64),
+    shape_offset: wp.array(dtype=wp.vec3d),
+    stiffness: wp.array(dtype=wp.float64),
+    friction: wp.array(dtype=wp.float64),
+    eps: wp.float64,
+    normal_force_in: wp.array(dtype=wp.float64),
+    normal_in: wp.array(dtype=wp.vec3d),
+    anchor_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+):
     """Energy (J), the world gradient and Gauss–Newton Hessian of the penalty (``fn``, ``Kn``) and of
     friction (``ff``, ``Kf``), the sample's lever ``a``, and B's levers for each (``d``, ``l``)."""
     depth, n, a, d, R = _pair_geometry(
         k, pair_sample, pair_object, sample_body, sample_local, object_body, shape_kind, shape_size, shape_mesh,
-        shape_offset, body_com, body_rot,
+        shape_offset, body_com_in, body_rot_in,
     )  # fmt: skip
     s = pair_sample[k]
     e = wp.float64(0.0)
@@ -96,12 +131,12 @@ def _pair_terms(
         e = wp.float64(0.5) * stiffness[s] * depth * depth
         fn = -stiffness[s] * depth * n
         Kn = stiffness[s] * wp.outer(n, n)
-    l = R * anchor[k]
+    l = R * anchor_in[k]
     ff = wp.vec3d()
     Kf = wp.mat33d()
-    lam = normal_force[k]
+    lam = normal_force_in[k]
     if lam > wp.float64(0.0):
-        nl = lag_normal[k]
+        nl = normal_in[k]
         T = wp.identity(3, dtype=wp.float64) - wp.outer(nl, nl)
         ef, ff, Kf = friction_terms(T * (d - l), T, friction[k] * lam, eps)
         e += ef
@@ -122,35 +157,66 @@ def _jacobian(slot: int, a: wp.vec3d, lever: wp.vec3d):
 
 @wp.kernel
 def object_pair_energy(
-    pair_sample: wp.array(dtype=int), pair_object: wp.array(dtype=int), sample_body: wp.array(dtype=int),
-    sample_local: wp.array(dtype=wp.vec3d), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
-    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
-    stiffness: wp.array(dtype=wp.float64), friction: wp.array(dtype=wp.float64), eps: wp.float64,
-    normal_force: wp.array(dtype=wp.float64), lag_normal: wp.array(dtype=wp.vec3d), anchor: wp.array(dtype=wp.vec3d),
-    body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d), energy_out: wp.array(dtype=wp.float64),
-):  # fmt: skip
+    # Model:
+    pair_sample: wp.array(dtype=int),
+    pair_object: wp.array(dtype=int),
+    sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d),
+    object_body: wp.array(dtype=int),
+    shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d),
+    shape_mesh: wp.array(dtype=wp.uint64),
+    shape_offset: wp.array(dtype=wp.vec3d),
+    stiffness: wp.array(dtype=wp.float64),
+    friction: wp.array(dtype=wp.float64),
+    eps: wp.float64,
+    # Data in:
+    normal_force_in: wp.array(dtype=wp.float64),
+    normal_in: wp.array(dtype=wp.vec3d),
+    anchor_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    # Data out:
+    energy_out: wp.array(dtype=wp.float64),
+):
     e, fn, Kn, ff, Kf, a, d, l = _pair_terms(
         wp.tid(), pair_sample, pair_object, sample_body, sample_local, object_body, shape_kind, shape_size, shape_mesh,
-        shape_offset, stiffness, friction, eps, normal_force, lag_normal, anchor, body_com, body_rot,
+        shape_offset, stiffness, friction, eps, normal_force_in, normal_in, anchor_in, body_com_in, body_rot_in,
     )  # fmt: skip
     wp.atomic_add(energy_out, 0, e)
 
 
 @wp.kernel
 def object_pair_gradient_hessian(
-    pair_sample: wp.array(dtype=int), pair_object: wp.array(dtype=int), sample_body: wp.array(dtype=int),
-    sample_local: wp.array(dtype=wp.vec3d), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
-    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
-    stiffness: wp.array(dtype=wp.float64), friction: wp.array(dtype=wp.float64), eps: wp.float64,
-    normal_force: wp.array(dtype=wp.float64), lag_normal: wp.array(dtype=wp.vec3d), anchor: wp.array(dtype=wp.vec3d),
-    body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d), n_nodes: int,
-    grad_out: wp.array(dtype=wp.vec3d), hess_out: wp.array(dtype=wp.mat33d),
-):  # fmt: skip
+    # Model:
+    pair_sample: wp.array(dtype=int),
+    pair_object: wp.array(dtype=int),
+    sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d),
+    object_body: wp.array(dtype=int),
+    shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d),
+    shape_mesh: wp.array(dtype=wp.uint64),
+    shape_offset: wp.array(dtype=wp.vec3d),
+    stiffness: wp.array(dtype=wp.float64),
+    friction: wp.array(dtype=wp.float64),
+    eps: wp.float64,
+    n_nodes: int,
+    # Data in:
+    normal_force_in: wp.array(dtype=wp.float64),
+    normal_in: wp.array(dtype=wp.vec3d),
+    anchor_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    # Data out:
+    grad_out: wp.array(dtype=wp.vec3d),
+    hess_out: wp.array(dtype=wp.mat33d),
+):
     """Gradient into both bodies' blocks; 16 Gauss–Newton Hessian blocks per pair."""
     k = wp.tid()
     e, fn, Kn, ff, Kf, a, d, l = _pair_terms(
         k, pair_sample, pair_object, sample_body, sample_local, object_body, shape_kind, shape_size, shape_mesh,
-        shape_offset, stiffness, friction, eps, normal_force, lag_normal, anchor, body_com, body_rot,
+        shape_offset, stiffness, friction, eps, normal_force_in, normal_in, anchor_in, body_com_in, body_rot_in,
     )  # fmt: skip
     ta = n_nodes + 2 * sample_body[pair_sample[k]]
     tb = n_nodes + 2 * object_body[pair_object[k]]
@@ -168,18 +234,29 @@ def object_pair_gradient_hessian(
 
 @wp.kernel
 def object_pair_penetration(
-    pair_sample: wp.array(dtype=int), pair_object: wp.array(dtype=int), sample_body: wp.array(dtype=int),
-    sample_local: wp.array(dtype=wp.vec3d), object_body: wp.array(dtype=int), shape_kind: wp.array(dtype=int),
-    shape_size: wp.array(dtype=wp.vec3d), shape_mesh: wp.array(dtype=wp.uint64), shape_offset: wp.array(dtype=wp.vec3d),
-    stiffness: wp.array(dtype=wp.float64), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d),
+    # Model:
+    pair_sample: wp.array(dtype=int),
+    pair_object: wp.array(dtype=int),
+    sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d),
+    object_body: wp.array(dtype=int),
+    shape_kind: wp.array(dtype=int),
+    shape_size: wp.array(dtype=wp.vec3d),
+    shape_mesh: wp.array(dtype=wp.uint64),
+    shape_offset: wp.array(dtype=wp.vec3d),
+    stiffness: wp.array(dtype=wp.float64),
+    # Data in:
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    # Data out:
     stats_out: wp.array(dtype=wp.float64),
-):  # fmt: skip
+):
     """stats_out[0] = deepest sample inside another object (m), stats_out[1] += pairs in contact,
     stats_out[2] += their normal force (N)."""
     k = wp.tid()
     depth, n, a, d, R = _pair_geometry(
         k, pair_sample, pair_object, sample_body, sample_local, object_body, shape_kind, shape_size, shape_mesh,
-        shape_offset, body_com, body_rot,
+        shape_offset, body_com_in, body_rot_in,
     )  # fmt: skip
     if depth > wp.float64(0.0):
         wp.atomic_max(stats_out, 0, depth)

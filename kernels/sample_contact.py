@@ -71,6 +71,7 @@ def closest_on_triangle(p: wp.vec3d, a: wp.vec3d, b: wp.vec3d, c: wp.vec3d):
 
 @wp.kernel
 def sample_lag(
+    # Model:
     sample_body: wp.array(dtype=int),
     sample_local: wp.array(dtype=wp.vec3d),
     skin_nodes: wp.array(dtype=int),
@@ -78,15 +79,17 @@ def sample_lag(
     node_faces: wp.array(dtype=int),
     faces: wp.array(dtype=wp.vec3i),
     margin: wp.float64,
-    x: wp.array(dtype=wp.vec3d),
-    body_com: wp.array(dtype=wp.vec3d),
-    body_rot: wp.array(dtype=wp.mat33d),
     stiffness: wp.float64,
     eps: wp.float64,
+    # Data in:
+    x_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
     face_in: wp.array(dtype=int),
     weights_in: wp.array(dtype=wp.vec3d),
     normal_force_in: wp.array(dtype=wp.float64),
     anchor_offset_in: wp.array(dtype=wp.vec3d),
+    # Data out:
     face_out: wp.array(dtype=int),
     normal_out: wp.array(dtype=wp.vec3d),
     weights_out: wp.array(dtype=wp.vec3d),
@@ -100,17 +103,17 @@ def sample_lag(
     sample's own offset (no pull). A sample with no triangle gets zeros."""
     s = wp.tid()
     b = sample_body[s]
-    p = body_com[b] + body_rot[b] * sample_local[s]
+    p = body_com_in[b] + body_rot_in[b] * sample_local[s]
     anchored = face_in[s] >= 0 and normal_force_in[s] > wp.float64(0.0)
     anchor = p
     if anchored:
         f = faces[face_in[s]]
         w = weights_in[s]
-        anchor = w[0] * x[f[0]] + w[1] * x[f[1]] + w[2] * x[f[2]] + anchor_offset_in[s]
+        anchor = w[0] * x_in[f[0]] + w[1] * x_in[f[1]] + w[2] * x_in[f[2]] + anchor_offset_in[s]
     best = int(-1)
     best_d2 = margin * margin
     for k in range(skin_nodes.shape[0]):
-        d = x[skin_nodes[k]] - p
+        d = x_in[skin_nodes[k]] - p
         d2 = wp.dot(d, d)
         if d2 < best_d2:
             best_d2 = d2
@@ -127,9 +130,9 @@ def sample_lag(
     q_best = wp.vec3d()
     for j in range(node_face_offsets[best], node_face_offsets[best + 1]):
         f = faces[node_faces[j]]
-        xa = x[f[0]]
-        xb = x[f[1]]
-        xc = x[f[2]]
+        xa = x_in[f[0]]
+        xb = x_in[f[1]]
+        xc = x_in[f[2]]
         w = closest_on_triangle(p, xa, xb, xc)
         q = w[0] * xa + w[1] * xb + w[2] * xc
         d2 = wp.dot(p - q, p - q)
@@ -154,36 +157,58 @@ def sample_lag(
 
 
 @wp.func
-def _gap(s: int, sample_body: wp.array(dtype=int), sample_local: wp.array(dtype=wp.vec3d), faces: wp.array(dtype=wp.vec3i),
-         face: wp.array(dtype=int), normal: wp.array(dtype=wp.vec3d), weights: wp.array(dtype=wp.vec3d),
-         x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d)):  # fmt: skip
+def _gap(
+    s: int,
+    sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d),
+    faces: wp.array(dtype=wp.vec3i),
+    face_in: wp.array(dtype=int),
+    normal_in: wp.array(dtype=wp.vec3d),
+    weights_in: wp.array(dtype=wp.vec3d),
+    x_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+):
     b = sample_body[s]
-    f = faces[face[s]]
-    w = weights[s]
-    q = w[0] * x[f[0]] + w[1] * x[f[1]] + w[2] * x[f[2]]
-    a = body_rot[b] * sample_local[s]
-    offset = body_com[b] + a - q
-    return wp.dot(normal[s], offset), a, offset
+    f = faces[face_in[s]]
+    w = weights_in[s]
+    q = w[0] * x_in[f[0]] + w[1] * x_in[f[1]] + w[2] * x_in[f[2]]
+    a = body_rot_in[b] * sample_local[s]
+    offset = body_com_in[b] + a - q
+    return wp.dot(normal_in[s], offset), a, offset
 
 
 @wp.kernel
 def sample_energy(
-    sample_body: wp.array(dtype=int), sample_local: wp.array(dtype=wp.vec3d), faces: wp.array(dtype=wp.vec3i),
-    face: wp.array(dtype=int), normal: wp.array(dtype=wp.vec3d), weights: wp.array(dtype=wp.vec3d),
-    normal_force: wp.array(dtype=wp.float64), anchor_offset: wp.array(dtype=wp.vec3d),
-    friction: wp.array(dtype=wp.float64), stiffness: wp.float64, eps: wp.float64, x: wp.array(dtype=wp.vec3d),
-    body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d), energy_out: wp.array(dtype=wp.float64),
-):  # fmt: skip
+    # Model:
+    sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d),
+    faces: wp.array(dtype=wp.vec3i),
+    friction: wp.array(dtype=wp.float64),
+    stiffness: wp.float64,
+    eps: wp.float64,
+    # Data in:
+    face_in: wp.array(dtype=int),
+    normal_in: wp.array(dtype=wp.vec3d),
+    weights_in: wp.array(dtype=wp.vec3d),
+    normal_force_in: wp.array(dtype=wp.float64),
+    anchor_offset_in: wp.array(dtype=wp.vec3d),
+    x_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    # Data out:
+    energy_out: wp.array(dtype=wp.float64),
+):
     s = wp.tid()
-    if face[s] < 0:
+    if face_in[s] < 0:
         return
-    g, a, offset = _gap(s, sample_body, sample_local, faces, face, normal, weights, x, body_com, body_rot)
+    g, a, offset = _gap(s, sample_body, sample_local, faces, face_in, normal_in, weights_in, x_in, body_com_in, body_rot_in)
     e = wp.float64(0.0)
     if g < wp.float64(0.0):
         e = wp.float64(0.5) * stiffness * g * g
-    lam = normal_force[s]
+    lam = normal_force_in[s]
     if lam > wp.float64(0.0):
-        u = _slip(normal[s], offset, anchor_offset[s])
+        u = _slip(normal_in[s], offset, anchor_offset_in[s])
         e += friction[s] * lam * friction_f0(wp.length(u), eps)
     wp.atomic_add(energy_out, 0, e)
 
@@ -223,39 +248,56 @@ def _add_block(values: wp.array(dtype=wp.mat33d), offsets: wp.array(dtype=int), 
 
 @wp.kernel
 def sample_gradient_hessian(
-    sample_body: wp.array(dtype=int), sample_local: wp.array(dtype=wp.vec3d), faces: wp.array(dtype=wp.vec3i),
-    face: wp.array(dtype=int), normal: wp.array(dtype=wp.vec3d), weights: wp.array(dtype=wp.vec3d),
-    normal_force: wp.array(dtype=wp.float64), anchor_offset: wp.array(dtype=wp.vec3d),
-    friction: wp.array(dtype=wp.float64), stiffness: wp.float64, eps: wp.float64, x: wp.array(dtype=wp.vec3d),
-    body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d), n_nodes: int,
-    grad_out: wp.array(dtype=wp.vec3d), add_blocks: int, bsr_offsets: wp.array(dtype=int),
-    bsr_columns: wp.array(dtype=int), bsr_values: wp.array(dtype=wp.mat33d),
-):  # fmt: skip
+    # Model:
+    sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d),
+    faces: wp.array(dtype=wp.vec3i),
+    friction: wp.array(dtype=wp.float64),
+    stiffness: wp.float64,
+    eps: wp.float64,
+    n_nodes: int,
+    # Data in:
+    face_in: wp.array(dtype=int),
+    normal_in: wp.array(dtype=wp.vec3d),
+    weights_in: wp.array(dtype=wp.vec3d),
+    normal_force_in: wp.array(dtype=wp.float64),
+    anchor_offset_in: wp.array(dtype=wp.vec3d),
+    x_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    # In:
+    add_blocks: int,
+    bsr_offsets: wp.array(dtype=int),
+    bsr_columns: wp.array(dtype=int),
+    # Data out:
+    grad_out: wp.array(dtype=wp.vec3d),
+    bsr_values_out: wp.array(dtype=wp.mat33d),
+):
     """Gradient into the body's and the triangle's blocks; Gauss–Newton blocks added into the matrix
     if ``add_blocks`` (not when the solver reuses an earlier iteration's matrix).
 
     Both parts act on the sample's offset from its triangle point ``o = p - sum b_m x_m``, whose
-    Jacobian per unknown block is ``I`` (body translation), ``-[a]x`` (rotation), ``-b_m I`` (node m)."""
+    Jacobian per unknown block is ``I`` (body translation), ``-[a]x_in`` (rotation), ``-b_m I`` (node m)."""
     s = wp.tid()
-    if face[s] < 0:
+    if face_in[s] < 0:
         return
-    g, a, offset = _gap(s, sample_body, sample_local, faces, face, normal, weights, x, body_com, body_rot)
-    n = normal[s]
+    g, a, offset = _gap(s, sample_body, sample_local, faces, face_in, normal_in, weights_in, x_in, body_com_in, body_rot_in)
+    n = normal_in[s]
     f = wp.vec3d()  # gradient w.r.t. the offset
     K = wp.mat33d()
     if g < wp.float64(0.0):
         f = stiffness * g * n
         K = stiffness * wp.outer(n, n)
-    lam = normal_force[s]
+    lam = normal_force_in[s]
     if lam > wp.float64(0.0):
         T = wp.identity(3, dtype=wp.float64) - wp.outer(n, n)
-        ef, ff, Kf = friction_terms(_slip(n, offset, anchor_offset[s]), T, friction[s] * lam, eps)
+        ef, ff, Kf = friction_terms(_slip(n, offset, anchor_offset_in[s]), T, friction[s] * lam, eps)
         f = f + ff
         K = K + Kf
     if wp.length(f) == wp.float64(0.0) and K[0, 0] == wp.float64(0.0) and K[1, 1] == wp.float64(0.0) and K[2, 2] == wp.float64(0.0):
         return
-    tri = faces[face[s]]
-    w3 = weights[s]
+    tri = faces[face_in[s]]
+    w3 = weights_in[s]
     t_dof = n_nodes + 2 * sample_body[s]
     dofs = vec5i(t_dof, t_dof + 1, tri[0], tri[1], tri[2])
     for i in range(5):
@@ -264,31 +306,44 @@ def sample_gradient_hessian(
         if add_blocks == 0:
             continue
         for j in range(5):
-            _add_block(bsr_values, bsr_offsets, bsr_columns, dofs[i], dofs[j], wp.transpose(Ji) * K * _offset_jacobian(j, a, w3))
+            _add_block(bsr_values_out, bsr_offsets, bsr_columns, dofs[i], dofs[j], wp.transpose(Ji) * K * _offset_jacobian(j, a, w3))
 
 
 @wp.kernel
 def sample_step_bound(
-    sample_body: wp.array(dtype=int), sample_local: wp.array(dtype=wp.vec3d), faces: wp.array(dtype=wp.vec3i),
-    face: wp.array(dtype=int), normal: wp.array(dtype=wp.vec3d), weights: wp.array(dtype=wp.vec3d),
-    first_object_body: int, allowance: wp.array(dtype=wp.float64), x: wp.array(dtype=wp.vec3d),
-    body_com: wp.array(dtype=wp.vec3d), body_rot: wp.array(dtype=wp.mat33d), step: wp.array(dtype=wp.vec3d),
-    n_nodes: int, alpha_out: wp.array(dtype=wp.float64),
-):  # fmt: skip
+    # Model:
+    sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d),
+    faces: wp.array(dtype=wp.vec3i),
+    first_object_body: int,
+    allowance: wp.array(dtype=wp.float64),
+    n_nodes: int,
+    # Data in:
+    face_in: wp.array(dtype=int),
+    normal_in: wp.array(dtype=wp.vec3d),
+    weights_in: wp.array(dtype=wp.vec3d),
+    x_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    # In:
+    step: wp.array(dtype=wp.vec3d),
+    # Data out:
+    alpha_out: wp.array(dtype=wp.float64),
+):
     """Lower ``alpha_out[0]`` so that no sample outside the skin moves, relative to its triangle point,
     farther than its distance from it plus the object's ``allowance``: an object's corner cannot pass
     between skin nodes into the hand in one step (the node bound, kernels/object_contact.py, only
     keeps nodes out of objects). The motion is first order in the rotation; a sample already inside
     is left to the penalty."""
     s = wp.tid()
-    if face[s] < 0:
+    if face_in[s] < 0:
         return
-    _lagged_gap, a, offset = _gap(s, sample_body, sample_local, faces, face, normal, weights, x, body_com, body_rot)
+    _lagged_gap, a, offset = _gap(s, sample_body, sample_local, faces, face_in, normal_in, weights_in, x_in, body_com_in, body_rot_in)
     b = sample_body[s]
-    f = faces[face[s]]
-    w = weights[s]
-    # Inside or outside by the triangle's current normal (the lagged one steers the penalty).
-    if wp.dot(wp.cross(x[f[1]] - x[f[0]], x[f[2]] - x[f[0]]), offset) < wp.float64(0.0):
+    f = faces[face_in[s]]
+    w = weights_in[s]
+    # Inside or outside by the triangle's current normal_in (the lagged one steers the penalty).
+    if wp.dot(wp.cross(x_in[f[1]] - x_in[f[0]], x_in[f[2]] - x_in[f[0]]), offset) < wp.float64(0.0):
         return
     room = wp.length(offset) + allowance[b - first_object_body]
     t_dof = n_nodes + 2 * b
@@ -300,17 +355,27 @@ def sample_step_bound(
 
 @wp.kernel
 def sample_penetration(
-    sample_body: wp.array(dtype=int), sample_local: wp.array(dtype=wp.vec3d), faces: wp.array(dtype=wp.vec3i),
-    face: wp.array(dtype=int), normal: wp.array(dtype=wp.vec3d), weights: wp.array(dtype=wp.vec3d),
-    stiffness: wp.float64, x: wp.array(dtype=wp.vec3d), body_com: wp.array(dtype=wp.vec3d),
-    body_rot: wp.array(dtype=wp.mat33d), stats_out: wp.array(dtype=wp.float64),
-):  # fmt: skip
+    # Model:
+    sample_body: wp.array(dtype=int),
+    sample_local: wp.array(dtype=wp.vec3d),
+    faces: wp.array(dtype=wp.vec3i),
+    stiffness: wp.float64,
+    # Data in:
+    face_in: wp.array(dtype=int),
+    normal_in: wp.array(dtype=wp.vec3d),
+    weights_in: wp.array(dtype=wp.vec3d),
+    x_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    # Data out:
+    stats_out: wp.array(dtype=wp.float64),
+):
     """stats_out[0] = deepest sample below its skin triangle (m), stats_out[1] and stats_out[3] +=
-    samples in contact, stats_out[2] += their normal force (N)."""
+    samples in contact, stats_out[2] += their normal_in force (N)."""
     s = wp.tid()
-    if face[s] < 0:
+    if face_in[s] < 0:
         return
-    g, a, offset = _gap(s, sample_body, sample_local, faces, face, normal, weights, x, body_com, body_rot)
+    g, a, offset = _gap(s, sample_body, sample_local, faces, face_in, normal_in, weights_in, x_in, body_com_in, body_rot_in)
     if g < wp.float64(0.0):
         wp.atomic_max(stats_out, 0, -g)
         wp.atomic_add(stats_out, 1, wp.float64(1.0))

@@ -128,12 +128,14 @@ def slot_jacobian(slot: int, lever_a: wp.vec3d, lever_b: wp.vec3d):
 
 @wp.kernel
 def spring_pattern(
+    # Model:
     kind_a: wp.array(dtype=int),
     index_a: wp.array(dtype=int),
     kind_b: wp.array(dtype=int),
     index_b: wp.array(dtype=int),
     hess_offset: wp.array(dtype=int),
     n_nodes: int,
+    # Out:
     rows_out: wp.array(dtype=int),
     cols_out: wp.array(dtype=int),
 ):
@@ -164,17 +166,18 @@ def spring_energy_at(
     index_b: wp.array(dtype=int),
     local_b: wp.array(dtype=wp.vec3d),
     stiffness: wp.array(dtype=wp.float64),
-    x: wp.array(dtype=wp.vec3d),
-    body_com: wp.array(dtype=wp.vec3d),
-    body_rot: wp.array(dtype=wp.mat33d),
+    x_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
 ) -> wp.float64:
     """Spring ``s``'s energy (J)."""
-    d = spring_stretch(kind_a[s], index_a[s], local_a[s], kind_b[s], index_b[s], local_b[s], x, body_com, body_rot)
+    d = spring_stretch(kind_a[s], index_a[s], local_a[s], kind_b[s], index_b[s], local_b[s], x_in, body_com_in, body_rot_in)
     return wp.float64(0.5) * stiffness[s] * wp.dot(d, d)
 
 
 @wp.kernel
 def spring_energy(
+    # Model:
     kind_a: wp.array(dtype=int),
     index_a: wp.array(dtype=int),
     local_a: wp.array(dtype=wp.vec3d),
@@ -182,17 +185,20 @@ def spring_energy(
     index_b: wp.array(dtype=int),
     local_b: wp.array(dtype=wp.vec3d),
     stiffness: wp.array(dtype=wp.float64),
-    x: wp.array(dtype=wp.vec3d),
-    body_com: wp.array(dtype=wp.vec3d),
-    body_rot: wp.array(dtype=wp.mat33d),
+    # Data in:
+    x_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    # Data out:
     energy_out: wp.array(dtype=wp.float64),
 ):
-    e = spring_energy_at(wp.tid(), kind_a, index_a, local_a, kind_b, index_b, local_b, stiffness, x, body_com, body_rot)
+    e = spring_energy_at(wp.tid(), kind_a, index_a, local_a, kind_b, index_b, local_b, stiffness, x_in, body_com_in, body_rot_in)
     wp.atomic_add(energy_out, 0, e)
 
 
 @wp.kernel
 def spring_gradient_hessian(
+    # Model:
     kind_a: wp.array(dtype=int),
     index_a: wp.array(dtype=int),
     local_a: wp.array(dtype=wp.vec3d),
@@ -200,12 +206,15 @@ def spring_gradient_hessian(
     index_b: wp.array(dtype=int),
     local_b: wp.array(dtype=wp.vec3d),
     stiffness: wp.array(dtype=wp.float64),
-    x: wp.array(dtype=wp.vec3d),
-    body_com: wp.array(dtype=wp.vec3d),
-    body_rot: wp.array(dtype=wp.mat33d),
     hess_offset: wp.array(dtype=int),
     n_nodes: int,
+    # Data in:
+    x_in: wp.array(dtype=wp.vec3d),
+    body_com_in: wp.array(dtype=wp.vec3d),
+    body_rot_in: wp.array(dtype=wp.mat33d),
+    # In:
     project_spd: int,
+    # Data out:
     grad_out: wp.array(dtype=wp.vec3d),
     hess_out: wp.array(dtype=wp.mat33d),
 ):
@@ -214,10 +223,10 @@ def spring_gradient_hessian(
     ka = kind_a[s]
     kb = kind_b[s]
     k = stiffness[s]
-    d = spring_stretch(ka, index_a[s], local_a[s], kb, index_b[s], local_b[s], x, body_com, body_rot)
+    d = spring_stretch(ka, index_a[s], local_a[s], kb, index_b[s], local_b[s], x_in, body_com_in, body_rot_in)
     f = k * d  # gradient with respect to p_A (and -f with respect to p_B)
-    lever_a = endpoint_lever(ka, index_a[s], local_a[s], body_rot)
-    lever_b = endpoint_lever(kb, index_b[s], local_b[s], body_rot)
+    lever_a = endpoint_lever(ka, index_a[s], local_a[s], body_rot_in)
+    lever_b = endpoint_lever(kb, index_b[s], local_b[s], body_rot_in)
     for i in range(4):
         dof = slot_dof(i, ka, index_a[s], kb, index_b[s], n_nodes)
         if dof >= 0:

@@ -16,16 +16,16 @@ def tet_terms(x: np.ndarray, rest: np.ndarray, tets: np.ndarray, project: bool =
     energy = wp.zeros(1, dtype=wp.float64, device="cpu")
     grad = wp.zeros(len(x), dtype=wp.vec3d, device="cpu")
     blocks = wp.zeros(len(tets) * elasticity.TET_HESSIAN_BLOCKS, dtype=wp.mat33d, device="cpu")
-    mesh = [
-        wp.array(x, dtype=wp.vec3d, device="cpu"),
+    x_in = wp.array(x, dtype=wp.vec3d, device="cpu")
+    model = [
         wp.array(tets, dtype=wp.vec4i, device="cpu"),
         wp.array(np.linalg.inv(dm), dtype=wp.mat33d, device="cpu"),
         wp.array(np.linalg.det(dm) / 6.0, dtype=wp.float64, device="cpu"),
         MU,
         LAM,
     ]
-    wp.launch(elasticity.tet_energy, len(tets), [*mesh, energy], device="cpu")
-    wp.launch(elasticity.tet_gradient_hessian, len(tets), [*mesh, int(project), grad, blocks], device="cpu")
+    wp.launch(elasticity.tet_energy, len(tets), [*model, x_in, energy], device="cpu")
+    wp.launch(elasticity.tet_gradient_hessian, len(tets), [*model, x_in, int(project), grad, blocks], device="cpu")
     H = np.zeros((3 * len(x), 3 * len(x)))
     b = blocks.numpy().reshape(len(tets), 4, 4, 3, 3)
     for t, tet in enumerate(tets):
@@ -106,7 +106,7 @@ def test_inverted_tets_are_counted():
     x = rest.copy()
     x[3, 2] = -0.004
     count = wp.zeros(1, dtype=int, device="cpu")
-    wp.launch(elasticity.count_inverted, len(tets), [wp.array(x, dtype=wp.vec3d, device="cpu"), wp.array(tets, dtype=wp.vec4i, device="cpu"), count], device="cpu")
+    wp.launch(elasticity.count_inverted, len(tets), [wp.array(tets, dtype=wp.vec4i, device="cpu"), wp.array(x, dtype=wp.vec3d, device="cpu"), count], device="cpu")
     assert count.numpy()[0] == 1
 
 

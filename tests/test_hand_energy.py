@@ -33,8 +33,7 @@ def test_one_launch_sums_every_term_of_the_hand_and_the_floor(hand):
         terms.append(out.numpy()[0])
     assert all(e > 0.0 for e in terms), terms
     counts = [t.count for t in fused]
-    one = FusedHandEnergy(fused)
-    inputs = [s.x, s.com, s.rot, *one.energy_inputs(s.lagged), *one.constants]
+    inputs = [*FusedHandEnergy(fused).energy_inputs(), s.x, s.com, s.rot, *s.lagged["floor"]]
 
     def one_launch(counts):  # CUDA's path, a thread per block here
         total = wp.zeros(1, dtype=wp.float64, device=DEV)

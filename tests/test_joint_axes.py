@@ -28,7 +28,7 @@ def evaluate(terms, rot, project=False):
     n_blocks = N_NODES + 2 * len(rot)
     grad = wp.zeros(n_blocks, dtype=wp.vec3d, device=dev)
     hess = wp.zeros(4 * n, dtype=wp.mat33d, device=dev)
-    wp.launch(joint_axes.axis_gradient_hessian, n, [*args, N_NODES, int(project), grad, hess], device=dev)
+    wp.launch(joint_axes.axis_gradient_hessian, n, [*args[:-1], N_NODES, args[-1], int(project), grad, hess], device=dev)
     H = np.zeros((3 * len(rot), 3 * len(rot)))
     blocks = hess.numpy().reshape(n, 2, 2, 3, 3)
     for t in range(n):

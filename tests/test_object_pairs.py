@@ -56,7 +56,7 @@ def pair_terms(c, com, rot, eps=1e-4):
     wp.launch(object_pair_contact.object_pair_energy, n, [*args, energy], device=DEV)
     grad = wp.zeros(6, dtype=wp.vec3d, device=DEV)
     hess = wp.zeros(16 * n, dtype=wp.mat33d, device=DEV)
-    wp.launch(object_pair_contact.object_pair_gradient_hessian, n, [*args, 0, grad, hess], device=DEV)
+    wp.launch(object_pair_contact.object_pair_gradient_hessian, n, [*args[:12], 0, *args[12:], grad, hess], device=DEV)
     H = np.zeros((18, 18))
     blocks = hess.numpy().reshape(n, 4, 4, 3, 3)
     for k in range(n):

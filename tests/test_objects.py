@@ -36,18 +36,20 @@ def evaluate(case, com, rot, eps=1e-4, project=False):
         wp.array(case["local"], dtype=wp.vec3d, device=dev),
         wp.array(case["k"], dtype=wp.float64, device=dev),
         wp.array(case["mu"], dtype=wp.float64, device=dev),
+        FLOOR,
+        eps,
+    ]
+    data_in = [
         wp.array(case["lam"], dtype=wp.float64, device=dev),
         wp.array(case["start"], dtype=wp.vec3d, device=dev),
         wp.array(com, dtype=wp.vec3d, device=dev),
         wp.array(rot, dtype=wp.mat33d, device=dev),
-        FLOOR,
-        eps,
     ]
     energy = wp.zeros(1, dtype=wp.float64, device=dev)
-    wp.launch(floor_contact.floor_energy, n, [*args, energy], device=dev)
+    wp.launch(floor_contact.floor_energy, n, [*args, *data_in, energy], device=dev)
     grad = wp.zeros(2 * nb, dtype=wp.vec3d, device=dev)
     hess = wp.zeros(4 * n, dtype=wp.mat33d, device=dev)
-    wp.launch(floor_contact.floor_gradient_hessian, n, [*args, 0, int(project), grad, hess], device=dev)
+    wp.launch(floor_contact.floor_gradient_hessian, n, [*args, 0, *data_in, int(project), grad, hess], device=dev)
     H = np.zeros((6 * nb, 6 * nb))
     blocks = hess.numpy().reshape(n, 2, 2, 3, 3)
     for i, b in enumerate(case["body"]):
@@ -271,7 +273,7 @@ def contact_terms(c, x, com, rot, eps=1e-5, k=2000.0):
     n_nodes = len(x)
     grad = wp.zeros(n_nodes + 2 * len(com), dtype=wp.vec3d, device=dev)
     hess = wp.zeros(len(x) * len(com) * 9, dtype=wp.mat33d, device=dev)
-    wp.launch(object_contact.contact_gradient_hessian, shape, [*args, n_nodes, grad, hess], device=dev)
+    wp.launch(object_contact.contact_gradient_hessian, shape, [*args[:9], n_nodes, *args[9:], grad, hess], device=dev)
     return energy.numpy()[0], grad.numpy().ravel(), hess.numpy()
 
 

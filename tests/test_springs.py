@@ -65,7 +65,7 @@ def evaluate(case, state, project=False):
     offsets = wp.array(offsets, dtype=int, device=dev)
     grad = wp.zeros(n_blocks, dtype=wp.vec3d, device=dev)
     hess = wp.zeros(total, dtype=wp.mat33d, device=dev)
-    wp.launch(springs.spring_gradient_hessian, n, [*arrays, offsets, N_NODES, int(project), grad, hess], device=dev)
+    wp.launch(springs.spring_gradient_hessian, n, [*arrays[:7], offsets, N_NODES, *arrays[7:], int(project), grad, hess], device=dev)
     rows = wp.zeros(total, dtype=int, device=dev)
     cols = wp.zeros(total, dtype=int, device=dev)
     wp.launch(springs.spring_pattern, n, [arrays[0], arrays[1], arrays[3], arrays[4], offsets, N_NODES, rows, cols], device=dev)

@@ -280,13 +280,13 @@ class NewtonSolver:
         self._in, self._out = s0, s1 = state_in, state_out
         d, g, dt, n = self.device, self.model.groups, self.dt, self.n_nodes
         targets = self.springs.targets
-        wp.launch(integrator.node_inertia_targets, n, [s0.x, s0.v, dt, self.damping, self.gravity, g["node_inertia"].start, targets], device=d)
+        wp.launch(integrator.node_inertia_targets, n, [dt, self.damping, self.gravity, g["node_inertia"].start, s0.x, s0.v, targets], device=d)
         wp.launch(
             integrator.body_inertia_targets,
             self.n_bodies,
             [
-                s0.com, s0.vel, s0.rot, s0.omega, self.principal_axes, dt, self.body_damping, self.gravity,
-                g["body_inertia"].start, g["body_rot_inertia"].start, targets,
+                self.principal_axes, dt, self.body_damping, self.gravity, g["body_inertia"].start,
+                g["body_rot_inertia"].start, s0.com, s0.vel, s0.rot, s0.omega, targets,
             ],  # fmt: skip
             device=d,
         )
@@ -300,8 +300,8 @@ class NewtonSolver:
             integrator.carried_step,
             n + self.n_bodies,
             [
-                s0.v, s0.vel, s0.omega, s0.v_last, s0.vel_last, s0.omega_last, dt, float(self.settings.start_extrapolation),
-                s0.contact_stats, n, self.direction,
+                dt, float(self.settings.start_extrapolation), n, s0.v, s0.vel, s0.omega, s0.v_last, s0.vel_last,
+                s0.omega_last, s0.contact_stats, self.direction,
             ],  # fmt: skip
             device=d,
         )
@@ -310,7 +310,7 @@ class NewtonSolver:
         wp.launch(
             integrator.apply_step,
             n + self.n_bodies,
-            [s0.x, s0.com, s0.rot, self.direction, self.ls[newton.ALPHA : newton.ALPHA + 1], n, s1.x, s1.com, s1.rot],
+            [n, s0.x, s0.com, s0.rot, self.direction, self.ls[newton.ALPHA : newton.ALPHA + 1], s1.x, s1.com, s1.rot],
             device=d,
         )
         self.cg.counters[linalg.CG_TOTAL : linalg.CG_TOTAL + 1].zero_()
@@ -320,11 +320,11 @@ class NewtonSolver:
         wp.launch(newton.keep_better_start, n + self.n_bodies, [self.ls, n, s0.x, s0.com, s0.rot, s1.x, s1.com, s1.rot], device=d)
         wp.launch(newton.newton_begin, 1, [self.ls, self.nt, self.energy_history], device=d)
         wp.capture_while(self.nt[newton.N_CONTINUE : newton.N_CONTINUE + 1], self._newton_iteration)
-        wp.launch(integrator.finish_nodes, n, [s0.x, s0.v, s1.x, dt, s1.v, s1.v_last], device=d)
+        wp.launch(integrator.finish_nodes, n, [dt, s0.x, s0.v, s1.x, s1.v, s1.v_last], device=d)
         wp.launch(
             integrator.finish_bodies,
             self.n_bodies,
-            [s0.com, s0.rot, s0.vel, s0.omega, s1.com, s1.rot, dt, s1.vel, s1.omega, s1.vel_last, s1.omega_last],
+            [dt, s0.com, s0.rot, s0.vel, s0.omega, s1.com, s1.rot, s1.vel, s1.omega, s1.vel_last, s1.omega_last],
             device=d,
         )
         self.inverted.zero_()

@@ -23,7 +23,7 @@ class ElasticTets(EnergyTerm):
         self.count = len(m.tets)
 
     def energy_inputs(self) -> list:
-        """The arrays after ``x`` as ``kernels.elasticity.tet_energy`` takes them."""
+        """The model's arrays as ``kernels.elasticity.tet_energy`` takes them."""
         return [self.tets, self.dm_inv, self.rest_volume, self.ctx.model.mu, self.ctx.model.lam]
 
     def hessian_pattern(self) -> tuple[np.ndarray, np.ndarray]:
@@ -31,14 +31,14 @@ class ElasticTets(EnergyTerm):
         return np.repeat(tets, 4, axis=1).ravel(), np.tile(tets, (1, 4)).ravel()
 
     def add_energy(self, x, com, rot, lagged, energy_out) -> None:
-        wp.launch(elasticity.tet_energy, self.count, [x, *self.energy_inputs(), energy_out], device=self.ctx.device)
+        wp.launch(elasticity.tet_energy, self.count, [*self.energy_inputs(), x, energy_out], device=self.ctx.device)
 
     def add_gradient(self, x, com, rot, lagged, grad_out, with_hessian) -> None:
         if with_hessian:
-            self.ctx.launch(elasticity.tet_gradient_hessian, self.count, [x, *self.energy_inputs(), 1, grad_out, self.hessian])
+            self.ctx.launch(elasticity.tet_gradient_hessian, self.count, [*self.energy_inputs(), x, 1, grad_out, self.hessian])
         else:
-            self.ctx.launch(elasticity.tet_gradient, self.count, [x, *self.energy_inputs(), grad_out])
+            self.ctx.launch(elasticity.tet_gradient, self.count, [*self.energy_inputs(), x, grad_out])
 
     def count_inverted(self, x, count_out: wp.array) -> None:
         """Add the tets of ``x`` with a non-positive volume to ``count_out[0]``."""
-        wp.launch(elasticity.count_inverted, self.count, [x, self.tets, count_out], device=self.ctx.device)
+        wp.launch(elasticity.count_inverted, self.count, [self.tets, x, count_out], device=self.ctx.device)

@@ -23,9 +23,9 @@ class FloorContact(EnergyTerm):
         d = self.ctx.device
         return FloorLag(wp.zeros(self.count, dtype=wp.float64, device=d), wp.zeros(self.count, dtype=wp.vec3d, device=d))
 
-    def energy_inputs(self, lagged) -> list:
-        """The arrays before the state as ``kernels.floor_contact.floor_energy`` takes them."""
-        return [*self.samples, *lagged[self.name]]
+    def energy_inputs(self) -> list:
+        """The model's arrays and constants as ``kernels.floor_contact.floor_energy`` takes them."""
+        return [*self.samples, self.ctx.floor_height, self.ctx.friction_eps]
 
     def hessian_pattern(self) -> tuple[np.ndarray, np.ndarray]:
         m = self.ctx.model
@@ -34,26 +34,24 @@ class FloorContact(EnergyTerm):
 
     def add_energy(self, x, com, rot, lagged, energy_out) -> None:
         if self.count:
-            c = self.ctx
-            inputs = [*self.energy_inputs(lagged), com, rot, c.floor_height, c.friction_eps, energy_out]
-            wp.launch(floor_contact.floor_energy, self.count, inputs, device=c.device)
+            inputs = [*self.energy_inputs(), *lagged[self.name], com, rot, energy_out]
+            wp.launch(floor_contact.floor_energy, self.count, inputs, device=self.ctx.device)
 
     def add_gradient(self, x, com, rot, lagged, grad_out, with_hessian) -> None:
         if self.count:
-            c = self.ctx
-            inputs = [*self.energy_inputs(lagged), com, rot, c.floor_height, c.friction_eps, c.n_nodes, 1, grad_out, self.hessian]
-            c.launch(floor_contact.floor_gradient_hessian, self.count, inputs)
+            inputs = [*self.energy_inputs(), self.ctx.n_nodes, *lagged[self.name], com, rot, 1, grad_out, self.hessian]
+            self.ctx.launch(floor_contact.floor_gradient_hessian, self.count, inputs)
 
     def update_lag(self, x, com, rot, lagged_in, lagged_out) -> None:
         if self.count:
             c, s = self.ctx, self.samples
-            inputs = [*s.points, s.stiffness, com, rot, c.floor_height, c.friction_eps, *lagged_in[self.name], *lagged_out[self.name]]
+            inputs = [*s.points, s.stiffness, c.floor_height, c.friction_eps, com, rot, *lagged_in[self.name], *lagged_out[self.name]]
             c.launch(floor_contact.floor_lag, self.count, inputs)
 
     def measure(self, x, com, rot, lagged, stats_out, lagged_valid) -> None:
         if self.count:
             c, s = self.ctx, self.samples
-            wp.launch(floor_contact.floor_penetration, self.count, [*s.points, com, rot, s.stiffness, c.floor_height, stats_out], device=c.device)
+            wp.launch(floor_contact.floor_penetration, self.count, [*s.points, s.stiffness, c.floor_height, com, rot, stats_out], device=c.device)
 
     def forget(self, lagged) -> None:
         lagged[self.name].force.zero_()

@@ -31,17 +31,14 @@ class FusedHandEnergy(EnergyTerm):
         self.terms = terms
         self.counts = [t.count for t in terms]
         self.device = terms[0].ctx.device
-        ctx = terms[0].ctx
-        self.constants = [ctx.floor_height, ctx.friction_eps]
 
-    def energy_inputs(self, lagged) -> list:
-        """The four terms' arrays in the kernel's order (the floor's lagged forces and anchors from ``lagged``)."""
-        tets, springs, axes, floor = self.terms
-        return [*tets.energy_inputs(), *springs.energy_inputs(), *axes.energy_inputs(), *floor.energy_inputs(lagged)]
+    def energy_inputs(self) -> list:
+        """The four terms' model arrays and constants in the kernel's order."""
+        return [a for t in self.terms for a in t.energy_inputs()]
 
     def add_energy(self, x, com, rot, lagged, energy_out) -> None:
         blocks = (sum(self.counts) + ENERGY_BLOCK - 1) // ENERGY_BLOCK
-        inputs = [*self.counts, x, com, rot, *self.energy_inputs(lagged), *self.constants, energy_out]
+        inputs = [*self.counts, *self.energy_inputs(), x, com, rot, *lagged[self.terms[3].name], energy_out]
         wp.launch_tiled(hand_energy.hand_energy, dim=[blocks], inputs=inputs, block_dim=ENERGY_BLOCK, device=self.device)
 
 

@@ -30,7 +30,7 @@ class JointAxisTerms(EnergyTerm):
         self.count = len(a.stiffness)
 
     def energy_inputs(self) -> list:
-        """The arrays before ``rot`` as ``kernels.joint_axes.axis_energy`` takes them."""
+        """The model's arrays as ``kernels.joint_axes.axis_energy`` takes them."""
         return list(self.axes)
 
     def hessian_pattern(self) -> tuple[np.ndarray, np.ndarray]:
@@ -43,4 +43,4 @@ class JointAxisTerms(EnergyTerm):
         wp.launch(joint_axes.axis_energy, self.count, [*self.axes, rot, energy_out], device=self.ctx.device)
 
     def add_gradient(self, x, com, rot, lagged, grad_out, with_hessian) -> None:
-        self.ctx.launch(joint_axes.axis_gradient_hessian, self.count, [*self.axes, rot, self.ctx.n_nodes, 1, grad_out, self.hessian])
+        self.ctx.launch(joint_axes.axis_gradient_hessian, self.count, [*self.axes, self.ctx.n_nodes, rot, 1, grad_out, self.hessian])

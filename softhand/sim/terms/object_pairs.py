@@ -31,8 +31,8 @@ class ObjectPairContact(EnergyTerm):
         d, n = self.ctx.device, self.count
         return ContactLag(wp.zeros(n, dtype=wp.float64, device=d), wp.zeros(n, dtype=wp.vec3d, device=d), wp.zeros(n, dtype=wp.vec3d, device=d))
 
-    def _inputs(self, lagged) -> list:
-        return [*self.pairs, self.samples.stiffness, self.friction, self.ctx.friction_eps, *lagged[self.name]]
+    def _model(self) -> list:
+        return [*self.pairs, self.samples.stiffness, self.friction, self.ctx.friction_eps]
 
     def hessian_pattern(self) -> tuple[np.ndarray, np.ndarray]:
         # (A translation, A rotation, B translation, B rotation) squared, row-major.
@@ -43,10 +43,10 @@ class ObjectPairContact(EnergyTerm):
         return np.repeat(slots, 4, axis=1).ravel(), np.tile(slots, (1, 4)).ravel()
 
     def add_energy(self, x, com, rot, lagged, energy_out) -> None:
-        self.ctx.launch(object_pair_contact.object_pair_energy, self.count, [*self._inputs(lagged), com, rot, energy_out])
+        self.ctx.launch(object_pair_contact.object_pair_energy, self.count, [*self._model(), *lagged[self.name], com, rot, energy_out])
 
     def add_gradient(self, x, com, rot, lagged, grad_out, with_hessian) -> None:
-        inputs = [*self._inputs(lagged), com, rot, self.ctx.n_nodes, grad_out, self.hessian]
+        inputs = [*self._model(), self.ctx.n_nodes, *lagged[self.name], com, rot, grad_out, self.hessian]
         self.ctx.launch(object_pair_contact.object_pair_gradient_hessian, self.count, inputs)
 
     def update_lag(self, x, com, rot, lagged_in, lagged_out) -> None:

@@ -44,17 +44,17 @@ class SampleContact(EnergyTerm):
             wp.zeros(n, dtype=wp.float64, device=d), wp.zeros(n, dtype=wp.vec3d, device=d),
         )  # fmt: skip
 
-    def _inputs(self, lagged) -> list:
+    def _model(self) -> list:
         c = self.ctx
-        return [*self.samples.points, self.faces, *lagged[self.name], self.samples.friction, c.contact_stiffness, c.friction_eps]
+        return [*self.samples.points, self.faces, self.samples.friction, c.contact_stiffness, c.friction_eps]
 
     def add_energy(self, x, com, rot, lagged, energy_out) -> None:
-        self.ctx.launch(sample_contact.sample_energy, self.count, [*self._inputs(lagged), x, com, rot, energy_out])
+        self.ctx.launch(sample_contact.sample_energy, self.count, [*self._model(), *lagged[self.name], x, com, rot, energy_out])
 
     def add_to_matrix(self, x, com, rot, lagged, grad_out, matrix, add_blocks) -> None:
         inputs = [
-            *self._inputs(lagged), x, com, rot, self.ctx.n_nodes, grad_out, int(add_blocks),
-            matrix.offsets, matrix.columns, matrix.values,
+            *self._model(), self.ctx.n_nodes, *lagged[self.name], x, com, rot, int(add_blocks),
+            matrix.offsets, matrix.columns, grad_out, matrix.values,
         ]  # fmt: skip
         self.ctx.launch(sample_contact.sample_gradient_hessian, self.count, inputs)
 
@@ -62,22 +62,22 @@ class SampleContact(EnergyTerm):
         c, lag_in = self.ctx, lagged_in[self.name]
         inputs = [
             *self.samples.points, self.skin.pairs.nodes, self.node_face_offsets, self.node_faces, self.faces,
-            SAMPLE_MARGIN, x, com, rot, c.contact_stiffness, c.friction_eps,
+            SAMPLE_MARGIN, c.contact_stiffness, c.friction_eps, x, com, rot,
             lag_in.face, lag_in.weights, lag_in.force, lag_in.anchor, *lagged_out[self.name],
         ]  # fmt: skip
         c.launch(sample_contact.sample_lag, self.count, inputs)
 
     def bound_step(self, x, com, rot, lagged, step, alpha_out) -> None:
         inputs = [
-            *self.samples.points, self.faces, *lagged[self.name].triangle, newton.N_BONES,
-            self.skin.allowance, x, com, rot, step, self.ctx.n_nodes, alpha_out,
+            *self.samples.points, self.faces, newton.N_BONES, self.skin.allowance, self.ctx.n_nodes,
+            *lagged[self.name].triangle, x, com, rot, step, alpha_out,
         ]  # fmt: skip
         self.ctx.launch(sample_contact.sample_step_bound, self.count, inputs)
 
     def measure(self, x, com, rot, lagged, stats_out, lagged_valid) -> None:
         if lagged_valid:
             c = self.ctx
-            inputs = [*self.samples.points, self.faces, *lagged[self.name].triangle, c.contact_stiffness, x, com, rot, stats_out]
+            inputs = [*self.samples.points, self.faces, c.contact_stiffness, *lagged[self.name].triangle, x, com, rot, stats_out]
             wp.launch(sample_contact.sample_penetration, self.count, inputs, device=c.device)
 
     def forget(self, lagged) -> None:

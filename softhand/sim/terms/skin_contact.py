@@ -62,8 +62,9 @@ class SkinObjectContact(EnergyTerm):
         self.ctx.launch(object_contact.contact_energy, self.shape, [*self.pairs, *self._friction(lagged), x, com, rot, energy_out])
 
     def add_gradient(self, x, com, rot, lagged, grad_out, with_hessian) -> None:
-        inputs = [*self.pairs, *self._friction(lagged), x, com, rot, self.ctx.n_nodes, grad_out, self.hessian]
-        self.ctx.launch(object_contact.contact_gradient_hessian, self.shape, inputs)
+        c = self.ctx
+        inputs = [*self.pairs, c.contact_stiffness, c.friction_eps, c.n_nodes, *lagged[self.name], x, com, rot, grad_out, self.hessian]
+        c.launch(object_contact.contact_gradient_hessian, self.shape, inputs)
 
     def update_lag(self, x, com, rot, lagged_in, lagged_out) -> None:
         c, lag_in, lag_out = self.ctx, lagged_in[self.name], lagged_out[self.name]
@@ -71,7 +72,7 @@ class SkinObjectContact(EnergyTerm):
         c.launch(object_contact.contact_lag, self.shape, inputs)
 
     def bound_step(self, x, com, rot, lagged, step, alpha_out) -> None:
-        inputs = [*self.pairs.shapes, self.allowance, x, com, rot, step, self.ctx.n_nodes, alpha_out]
+        inputs = [*self.pairs.shapes, self.allowance, self.ctx.n_nodes, x, com, rot, step, alpha_out]
         self.ctx.launch(object_contact.contact_step_bound, self.shape, inputs)
 
     def measure(self, x, com, rot, lagged, stats_out, lagged_valid) -> None:

@@ -37,7 +37,7 @@ class Springs(EnergyTerm):
         return self.arrays["local_b"]
 
     def energy_inputs(self) -> list:
-        """The arrays before the state as ``kernels.springs.spring_energy`` takes them."""
+        """The model's arrays as ``kernels.springs.spring_energy`` takes them."""
         return [self.arrays[k] for k in ARRAYS]
 
     def hessian_pattern(self) -> tuple[np.ndarray, np.ndarray]:
@@ -56,5 +56,5 @@ class Springs(EnergyTerm):
         wp.launch(springs.spring_energy, self.count, [*self.energy_inputs(), x, com, rot, energy_out], device=self.ctx.device)
 
     def add_gradient(self, x, com, rot, lagged, grad_out, with_hessian) -> None:
-        inputs = [*self.energy_inputs(), x, com, rot, self.hess_offset, self.ctx.n_nodes, 1, grad_out, self.hessian]
+        inputs = [*self.energy_inputs(), self.hess_offset, self.ctx.n_nodes, x, com, rot, 1, grad_out, self.hessian]
         self.ctx.launch(springs.spring_gradient_hessian, self.count, inputs)
