@@ -220,6 +220,94 @@ def _cmd_bench(args: argparse.Namespace) -> None:
         print(f"  {name:12s} {r['median_ms']:6.1f} / {r['p95_ms']:6.1f} / {r['mean_ms']:6.1f}  Newton {r['newton']:.1f}  CG {r['cg']:.0f}{extra}")
 
 
+def _add_demo_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``softhand demo`` (for :func:`_cmd_demo`)."""
+    from softhand.retarget.retargeter import STRATEGIES
+    from softhand.study.scenario import TASKS
+
+    parser.add_argument("--out", default="softhand_demo.usda", help="output .usda or .usdc (its frames go to OUT.frames/)")
+    parser.add_argument("--length", type=float, default=0.17, help="the synthetic user's hand length, m")
+    parser.add_argument("--task", choices=tuple(TASKS), default="fine", help="fine: 1 cm cube, gross: 6 cm cube")
+    parser.add_argument("--strategy", choices=STRATEGIES, default="ours", help="retargeting: ours (the constrained fit to the fingertips) or naive (the joint-angle copy baseline)")
+    parser.add_argument("--hand", metavar="NPZ", help="the simulated hand, a .npz from build-hand (default: the shipped hand)")
+    parser.add_argument("--device", default="cpu", help="Warp device: cpu or cuda")
+    parser.add_argument("--seed", type=int, default=0, help="seeds the user's proportions and motion noise")
+    parser.add_argument("--object-size", type=float, metavar="M", help="the cube's edge in metres (default: the task's, 0.01 or 0.06)")
+    parser.add_argument("--frames", type=int, help="stop after this many frames (default: the whole trial, about 290)")
+    parser.add_argument("--video", metavar="MP4", help="also render the recording to a .mp4 or .gif")
+
+
+def _cmd_demo(args: argparse.Namespace) -> None:
+    """``softhand demo``: :func:`softhand.study.demo.run_demo` with the options of :func:`_add_demo_arguments`; prints the trial."""
+    import numpy as np
+
+    from softhand.checks import warp_device
+    from softhand.io.usd import check_recording_path
+    from softhand.study.demo import run_demo
+    from softhand.study.trial import TRIAL_DT
+
+    if args.frames is not None and args.frames < 1:
+        raise ValueError(f"--frames must be a positive number of frames, got {args.frames}")
+    if args.object_size is not None and not (np.isfinite(args.object_size) and args.object_size > 0.0):
+        raise ValueError(f"--object-size must be a positive edge length in metres, got {args.object_size:g}")
+    warp_device("--device", args.device)
+    hand = hand_option(args.hand)
+    check_recording_path(args.out, "--out", hand, TRIAL_DT)
+    if args.video:
+        check_output_path(args.video, "--video", VIDEO_SUFFIXES)
+    with naming("--length", "length"):
+        r = run_demo(args.out, args.length, args.task, args.strategy, args.device, args.seed, hand=hand,
+                     object_size=args.object_size, frames=args.frames, progress=True)  # fmt: skip
+    print(f"softhand demo: {r.task} cube, strategy {r.strategy}, user hand {r.hand_length * 100:.1f} cm "
+          f"(scale {r.scale:.3f}), {len(r.time)} frames in {r.wall_seconds:.1f} s")  # fmt: skip
+    print(f"  outcome         {r.outcomes[0]}; cube lifted {r.max_lift_mm:.1f} mm, ends {r.final_distance_mm:.1f} mm from B")
+    print(f"  grasp gap       {r.grasp_gap_mm:.2f} mm (simulated thumb-index pad distance minus cube size, median while holding)")
+    print(f"  penetration     {r.max_penetration_mm:.2f} mm at most")
+    print(f"  output          {args.out} and its frames in {args.out}.frames/")
+    if args.video:
+        report_video(args.out, args.video, args.device)
+
+
+def _add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``softhand experiment`` (for :func:`_cmd_experiment`)."""
+    from softhand.retarget.retargeter import STRATEGIES
+    from softhand.study.experiment import FULL_LENGTHS, FULL_TRIALS, QUICK_LENGTHS, QUICK_TRIALS
+    from softhand.study.scenario import TASKS
+
+    parser.add_argument("--quick", action="store_true",
+                        help=f"small version: {len(QUICK_LENGTHS)} hand sizes, {QUICK_TRIALS} trial each (a few minutes on a CPU)")
+    parser.add_argument("--trials", type=int, help=f"trials per user and condition (default {FULL_TRIALS}, --quick {QUICK_TRIALS})")
+    parser.add_argument("--lengths", type=float, nargs="+", metavar="M", help=f"users' hand lengths, m (default: {len(FULL_LENGTHS)} from {FULL_LENGTHS[0]} to {FULL_LENGTHS[-1]}; --quick {QUICK_LENGTHS})")
+    parser.add_argument("--tasks", nargs="+", choices=tuple(TASKS), default=["fine", "gross"], help="fine: 1 cm cube, gross: 6 cm cube")
+    parser.add_argument("--strategies", nargs="+", choices=STRATEGIES, default=list(STRATEGIES), help="retargeting strategies to compare")
+    parser.add_argument("--device", default="cpu", help="Warp device: cpu or cuda")
+    parser.add_argument("--out-dir", default=".", help="existing folder for results.csv, results.md, results.png")
+    parser.add_argument("--seed", type=int, default=0, help="seeds the users and every trial's noise")
+    parser.add_argument("--max-attempts", type=int, default=2, help="attempts per trial (the user retries after a failure)")
+    parser.add_argument("--no-plot", action="store_true", help="skip results.png (no matplotlib needed)")  # fmt: skip
+
+
+def _cmd_experiment(args: argparse.Namespace) -> None:
+    """``softhand experiment``: :func:`softhand.study.experiment.run_experiment` with the options of
+    :func:`_add_experiment_arguments`; prints the summary table and the files written."""
+    import time
+
+    from softhand.study.experiment import run_experiment
+
+    if not Path(args.out_dir).is_dir():
+        raise FileNotFoundError(f"--out-dir: directory {args.out_dir!r} does not exist")
+    check_output_path(Path(args.out_dir) / "results.csv", "--out-dir", (".csv",))
+    start = time.perf_counter()
+    result = run_experiment(
+        lengths=args.lengths, trials=args.trials, tasks=args.tasks, strategies=args.strategies, device=args.device,
+        quick=args.quick, out_dir=args.out_dir, seed=args.seed, max_attempts=args.max_attempts, plot=not args.no_plot,
+    )  # fmt: skip
+    print(result.table.read_text())
+    written = [p for p in (result.csv, result.table, result.plot) if p is not None]
+    print(f"softhand experiment: {len(result.rows)} trials in {time.perf_counter() - start:.0f} s; wrote "
+          + ", ".join(str(p) for p in written))  # fmt: skip
+
+
 def make_parser() -> argparse.ArgumentParser:
     import math
 
@@ -287,9 +375,6 @@ def make_parser() -> argparse.ArgumentParser:
     bench.add_argument("--no-contact", action="store_true", help="skip the 1 cm pinch and the 6 cm grasp")
     bench.set_defaults(func=_cmd_bench)
 
-    from softhand.study.demo import add_demo_arguments, demo_main
-    from softhand.study.experiment import add_experiment_arguments, experiment_main
-
     demo = command(
         "demo",
         help="the main job: a tracked user of another hand size pinches, carries and drops a cube -> USD",
@@ -297,8 +382,8 @@ def make_parser() -> argparse.ArgumentParser:
         "lifts, carries and drops it; the tracked hand is retargeted onto the simulated hand, simulated "
         "with contact and recorded to USD.",
     )
-    add_demo_arguments(demo)
-    demo.set_defaults(func=demo_main)
+    _add_demo_arguments(demo)
+    demo.set_defaults(func=_cmd_demo)
 
     experiment = command(
         "experiment",
@@ -307,8 +392,8 @@ def make_parser() -> argparse.ArgumentParser:
         "with each retargeting strategy on the same motion and tracker noise; writes results.csv, results.md and "
         "results.png (--quick: a few minutes on a CPU).",
     )
-    add_experiment_arguments(experiment)
-    experiment.set_defaults(func=experiment_main)
+    _add_experiment_arguments(experiment)
+    experiment.set_defaults(func=_cmd_experiment)
     return parser
 
 

@@ -13,12 +13,10 @@ the ``plot`` extra).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import math
 import sys
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -316,38 +314,3 @@ def plot_results(rows: list[dict], summary: list[dict], path: str | Path) -> Non
         ax.legend(fontsize=8)
     fig.suptitle("Synthetic pick-and-drop study (simulated hand 21.4 cm)")
     write_atomically(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
-
-
-# --- command line -------------------------------------------------------------------------------
-def add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``softhand experiment`` (for :func:`experiment_main`)."""
-    parser.add_argument("--quick", action="store_true",
-                        help=f"small version: {len(QUICK_LENGTHS)} hand sizes, {QUICK_TRIALS} trial each (a few minutes on a CPU)")
-    parser.add_argument("--trials", type=int, help=f"trials per user and condition (default {FULL_TRIALS}, --quick {QUICK_TRIALS})")
-    parser.add_argument("--lengths", type=float, nargs="+", metavar="M", help=f"users' hand lengths, m (default: {len(FULL_LENGTHS)} from {FULL_LENGTHS[0]} to {FULL_LENGTHS[-1]}; --quick {QUICK_LENGTHS})")
-    parser.add_argument("--tasks", nargs="+", choices=tuple(TASKS), default=["fine", "gross"], help="fine: 1 cm cube, gross: 6 cm cube")
-    parser.add_argument("--strategies", nargs="+", choices=STRATEGIES, default=list(STRATEGIES), help="retargeting strategies to compare")
-    parser.add_argument("--device", default="cpu", help="Warp device: cpu or cuda")
-    parser.add_argument("--out-dir", default=".", help="existing folder for results.csv, results.md, results.png")
-    parser.add_argument("--seed", type=int, default=0, help="seeds the users and every trial's noise")
-    parser.add_argument("--max-attempts", type=int, default=2, help="attempts per trial (the user retries after a failure)")
-    parser.add_argument("--no-plot", action="store_true", help="skip results.png (no matplotlib needed)")  # fmt: skip
-
-
-def experiment_main(args: argparse.Namespace) -> None:
-    """``softhand experiment``: run :func:`run_experiment` with the options of
-    :func:`add_experiment_arguments` and print the summary table and the files written."""
-    from softhand.files import check_output_path
-
-    if not Path(args.out_dir).is_dir():
-        raise FileNotFoundError(f"--out-dir: directory {args.out_dir!r} does not exist")
-    check_output_path(Path(args.out_dir) / "results.csv", "--out-dir", (".csv",))
-    start = time.perf_counter()
-    result = run_experiment(
-        lengths=args.lengths, trials=args.trials, tasks=args.tasks, strategies=args.strategies, device=args.device,
-        quick=args.quick, out_dir=args.out_dir, seed=args.seed, max_attempts=args.max_attempts, plot=not args.no_plot,
-    )  # fmt: skip
-    print(result.table.read_text())
-    written = [p for p in (result.csv, result.table, result.plot) if p is not None]
-    print(f"softhand experiment: {len(result.rows)} trials in {time.perf_counter() - start:.0f} s; wrote "
-          + ", ".join(str(p) for p in written))  # fmt: skip
