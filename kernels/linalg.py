@@ -81,8 +81,7 @@ def gather_blocks_lanes(
 
 def launch_rows(kernel, kernel_lanes, rows: int, inputs: list, lanes: int, device) -> None:
     """Launch ``kernel`` with a thread per row on the CPU, or ``kernel_lanes`` with ``lanes`` threads
-    per row on CUDA (on the CPU a tiled launch has one thread per block, and measured slower: 6.5 ->
-    7.1 ms per frame for the mat-vec, default hand)."""
+    per row on CUDA (on the CPU a tiled launch has one thread per block, which is slower)."""
     if is_cuda(device):
         wp.launch_tiled(kernel_lanes, dim=[rows], inputs=inputs, block_dim=lanes, device=device)
     else:
@@ -383,8 +382,7 @@ class BlockCG:
     def _iteration(self, A, precond: wp.array, x: wp.array) -> None:
         n = A.nrow
         vectors = [precond, self.scalars, self.counters, self.w, x, self.r, self.u, self.p, self.s]
-        # The CPU keeps the plain kernel: the tiled one with a thread per block, as cg_begin runs there,
-        # measured 6.0-6.2 against 5.9 ms per frame (default hand, three alternating runs).
+        # The CPU keeps the plain kernel: the tiled one runs a thread per block there, which is slower.
         if is_cuda(self.device):
             wp.launch_tiled(cg_update_lanes, dim=[(n + UPDATE_ROWS - 1) // UPDATE_ROWS], inputs=[n, *vectors], block_dim=UPDATE_ROWS, device=self.device)
         else:

@@ -198,8 +198,8 @@ class Simulator:
                 solver.measure_contacts(self._state, self._start_contacts, with_lagged=False)
                 start_depth = float(self._start_contacts.numpy()[0])
             # The whole frame is one captured graph on either device (Newton, CG and line-search loops
-            # included, as conditional nodes); on the CPU replaying it measured ~20% faster than
-            # launching (default hand, 39 -> 31 ms per frame) with bitwise equal results.
+            # included, as conditional nodes): on the CPU too, replaying it is faster than launching
+            # with bitwise equal results (docs/performance.md).
             state_in, state_out = self._states[k], self._states[1 - k]
             if self._graphs[k] is None:
                 with wp.ScopedCapture(self.device) as capture:
