@@ -6,13 +6,13 @@ import pytest
 import warp as wp
 
 import softhand as sh
-from softhand.kernels import hand_energy
+from softhand.sim.terms import fused_energy
 from softhand.sim.terms.fused_energy import FUSED, FusedHandEnergy
 
 DEV = "cpu"
 
 
-def test_one_launch_sums_every_term_of_the_hand_and_the_floor(hand):
+def test_one_launch_sums_every_term_of_the_hand_and_the_floor(hand, monkeypatch):
     box = sh.Box(half_extents=(0.02, 0.02, 0.02), mass=0.05, position=(0.0, 0.019, -0.12))  # 1 mm into the floor
     sim = sh.Simulator(hand, objects=[box], device=DEV)
     solver, s = sim._solver, sim._state
@@ -33,11 +33,13 @@ def test_one_launch_sums_every_term_of_the_hand_and_the_floor(hand):
         terms.append(out.numpy()[0])
     assert all(e > 0.0 for e in terms), terms
     counts = [t.count for t in fused]
-    inputs = [*FusedHandEnergy(fused).energy_inputs(), s.x, s.com, s.rot, *s.lagged["floor"]]
+    monkeypatch.setattr(fused_energy, "ENERGY_BLOCK", 1)  # the CPU runs each block of a tiled launch as one thread
+    one = FusedHandEnergy(fused)
 
-    def one_launch(counts):  # CUDA's path, a thread per block here
+    def one_launch(counts):  # CUDA's path (FusedHandEnergy.add_energy), a block per element here
+        one.counts = counts
         total = wp.zeros(1, dtype=wp.float64, device=DEV)
-        wp.launch_tiled(hand_energy.hand_energy, dim=[sum(counts)], inputs=[*counts, *inputs, total], block_dim=1, device=DEV)
+        one.add_energy(*state, total)
         return total.numpy()[0]
 
     assert one_launch(counts) == pytest.approx(sum(terms), rel=1e-13)
