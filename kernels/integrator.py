@@ -100,7 +100,7 @@ def carried_step(
     step_out: wp.array(dtype=wp.vec3d),
 ):
     """The step from the last state to where the velocities carry it in ``dt`` (the Newton start, once
-    :func:`apply_step` applies it): ``h (v_in + c (v_in - v_last_in))`` per node and, with v_in and w, per body,
+    :func:`apply_step` applies it): ``h (v_in + c (v_in - v_last_in))`` per node and, with the bodies' velocities, per body,
     where ``c`` is ``extrapolation`` (1 keeps the last frame's acceleration) unless the last frame had
     contacts of the skin (``contact_stats_in[HAND_CONTACTS]``), and 0 (the velocity only) if it had."""
     i = wp.tid()

@@ -246,7 +246,7 @@ def contact_gradient_hessian(
     wp.atomic_add(grad_out, node, f)
     wp.atomic_add(grad_out, t_dof, -f)
     wp.atomic_add(grad_out, t_dof + 1, wp.cross(fn, d) + wp.cross(ff, a))
-    # J = [I, -I, [lever]x_in] over (node, object translation, object rotation), per part.
+    # J = [I, -I, [lever]x] over (node, object translation, object rotation), per part.
     Jn = wp.skew(d)
     Jf = wp.skew(a)
     KJ = Kn * Jn + Kf * Jf
@@ -287,7 +287,7 @@ def contact_step_bound(
     collision: a fast hand cannot pass through a small object in one step).
 
     The analytic shapes are convex, so their signed distance lies above its tangent plane:
-    ``sdf(p + w) >= sdf(p) + n . w``, with ``w = dx - dc - dtheta x_in (x_in - c)`` the node's motion
+    ``sdf(p + w) >= sdf(p) + n . w``, with ``w = dx - dc - dtheta x (x - c)`` the node's motion
     relative to the object (first order in the rotation); for a mesh only ``sdf(p + w) >= sdf(p) - |w|``
     holds. Every node has at least ``allowance`` of room: bounding a node inside by its depth would
     let a node that a squeeze has pressed to that depth hold every step at ~0, the whole hand frozen

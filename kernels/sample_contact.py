@@ -277,7 +277,7 @@ def sample_gradient_hessian(
     if ``add_blocks`` (not when the solver reuses an earlier iteration's matrix).
 
     Both parts act on the sample's offset from its triangle point ``o = p - sum b_m x_m``, whose
-    Jacobian per unknown block is ``I`` (body translation), ``-[a]x_in`` (rotation), ``-b_m I`` (node m)."""
+    Jacobian per unknown block is ``I`` (body translation), ``-[a]x`` (rotation), ``-b_m I`` (node m)."""
     s = wp.tid()
     if face_in[s] < 0:
         return
@@ -342,7 +342,7 @@ def sample_step_bound(
     b = sample_body[s]
     f = faces[face_in[s]]
     w = weights_in[s]
-    # Inside or outside by the triangle's current normal_in (the lagged one steers the penalty).
+    # Inside or outside by the triangle's current normal (the lagged one steers the penalty).
     if wp.dot(wp.cross(x_in[f[1]] - x_in[f[0]], x_in[f[2]] - x_in[f[0]]), offset) < wp.float64(0.0):
         return
     room = wp.length(offset) + allowance[b - first_object_body]
@@ -371,7 +371,7 @@ def sample_penetration(
     stats_out: wp.array(dtype=wp.float64),
 ):
     """stats_out[0] = deepest sample below its skin triangle (m), stats_out[1] and stats_out[3] +=
-    samples in contact, stats_out[2] += their normal_in force (N)."""
+    samples in contact, stats_out[2] += their normal force (N)."""
     s = wp.tid()
     if face_in[s] < 0:
         return

@@ -55,3 +55,33 @@ def test_readme_block_runs_alone(code: str, tmp_path: Path) -> None:
     env.setdefault("MPLBACKEND", "Agg")
     result = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, f"README block failed (exit {result.returncode}):\n{code}\n--- stderr ---\n{result.stderr[-3000:]}"
+
+
+def test_the_readmes_floor_term_is_the_real_one(hand) -> None:
+    """The README's "Adding an energy term" example, run as the solver runs a term: its new lag, Hessian
+    pattern and energy equal those of softhand.sim.terms.FloorContact for a box pressed into the floor."""
+    import numpy as np
+    import warp as wp
+
+    import softhand as sh
+
+    (code,) = [c for c in python_blocks() if "class FloorContact(EnergyTerm)" in c]
+    namespace: dict = {}
+    exec(compile(code, "README.md", "exec"), namespace)
+    box = sh.Box(half_extents=(0.02, 0.02, 0.02), mass=0.05, position=(0.0, 0.019, -0.12))  # 1 mm into the floor
+    sim = sh.Simulator(hand, objects=[box])
+    real = sim._solver.term("floor")
+    mine = namespace["FloorContact"](real.ctx, real.samples)
+    lag = mine.new_lag()
+    assert [a.shape for a in lag] == [a.shape for a in real.new_lag()]
+    for got, want in zip(mine.hessian_pattern(), real.hessian_pattern()):
+        np.testing.assert_array_equal(got, want)
+    lag.force.assign(np.full(real.count, 0.5))  # N, so that friction counts
+    lag.anchor.assign(real.samples.local.numpy() + [0.0, 0.0, -0.12])
+    s = sim._state
+    energies = []
+    for term in (mine, real):
+        out = wp.zeros(1, dtype=wp.float64, device="cpu")
+        term.add_energy(s.x, s.com, s.rot, {"floor": lag}, out)
+        energies.append(out.numpy()[0])
+    assert energies[0] == energies[1] > 0.0

@@ -66,7 +66,7 @@ def test_a_step_reads_state_in_and_writes_all_of_state_out(hand):
         sim.step()
     solver, state_in = sim._solver, sim._state
     before = {k: a.numpy().copy() for k, a in state_in.arrays().items()}
-    stale, fresh = sim._states[1 - sim._current], solver.new_state()  # the state two frames back, and the start
+    stale, fresh = sim._states[1 - sim._current], solver.new_state()  # the state a frame back, and the start
     for out in (stale, fresh):
         solver.step(state_in, out, sim.control)
     for name, a in fresh.arrays().items():

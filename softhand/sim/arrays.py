@@ -83,6 +83,12 @@ class ContactLag(ArrayGroup):
     normal: wp.array
     anchor: wp.array
 
+    @classmethod
+    def zeros(cls, shape, device) -> "ContactLag":
+        """Zeroed arrays of ``shape`` (one per contact) on ``device``."""
+        return cls(wp.zeros(shape, dtype=wp.float64, device=device), wp.zeros(shape, dtype=wp.vec3d, device=device),
+                   wp.zeros(shape, dtype=wp.vec3d, device=device))  # fmt: skip
+
 
 @dataclass
 class SampleLag(ArrayGroup):

@@ -73,8 +73,10 @@ class NewtonSolver:
     """The launch sequence of one implicit frame for a :class:`HandModel`: :meth:`step` reads a state
     and the control and writes the next state (:class:`~softhand.sim.step_state.StepState`), as Newton's
     ``solver.step(state_in, state_out, control, ...)`` does. The model's arrays live in the energy terms
-    (:attr:`terms`) and are not written while stepping; the solver's own arrays are the frame's scratch
-    (trial positions, gradient, matrix, the spring targets of the frame, the loop scalars).
+    (:attr:`terms`) and are not written while stepping, but for the target rows of the springs'
+    second ends (:attr:`Springs.targets <softhand.sim.terms.springs.Springs.targets>`: the inertia and
+    tracking springs'), which each step writes from ``state_in`` and the control. The solver's own
+    arrays are the frame's scratch (trial positions, gradient, matrix, the loop scalars).
 
     Args:
         model: the hand and scene.

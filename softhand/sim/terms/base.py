@@ -55,6 +55,13 @@ class TermContext:
 NO_BLOCKS = (np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int32))
 
 
+def dense_blocks(slots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Block rows and columns of each element's dense k x k Hessian, row-major, for ``slots`` (n, k):
+    the unknown blocks each element couples."""
+    k = slots.shape[1]
+    return np.repeat(slots, k, axis=1).ravel(), np.tile(slots, (1, k)).ravel()
+
+
 class EnergyTerm:
     """One term of the step's energy. Every hook is a no-op here; a term overrides the ones it needs.
 
@@ -99,4 +106,7 @@ class EnergyTerm:
         that needs its lagged data does so only where ``lagged_valid``."""
 
     def forget(self, lagged: Mapping[str, ArrayGroup]) -> None:
-        """Drop what it lagged (after the hand was moved): the next frame starts afresh."""
+        """Drop what it lagged (after a reset or a re-placement of the hand): with no lagged normal
+        force, the next frame anchors each contact afresh where it is."""
+        if self.name in lagged:
+            lagged[self.name].force.zero_()

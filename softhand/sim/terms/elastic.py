@@ -6,7 +6,7 @@ import numpy as np
 import warp as wp
 
 from softhand.kernels import elasticity
-from softhand.sim.terms.base import EnergyTerm, TermContext
+from softhand.sim.terms.base import EnergyTerm, TermContext, dense_blocks
 
 
 class ElasticTets(EnergyTerm):
@@ -27,8 +27,7 @@ class ElasticTets(EnergyTerm):
         return [self.tets, self.dm_inv, self.rest_volume, self.ctx.model.mu, self.ctx.model.lam]
 
     def hessian_pattern(self) -> tuple[np.ndarray, np.ndarray]:
-        tets = self.ctx.model.tets
-        return np.repeat(tets, 4, axis=1).ravel(), np.tile(tets, (1, 4)).ravel()
+        return dense_blocks(self.ctx.model.tets)
 
     def add_energy(self, x, com, rot, lagged, energy_out) -> None:
         wp.launch(elasticity.tet_energy, self.count, [*self.energy_inputs(), x, energy_out], device=self.ctx.device)

@@ -7,7 +7,7 @@ import warp as wp
 
 from softhand.kernels import floor_contact
 from softhand.sim.arrays import FloorLag, ObjectSamples
-from softhand.sim.terms.base import EnergyTerm, TermContext
+from softhand.sim.terms.base import EnergyTerm, TermContext, dense_blocks
 
 
 class FloorContact(EnergyTerm):
@@ -30,7 +30,7 @@ class FloorContact(EnergyTerm):
     def hessian_pattern(self) -> tuple[np.ndarray, np.ndarray]:
         m = self.ctx.model
         t = m.n_nodes + 2 * m.sample_body
-        return np.stack([t, t, t + 1, t + 1], axis=1).ravel(), np.stack([t, t + 1, t, t + 1], axis=1).ravel()
+        return dense_blocks(np.stack([t, t + 1], axis=1))
 
     def add_energy(self, x, com, rot, lagged, energy_out) -> None:
         if self.count:
@@ -52,6 +52,3 @@ class FloorContact(EnergyTerm):
         if self.count:
             c, s = self.ctx, self.samples
             wp.launch(floor_contact.floor_penetration, self.count, [*s.points, s.stiffness, c.floor_height, com, rot, stats_out], device=c.device)
-
-    def forget(self, lagged) -> None:
-        lagged[self.name].force.zero_()

@@ -1,9 +1,9 @@
 """The hand's four per-element terms (tets, springs, joint axes, floor) summed in one launch on CUDA.
 
 A line search evaluates the total energy once per trial; on CUDA a launch costs a few microseconds
-whatever it computes, so the four terms' energies there are one launch of ``kernels.hand_energy``,
-which adds them in the order their own kernels would. The CPU, where launches cost little, runs each
-term's own kernel (docs/performance.md, "Where the settings come from").
+whatever it computes, so the four terms' energies there are one launch of ``kernels.hand_energy``
+(each block sums its threads' terms before one atomic add, so the order of the sum varies with the
+blocks' timing). The CPU, where launches cost little, runs each term's own kernel in list order.
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ import warp as wp
 
 from softhand.kernels import joint_axes
 from softhand.sim.arrays import JointAxes
-from softhand.sim.terms.base import EnergyTerm, TermContext
+from softhand.sim.terms.base import EnergyTerm, TermContext, dense_blocks
 
 
 class JointAxisTerms(EnergyTerm):
@@ -37,7 +37,7 @@ class JointAxisTerms(EnergyTerm):
         m = self.ctx.model
         ra = m.n_nodes + 2 * m.axes.body_a + 1
         rb = m.n_nodes + 2 * m.axes.body_b + 1
-        return np.stack([ra, ra, rb, rb], axis=1).ravel(), np.stack([ra, rb, ra, rb], axis=1).ravel()
+        return dense_blocks(np.stack([ra, rb], axis=1))
 
     def add_energy(self, x, com, rot, lagged, energy_out) -> None:
         wp.launch(joint_axes.axis_energy, self.count, [*self.axes, rot, energy_out], device=self.ctx.device)

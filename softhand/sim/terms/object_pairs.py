@@ -8,7 +8,7 @@ import warp as wp
 
 from softhand.kernels import newton, object_pair_contact
 from softhand.sim.arrays import ContactLag, ObjectSamples
-from softhand.sim.terms.base import EnergyTerm, TermContext
+from softhand.sim.terms.base import EnergyTerm, TermContext, dense_blocks
 from softhand.sim.terms.skin_contact import SkinObjectContact
 
 
@@ -28,8 +28,7 @@ class ObjectPairContact(EnergyTerm):
         self.friction = wp.array(m.pair_friction, dtype=wp.float64, device=d)
 
     def new_lag(self) -> ContactLag:
-        d, n = self.ctx.device, self.count
-        return ContactLag(wp.zeros(n, dtype=wp.float64, device=d), wp.zeros(n, dtype=wp.vec3d, device=d), wp.zeros(n, dtype=wp.vec3d, device=d))
+        return ContactLag.zeros(self.count, self.ctx.device)
 
     def _model(self) -> list:
         return [*self.pairs, self.samples.stiffness, self.friction, self.ctx.friction_eps]
@@ -39,8 +38,7 @@ class ObjectPairContact(EnergyTerm):
         m = self.ctx.model
         ta = m.n_nodes + 2 * m.sample_body[m.pair_sample]
         tb = m.n_nodes + 2 * (newton.N_BONES + m.pair_object)
-        slots = np.stack([ta, ta + 1, tb, tb + 1], axis=1)
-        return np.repeat(slots, 4, axis=1).ravel(), np.tile(slots, (1, 4)).ravel()
+        return dense_blocks(np.stack([ta, ta + 1, tb, tb + 1], axis=1))
 
     def add_energy(self, x, com, rot, lagged, energy_out) -> None:
         self.ctx.launch(object_pair_contact.object_pair_energy, self.count, [*self._model(), *lagged[self.name], com, rot, energy_out])
@@ -57,6 +55,3 @@ class ObjectPairContact(EnergyTerm):
     def measure(self, x, com, rot, lagged, stats_out, lagged_valid) -> None:
         inputs = [*self.pairs, self.samples.stiffness, com, rot, stats_out]
         wp.launch(object_pair_contact.object_pair_penetration, self.count, inputs, device=self.ctx.device)
-
-    def forget(self, lagged) -> None:
-        lagged[self.name].force.zero_()

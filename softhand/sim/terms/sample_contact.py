@@ -79,6 +79,3 @@ class SampleContact(EnergyTerm):
             c = self.ctx
             inputs = [*self.samples.points, self.faces, c.contact_stiffness, *lagged[self.name].triangle, x, com, rot, stats_out]
             wp.launch(sample_contact.sample_penetration, self.count, inputs, device=c.device)
-
-    def forget(self, lagged) -> None:
-        lagged[self.name].force.zero_()

@@ -7,7 +7,7 @@ import warp as wp
 
 from softhand.kernels import newton, object_contact
 from softhand.sim.arrays import ContactLag, SkinObjectPairs
-from softhand.sim.terms.base import EnergyTerm, TermContext
+from softhand.sim.terms.base import EnergyTerm, TermContext, dense_blocks
 
 ALLOWANCE_FRACTION = 0.5
 """How deep into an object (as a fraction of its half thickness) a skin node may go in one Newton step
@@ -42,9 +42,7 @@ class SkinObjectContact(EnergyTerm):
         self.allowance = wp.array(ALLOWANCE_FRACTION * m.object_thickness, dtype=wp.float64, device=d)
 
     def new_lag(self) -> ContactLag:
-        d = self.ctx.device
-        return ContactLag(wp.zeros(self.shape, dtype=wp.float64, device=d), wp.zeros(self.shape, dtype=wp.vec3d, device=d),
-                          wp.zeros(self.shape, dtype=wp.vec3d, device=d))  # fmt: skip
+        return ContactLag.zeros(self.shape, self.ctx.device)
 
     def _friction(self, lagged) -> list:
         return [self.ctx.contact_stiffness, self.ctx.friction_eps, *lagged[self.name]]
@@ -55,8 +53,7 @@ class SkinObjectContact(EnergyTerm):
         n_nodes, n_obj = self.shape
         nodes = np.repeat(m.skin_nodes, n_obj)
         bodies = np.tile(newton.N_BONES + np.arange(n_obj), n_nodes)
-        slots = np.stack([nodes, m.n_nodes + 2 * bodies, m.n_nodes + 2 * bodies + 1], axis=1)
-        return np.repeat(slots, 3, axis=1).ravel(), np.tile(slots, (1, 3)).ravel()
+        return dense_blocks(np.stack([nodes, m.n_nodes + 2 * bodies, m.n_nodes + 2 * bodies + 1], axis=1))
 
     def add_energy(self, x, com, rot, lagged, energy_out) -> None:
         self.ctx.launch(object_contact.contact_energy, self.shape, [*self.pairs, *self._friction(lagged), x, com, rot, energy_out])
@@ -79,6 +76,3 @@ class SkinObjectContact(EnergyTerm):
         c = self.ctx
         inputs = [*self.pairs.shapes, c.contact_stiffness, x, com, rot, stats_out]
         wp.launch(object_contact.contact_penetration, self.shape, inputs, device=c.device)
-
-    def forget(self, lagged) -> None:
-        lagged[self.name].force.zero_()
