@@ -44,24 +44,23 @@ class SkinObjectContact(EnergyTerm):
     def new_lag(self) -> ContactLag:
         return ContactLag.zeros(self.shape, self.ctx.device)
 
-    def _friction(self, lagged) -> list:
-        return [self.ctx.contact_stiffness, self.ctx.friction_eps, *lagged[self.name]]
+    def _model(self) -> list:
+        return [*self.pairs, self.ctx.contact_stiffness, self.ctx.friction_eps]
 
     def hessian_pattern(self) -> tuple[np.ndarray, np.ndarray]:
         # (node, object translation, object rotation) squared, row-major.
         m = self.ctx.model
-        n_nodes, n_obj = self.shape
+        n_skin, n_obj = self.shape
         nodes = np.repeat(m.skin_nodes, n_obj)
-        bodies = np.tile(newton.N_BONES + np.arange(n_obj), n_nodes)
+        bodies = np.tile(newton.N_BONES + np.arange(n_obj), n_skin)
         return dense_blocks(np.stack([nodes, m.n_nodes + 2 * bodies, m.n_nodes + 2 * bodies + 1], axis=1))
 
     def add_energy(self, x, com, rot, lagged, energy_out) -> None:
-        self.ctx.launch(object_contact.contact_energy, self.shape, [*self.pairs, *self._friction(lagged), x, com, rot, energy_out])
+        self.ctx.launch(object_contact.contact_energy, self.shape, [*self._model(), *lagged[self.name], x, com, rot, energy_out])
 
     def add_gradient(self, x, com, rot, lagged, grad_out, with_hessian) -> None:
-        c = self.ctx
-        inputs = [*self.pairs, c.contact_stiffness, c.friction_eps, c.n_nodes, *lagged[self.name], x, com, rot, grad_out, self.hessian]
-        c.launch(object_contact.contact_gradient_hessian, self.shape, inputs)
+        inputs = [*self._model(), self.ctx.n_nodes, *lagged[self.name], x, com, rot, grad_out, self.hessian]
+        self.ctx.launch(object_contact.contact_gradient_hessian, self.shape, inputs)
 
     def update_lag(self, x, com, rot, lagged_in, lagged_out) -> None:
         c, lag_in, lag_out = self.ctx, lagged_in[self.name], lagged_out[self.name]
