@@ -23,6 +23,7 @@ import warp as wp
 
 from . import MODULE_OPTIONS
 from .eigen3 import symmetric_eigen3
+from .worlds import node_world
 
 wp.set_module_options(MODULE_OPTIONS)
 
@@ -85,30 +86,37 @@ def tet_energy(
     rest_volume: wp.array(dtype=wp.float64),
     mu: wp.float64,
     lam: wp.float64,
+    world_nodes: int,
     # Data in:
     x_in: wp.array(dtype=wp.vec3d),
+    # In:
+    active_in: wp.array(dtype=int),
     # Data out:
     energy_out: wp.array(dtype=wp.float64),
 ):
-    """Add every tet's elastic energy (J) to ``energy_out[0]``."""
-    wp.atomic_add(energy_out, 0, tet_energy_at(wp.tid(), x_in, tets, dm_inv, rest_volume, mu, lam))
+    """Add every tet's elastic energy (J) to its world's ``energy_out[world]``, in the worlds ``active_in``."""
+    t = wp.tid()
+    w = node_world(tets[t][0], world_nodes)
+    if active_in[w] != 0:
+        wp.atomic_add(energy_out, w, tet_energy_at(t, x_in, tets, dm_inv, rest_volume, mu, lam))
 
 
 @wp.kernel
 def count_inverted(
     # Model:
     tets: wp.array(dtype=wp.vec4i),
+    world_nodes: int,
     # Data in:
     x_in: wp.array(dtype=wp.vec3d),
     # Data out:
     count_out: wp.array(dtype=int),
 ):
-    """Count tets with non-positive volume."""
+    """Count each world's tets with non-positive volume into ``count_out[world]``."""
     t = wp.tid()
     idx = tets[t]
     x0 = x_in[idx[0]]
     if wp.determinant(wp.matrix_from_cols(x_in[idx[1]] - x0, x_in[idx[2]] - x0, x_in[idx[3]] - x0)) <= wp.float64(0.0):
-        wp.atomic_add(count_out, 0, 1)
+        wp.atomic_add(count_out, node_world(idx[0], world_nodes), 1)
 
 
 @wp.func
@@ -172,13 +180,19 @@ def tet_gradient(
     rest_volume: wp.array(dtype=wp.float64),
     mu: wp.float64,
     lam: wp.float64,
+    world_nodes: int,
     # Data in:
     x_in: wp.array(dtype=wp.vec3d),
+    # In:
+    active_in: wp.array(dtype=int),
     # Data out:
     grad_out: wp.array(dtype=wp.vec3d),
 ):
-    """Per tet: add its gradient to ``grad_out`` (the gradient part of :func:`tet_gradient_hessian`)."""
+    """Per tet of the worlds ``active_in``: add its gradient to ``grad_out`` (the gradient part of
+    :func:`tet_gradient_hessian`)."""
     t = wp.tid()
+    if active_in[node_world(tets[t][0], world_nodes)] == 0:
+        return
     _add_tet_gradient(x_in, tets[t], dm_inv[t], rest_volume[t], mu, lam, grad_out)
 
 
@@ -199,20 +213,29 @@ def tet_gradient_hessian(
     rest_volume: wp.array(dtype=wp.float64),
     mu: wp.float64,
     lam: wp.float64,
+    world_nodes: int,
     # Data in:
     x_in: wp.array(dtype=wp.vec3d),
     # In:
     project_spd: int,
+    active_in: wp.array(dtype=int),
+    hessian_due_in: wp.array(dtype=int),
     # Data out:
     grad_out: wp.array(dtype=wp.vec3d),
     hess_out: wp.array(dtype=wp.mat33d),
 ):
-    """Per tet: add its gradient to ``grad_out`` and write its 16 Hessian blocks."""
+    """Per tet of the worlds ``active_in``: add its gradient to ``grad_out`` and, where its world's
+    ``hessian_due_in``, write its 16 Hessian blocks."""
     t = wp.tid()
     idx = tets[t]
+    w = node_world(idx[0], world_nodes)
+    if active_in[w] == 0:
+        return
     B = dm_inv[t]
     vol = rest_volume[t]
     F = _add_tet_gradient(x_in, idx, B, vol, mu, lam, grad_out)
+    if hessian_due_in[w] == 0:
+        return
 
     # Analytic eigensystem of d2Psi/dF2 (module docstring).
     U, S, V = _rotation_variant_svd(F, project_spd)

@@ -14,6 +14,7 @@ the point-space Hessians here are already positive semi-definite).
 import warp as wp
 
 from . import MODULE_OPTIONS
+from .worlds import body_world
 from .friction import f0 as friction_f0
 from .friction import friction_terms, slide_anchor
 from .springs import lever_curvature
@@ -96,16 +97,23 @@ def floor_energy(
     friction: wp.array(dtype=wp.float64),
     floor: wp.float64,
     eps: wp.float64,
+    world_bodies: int,
     # Data in:
     normal_force_in: wp.array(dtype=wp.float64),
     anchor_in: wp.array(dtype=wp.vec3d),
     body_com_in: wp.array(dtype=wp.vec3d),
     body_rot_in: wp.array(dtype=wp.mat33d),
+    # In:
+    active_in: wp.array(dtype=int),
     # Data out:
     energy_out: wp.array(dtype=wp.float64),
 ):
-    e = floor_energy_at(wp.tid(), sample_body, sample_local, stiffness, friction, normal_force_in, anchor_in, body_com_in, body_rot_in, floor, eps)
-    wp.atomic_add(energy_out, 0, e)
+    """Add every sample's energy (J) to its world's ``energy_out[world]``, in the worlds ``active_in``."""
+    i = wp.tid()
+    w = body_world(sample_body[i], world_bodies)
+    if active_in[w] != 0:
+        e = floor_energy_at(i, sample_body, sample_local, stiffness, friction, normal_force_in, anchor_in, body_com_in, body_rot_in, floor, eps)
+        wp.atomic_add(energy_out, w, e)
 
 
 @wp.kernel
@@ -118,6 +126,7 @@ def floor_gradient_hessian(
     floor: wp.float64,
     eps: wp.float64,
     n_nodes: int,
+    world_bodies: int,
     # Data in:
     normal_force_in: wp.array(dtype=wp.float64),
     anchor_in: wp.array(dtype=wp.vec3d),
@@ -125,12 +134,16 @@ def floor_gradient_hessian(
     body_rot_in: wp.array(dtype=wp.mat33d),
     # In:
     project_spd: int,
+    active_in: wp.array(dtype=int),
     # Data out:
     grad_out: wp.array(dtype=wp.vec3d),
     hess_out: wp.array(dtype=wp.mat33d),
 ):
+    """Each sample's gradient into its body's blocks and its 4 Hessian blocks, in the worlds ``active_in``."""
     i = wp.tid()
     b = sample_body[i]
+    if active_in[body_world(b, world_bodies)] == 0:
+        return
     a = body_rot_in[b] * sample_local[i]
     p = body_com_in[b] + a
     f = wp.vec3d()
@@ -164,18 +177,20 @@ def floor_penetration(
     sample_local: wp.array(dtype=wp.vec3d),
     stiffness: wp.array(dtype=wp.float64),
     floor: wp.float64,
+    world_bodies: int,
     # Data in:
     body_com_in: wp.array(dtype=wp.vec3d),
     body_rot_in: wp.array(dtype=wp.mat33d),
     # Data out:
-    stats_out: wp.array(dtype=wp.float64),
+    stats_out: wp.array2d(dtype=wp.float64),
 ):
-    """stats_out[0] = deepest penetration (m), stats_out[1] += samples in contact, stats_out[2] +=
-    their normal force (N)."""
+    """Per world w: stats_out[w, 0] = deepest penetration (m), stats_out[w, 1] += samples in contact,
+    stats_out[w, 2] += their normal force (N)."""
     i = wp.tid()
     b = sample_body[i]
     depth = floor - (body_com_in[b] + body_rot_in[b] * sample_local[i])[1]
     if depth > wp.float64(0.0):
-        wp.atomic_max(stats_out, 0, depth)
-        wp.atomic_add(stats_out, 1, wp.float64(1.0))
-        wp.atomic_add(stats_out, 2, stiffness[i] * depth)
+        w = body_world(b, world_bodies)
+        wp.atomic_max(stats_out, w, 0, depth)
+        wp.atomic_add(stats_out, w, 1, wp.float64(1.0))
+        wp.atomic_add(stats_out, w, 2, stiffness[i] * depth)

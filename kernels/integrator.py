@@ -11,6 +11,7 @@ import warp as wp
 
 from . import MODULE_OPTIONS
 from .object_contact import HAND_CONTACTS
+from .worlds import thread_world
 
 wp.set_module_options(MODULE_OPTIONS)
 
@@ -88,6 +89,8 @@ def carried_step(
     dt: wp.float64,
     extrapolation: wp.float64,
     n_nodes: int,
+    world_nodes: int,
+    world_bodies: int,
     # Data in:
     v_in: wp.array(dtype=wp.vec3d),
     vel_in: wp.array(dtype=wp.vec3d),
@@ -95,16 +98,18 @@ def carried_step(
     v_last_in: wp.array(dtype=wp.vec3d),
     vel_last_in: wp.array(dtype=wp.vec3d),
     omega_last_in: wp.array(dtype=wp.vec3d),
-    contact_stats_in: wp.array(dtype=wp.float64),
+    contact_stats_in: wp.array2d(dtype=wp.float64),
     # Out:
     step_out: wp.array(dtype=wp.vec3d),
 ):
     """The step from the last state to where the velocities carry it in ``dt`` (the Newton start, once
     :func:`apply_step` applies it): ``h (v_in + c (v_in - v_last_in))`` per node and, with the bodies' velocities, per body,
     where ``c`` is ``extrapolation`` (1 keeps the last frame's acceleration) unless the last frame had
-    contacts of the skin (``contact_stats_in[HAND_CONTACTS]``), and 0 (the velocity only) if it had."""
+    contacts of the skin (its world's ``contact_stats_in[world, HAND_CONTACTS]``), and 0 (the velocity
+    only) if it had."""
     i = wp.tid()
-    c = wp.where(contact_stats_in[HAND_CONTACTS] == wp.float64(0.0), extrapolation, wp.float64(0.0))
+    w = thread_world(i, n_nodes, world_nodes, world_bodies)
+    c = wp.where(contact_stats_in[w, HAND_CONTACTS] == wp.float64(0.0), extrapolation, wp.float64(0.0))
     if i < n_nodes:
         step_out[i] = dt * (v_in[i] + c * (v_in[i] - v_last_in[i]))
     else:
@@ -140,6 +145,8 @@ def step_state(
 def apply_step(
     # Model:
     n_nodes: int,
+    world_nodes: int,
+    world_bodies: int,
     # Data in:
     x_in: wp.array(dtype=wp.vec3d),
     com_in: wp.array(dtype=wp.vec3d),
@@ -152,8 +159,9 @@ def apply_step(
     com_out: wp.array(dtype=wp.vec3d),
     rot_out: wp.array(dtype=wp.mat33d),
 ):
-    """The state ``y + alpha[0] step`` (:func:`step_state`), a thread per node and per body."""
-    step_state(wp.tid(), x_in, com_in, rot_in, step, alpha[0], n_nodes, x_out, com_out, rot_out)
+    """The state ``y + alpha[world] step`` (:func:`step_state`), a thread per node and per body."""
+    i = wp.tid()
+    step_state(i, x_in, com_in, rot_in, step, alpha[thread_world(i, n_nodes, world_nodes, world_bodies)], n_nodes, x_out, com_out, rot_out)
 
 
 @wp.kernel

@@ -17,6 +17,7 @@ c's second derivative, and ``project_spd`` keeps only the Gauss–Newton part ``
 import warp as wp
 
 from . import MODULE_OPTIONS
+from .worlds import body_world
 
 wp.set_module_options(MODULE_OPTIONS)
 
@@ -73,12 +74,19 @@ def axis_energy(
     target: wp.array(dtype=wp.float64),
     stiffness: wp.array(dtype=wp.float64),
     one_sided: wp.array(dtype=int),
+    world_bodies: int,
     # Data in:
     body_rot_in: wp.array(dtype=wp.mat33d),
+    # In:
+    active_in: wp.array(dtype=int),
     # Data out:
     energy_out: wp.array(dtype=wp.float64),
 ):
-    wp.atomic_add(energy_out, 0, axis_energy_at(wp.tid(), body_a, axis_a, body_b, axis_b, target, stiffness, one_sided, body_rot_in))
+    """Add every term's energy (J) to its world's ``energy_out[world]``, in the worlds ``active_in``."""
+    t = wp.tid()
+    w = body_world(body_a[t], world_bodies)
+    if active_in[w] != 0:
+        wp.atomic_add(energy_out, w, axis_energy_at(t, body_a, axis_a, body_b, axis_b, target, stiffness, one_sided, body_rot_in))
 
 
 @wp.kernel
@@ -92,16 +100,21 @@ def axis_gradient_hessian(
     stiffness: wp.array(dtype=wp.float64),
     one_sided: wp.array(dtype=int),
     n_nodes: int,
+    world_bodies: int,
     # Data in:
     body_rot_in: wp.array(dtype=wp.mat33d),
     # In:
     project_spd: int,
+    active_in: wp.array(dtype=int),
     # Data out:
     grad_out: wp.array(dtype=wp.vec3d),
     hess_out: wp.array(dtype=wp.mat33d),
 ):
-    """Add each term's gradient to the two rotation blocks of ``grad_out``; write its 4 Hessian blocks."""
+    """Add each term's gradient to the two rotation blocks of ``grad_out``; write its 4 Hessian
+    blocks; in the worlds ``active_in``."""
     t = wp.tid()
+    if active_in[body_world(body_a[t], world_bodies)] == 0:
+        return
     u = body_rot_in[body_a[t]] * axis_a[t]
     w = body_rot_in[body_b[t]] * axis_b[t]
     c = wp.dot(u, w)

@@ -29,6 +29,7 @@ import warp as wp
 
 from . import MODULE_OPTIONS
 from .launch import MATVEC_BLOCK, UPDATE_ROWS, is_cuda
+from .worlds import block_world, first_block
 
 wp.set_module_options(MODULE_OPTIONS)
 
@@ -58,11 +59,18 @@ def gather_blocks(
     dest_offsets: wp.array(dtype=int),
     source_order: wp.array(dtype=int),
     source_values: wp.array(dtype=wp.mat33d),
+    columns: wp.array(dtype=int),
+    n_nodes: int,
+    world_nodes: int,
+    world_bodies: int,
+    due_in: wp.array(dtype=int),
     values_out: wp.array(dtype=wp.mat33d),
 ):
-    """Refill a BSR matrix of fixed pattern: block k is the sum of the sources listed for it."""
+    """Refill a BSR matrix of fixed pattern: block k is the sum of the sources listed for it, in the
+    worlds ``due_in`` (a block's world is its column's, kernels/worlds.py)."""
     k = wp.tid()
-    values_out[k] = sum_of_sources(dest_offsets, source_order, source_values, k, 0, 1)
+    if due_in[block_world(columns[k], n_nodes, world_nodes, world_bodies)] != 0:
+        values_out[k] = sum_of_sources(dest_offsets, source_order, source_values, k, 0, 1)
 
 
 @wp.kernel
@@ -70,10 +78,17 @@ def gather_blocks_lanes(
     dest_offsets: wp.array(dtype=int),
     source_order: wp.array(dtype=int),
     source_values: wp.array(dtype=wp.mat33d),
+    columns: wp.array(dtype=int),
+    n_nodes: int,
+    world_nodes: int,
+    world_bodies: int,
+    due_in: wp.array(dtype=int),
     values_out: wp.array(dtype=wp.mat33d),
 ):
     """:func:`gather_blocks` with a block of threads per matrix block (``wp.launch_tiled``)."""
     k, lane = wp.tid()
+    if due_in[block_world(columns[k], n_nodes, world_nodes, world_bodies)] == 0:
+        return  # the whole thread block: it is one matrix block's
     total = wp.tile_sum(wp.tile(sum_of_sources(dest_offsets, source_order, source_values, k, lane, wp.block_dim()), preserve_type=True))[0]
     if lane == 0:
         values_out[k] = total
@@ -97,32 +112,58 @@ def row_times(offsets: wp.array(dtype=int), columns: wp.array(dtype=int), values
     return acc
 
 
+@wp.struct
+class RowWorlds:
+    """How the rows of a batch's system split into worlds (kernels/worlds.py): ``n_nodes`` node rows
+    (``world_nodes`` a world), then two rows per body (``world_bodies`` a world)."""
+
+    n_nodes: int
+    world_nodes: int
+    world_bodies: int
+
+
 @wp.func
-def close_iteration(scalars: wp.array(dtype=wp.float64), counters: wp.array(dtype=int)):
-    """The mat-vec's bookkeeping (one thread): count the iteration, retire the sums it read, and decide
-    whether CG goes on (||r|| > tol ||r0||, no breakdown, under the budget)."""
-    it = counters[CG_ITER_MATVEC]
+def row_world(worlds: RowWorlds, i: int) -> int:
+    return block_world(i, worlds.n_nodes, worlds.world_nodes, worlds.world_bodies)
+
+
+@wp.func
+def is_first_row(worlds: RowWorlds, i: int) -> bool:
+    """Whether row ``i`` is its world's first: its thread does the world's bookkeeping."""
+    return first_block(i, worlds.n_nodes, worlds.world_nodes)
+
+
+@wp.func
+def uniform_world(worlds: RowWorlds, first: int, count: int, n: int) -> int:
+    """The world of rows ``first .. first + count - 1`` (those below ``n``) if they are all one
+    world's, else -1: a thread block of one world sums its rows before one atomic add."""
+    last = wp.min(first + count, n) - 1
+    w = row_world(worlds, first)
+    if last < first or row_world(worlds, last) != w:
+        return -1
+    return w
+
+
+@wp.func
+def close_iteration(scalars: wp.array2d(dtype=wp.float64), counters: wp.array2d(dtype=int), w: int, loop: wp.array(dtype=int)):
+    """The mat-vec's bookkeeping of world ``w`` (one thread): count the iteration, retire the sums it
+    read, and decide whether CG goes on (||r|| > tol ||r0||, no breakdown, under the budget); a world
+    that stops leaves ``loop[0]``."""
+    it = counters[CG_ITER_MATVEC, w]
     done = it + 1
-    counters[CG_ITER] = done
+    counters[CG_ITER, w] = done
     if done == 0:
-        scalars[RR_START] = scalars[slot(0) + RR]
+        scalars[RR_START, w] = scalars[slot(0) + RR, w]
     else:
-        counters[CG_TOTAL] = counters[CG_TOTAL] + 1
+        counters[CG_TOTAL, w] = counters[CG_TOTAL, w] + 1
     old = slot(it)
-    scalars[GAMMA_PREV] = scalars[old + GAMMA]
+    scalars[GAMMA_PREV, w] = scalars[old + GAMMA, w]
     for k in range(3):
-        scalars[old + k] = wp.float64(0.0)
-    keep = counters[CG_BREAKDOWN] == 0 and scalars[slot(done) + RR] > scalars[TOL2] * scalars[RR_START] and done < counters[CG_MAX]
-    counters[CG_CONTINUE] = wp.where(keep, 1, 0)
-
-
-@wp.func
-def matvec_finish(row: wp.vec3d, i: int, u: wp.array(dtype=wp.vec3d), scalars: wp.array(dtype=wp.float64), counters: wp.array(dtype=int), w_out: wp.array(dtype=wp.vec3d)):
-    """Store row ``i`` of w = A u, add its u.w to the sums; row 0 then closes the iteration."""
-    w_out[i] = row
-    wp.atomic_add(scalars, slot(counters[CG_ITER_MATVEC] + 1) + DELTA, wp.dot(u[i], row))
-    if i == 0:
-        close_iteration(scalars, counters)
+        scalars[old + k, w] = wp.float64(0.0)
+    keep = counters[CG_BREAKDOWN, w] == 0 and scalars[slot(done) + RR, w] > scalars[TOL2, w] * scalars[RR_START, w] and done < counters[CG_MAX, w]
+    counters[CG_CONTINUE, w] = wp.where(keep, 1, 0)
+    if not keep:
+        wp.atomic_sub(loop, 0, 1)
 
 
 @wp.kernel
@@ -131,24 +172,33 @@ def cg_matvec(
     columns: wp.array(dtype=int),
     values: wp.array(dtype=wp.mat33d),
     u: wp.array(dtype=wp.vec3d),
-    scalars: wp.array(dtype=wp.float64),
-    counters: wp.array(dtype=int),
+    worlds: RowWorlds,
+    scalars: wp.array2d(dtype=wp.float64),
+    counters: wp.array2d(dtype=int),
+    loop: wp.array(dtype=int),
     w_out: wp.array(dtype=wp.vec3d),
 ):
-    """w = A u for a BSR matrix, one row of blocks per thread (:func:`matvec_finish`); nothing once
-    CG has stopped (``CG_ACTIVE``)."""
+    """w = A u for a BSR matrix, one row of blocks per thread, and each world's u.w; its first row then
+    closes the world's iteration (:func:`close_iteration`); nothing in a world whose CG has stopped
+    (``CG_ACTIVE``)."""
     i = wp.tid()
-    if counters[CG_ACTIVE] == 0:
+    w = row_world(worlds, i)
+    if counters[CG_ACTIVE, w] == 0:
         return
-    matvec_finish(row_times(offsets, columns, values, u, i, 0, 1), i, u, scalars, counters, w_out)
+    row = row_times(offsets, columns, values, u, i, 0, 1)
+    w_out[i] = row
+    wp.atomic_add(scalars, slot(counters[CG_ITER_MATVEC, w] + 1) + DELTA, w, wp.dot(u[i], row))
+    if is_first_row(worlds, i):
+        close_iteration(scalars, counters, w, loop)
 
 
 @functools.cache
 def matvec_rows_kernel(rows: int, lanes: int):
     """:func:`cg_matvec` with ``lanes`` threads per row and ``rows`` rows per block
     (``wp.launch_tiled`` with ``block_dim = rows * lanes`` over ``ceil(n / rows)`` blocks): each row's
-    threads sum their part of the row in a tile, and the block adds its rows' u.w in one atomic add.
-    On the CPU (a thread per block) only ``rows = lanes = 1`` compiles."""
+    threads sum their part of the row in a tile, and a block of one world adds its rows' u.w in one
+    atomic add (a block across two worlds, a row at a time). On the CPU (a thread per block) only
+    ``rows = lanes = 1`` compiles."""
 
     @wp.kernel(module="unique", module_options=MODULE_OPTIONS)
     def cg_matvec_rows(
@@ -157,37 +207,59 @@ def matvec_rows_kernel(rows: int, lanes: int):
         columns: wp.array(dtype=int),
         values: wp.array(dtype=wp.mat33d),
         u: wp.array(dtype=wp.vec3d),
-        scalars: wp.array(dtype=wp.float64),
-        counters: wp.array(dtype=int),
+        worlds: RowWorlds,
+        scalars: wp.array2d(dtype=wp.float64),
+        counters: wp.array2d(dtype=int),
+        loop: wp.array(dtype=int),
         w_out: wp.array(dtype=wp.vec3d),
     ):
         block, thread = wp.tid()
-        if counters[CG_ACTIVE] == 0:
-            return
+        uniform = uniform_world(worlds, block * rows, rows, n)
+        if uniform >= 0:
+            if counters[CG_ACTIVE, uniform] == 0:
+                return  # the whole thread block: one world's, stopped
         r = thread // lanes
         lane = thread - r * lanes
         i = block * rows + r
-        part = wp.vec3d()
+        w = int(-1)
+        go = False
         if i < n:
+            w = row_world(worlds, i)
+            go = counters[CG_ACTIVE, w] != 0
+        part = wp.vec3d()
+        if go:
             part = row_times(offsets, columns, values, u, i, lane, lanes)
         row = wp.tile_extract(wp.tile_sum(wp.tile_reshape(wp.tile(part, preserve_type=True), shape=(rows, lanes)), axis=1), r)
         uw = wp.float64(0.0)
-        if lane == 0 and i < n:
+        if lane == 0 and go:
             w_out[i] = row
             uw = wp.dot(u[i], row)
         total = wp.tile_sum(wp.tile(uw, preserve_type=True))[0]
-        if thread == 0:
-            wp.atomic_add(scalars, slot(counters[CG_ITER_MATVEC] + 1) + DELTA, total)
-            if block == 0:
-                close_iteration(scalars, counters)
+        if uniform >= 0:
+            if thread == 0:
+                wp.atomic_add(scalars, slot(counters[CG_ITER_MATVEC, uniform] + 1) + DELTA, uniform, total)
+        elif lane == 0 and go:
+            wp.atomic_add(scalars, slot(counters[CG_ITER_MATVEC, w] + 1) + DELTA, w, uw)
+        if lane == 0 and go:
+            if is_first_row(worlds, i):
+                close_iteration(scalars, counters, w, loop)
 
     return cg_matvec_rows
 
 
 @wp.kernel
-def invert_blocks(values: wp.array(dtype=wp.mat33d), diag_index: wp.array(dtype=int), inv_out: wp.array(dtype=wp.mat33d)):
-    """Block-Jacobi preconditioner: the inverse of each 3x3 diagonal block (identity if singular)."""
+def invert_blocks(
+    values: wp.array(dtype=wp.mat33d),
+    diag_index: wp.array(dtype=int),
+    worlds: RowWorlds,
+    due_in: wp.array(dtype=int),
+    inv_out: wp.array(dtype=wp.mat33d),
+):
+    """Block-Jacobi preconditioner: the inverse of each 3x3 diagonal block (identity if singular), in
+    the worlds ``due_in``."""
     i = wp.tid()
+    if due_in[row_world(worlds, i)] == 0:
+        return
     D = values[diag_index[i]]
     if wp.abs(wp.determinant(D)) > wp.float64(1e-300):
         inv_out[i] = wp.inverse(D)
@@ -195,26 +267,50 @@ def invert_blocks(values: wp.array(dtype=wp.mat33d), diag_index: wp.array(dtype=
         inv_out[i] = wp.identity(3, dtype=wp.float64)
 
 
+@wp.func
+def add_row_sums(worlds: RowWorlds, uniform: int, lane: int, go: bool, w: int, sums: wp.vec2d, scalars: wp.array2d(dtype=wp.float64), first: int):
+    """Add a tiled launch's (r.u, r.r) into the sums at row ``first`` (GAMMA then RR): the block's
+    total once (its thread 0, ``uniform`` >= 0 its one world) or, in a block across worlds, each row's own."""
+    total = wp.tile_sum(wp.tile(sums, preserve_type=True))[0]
+    if uniform >= 0:
+        if lane == 0:
+            wp.atomic_add(scalars, first + GAMMA, uniform, total[0])
+            wp.atomic_add(scalars, first + RR, uniform, total[1])
+    elif go:
+        wp.atomic_add(scalars, first + GAMMA, w, sums[0])
+        wp.atomic_add(scalars, first + RR, w, sums[1])
+
+
 @wp.kernel
 def cg_begin(
     n: int,
     grad: wp.array(dtype=wp.vec3d),
     precond: wp.array(dtype=wp.mat33d),
-    scalars: wp.array(dtype=wp.float64),
-    counters: wp.array(dtype=int),
+    worlds: RowWorlds,
+    active_in: wp.array(dtype=int),
+    scalars: wp.array2d(dtype=wp.float64),
+    counters: wp.array2d(dtype=int),
+    loop: wp.array(dtype=int),
     x_out: wp.array(dtype=wp.vec3d),
     r_out: wp.array(dtype=wp.vec3d),
     u_out: wp.array(dtype=wp.vec3d),
     p_out: wp.array(dtype=wp.vec3d),
     s_out: wp.array(dtype=wp.vec3d),
 ):
-    """Start solving H x = -grad from x = 0 (``wp.launch_tiled``, rows ``block * block_dim + lane`` < n):
-    r = -grad, u = M^-1 r, p = s = 0; r.u and r.r into the sums of iteration 0 (which the caller
-    zeroed), once per block. The mat-vec that follows gives w = A u and u.w."""
+    """Start solving H x = -grad from x = 0 in the worlds ``active_in`` (``wp.launch_tiled``, rows
+    ``block * block_dim + lane`` < n): r = -grad, u = M^-1 r, p = s = 0; r.u and r.r into the sums of
+    iteration 0 (which the caller zeroed). A world's first row starts its counters and, if it is
+    active, counts it in ``loop[0]`` (zero before). The mat-vec that follows gives w = A u and u.w."""
     block, lane = wp.tid()
     i = block * wp.block_dim() + lane
+    uniform = uniform_world(worlds, block * wp.block_dim(), wp.block_dim(), n)
     sums = wp.vec2d()
+    w = int(-1)
+    go = False
     if i < n:
+        w = row_world(worlds, i)
+        go = active_in[w] != 0
+    if go:
         r = -grad[i]
         u = precond[i] * r
         x_out[i] = wp.vec3d()
@@ -223,23 +319,24 @@ def cg_begin(
         p_out[i] = wp.vec3d()
         s_out[i] = wp.vec3d()
         sums = wp.vec2d(wp.dot(r, u), wp.dot(r, r))
-    total = wp.tile_sum(wp.tile(sums, preserve_type=True))[0]
-    if lane == 0:
-        wp.atomic_add(scalars, slot(0) + GAMMA, total[0])
-        wp.atomic_add(scalars, slot(0) + RR, total[1])
-    if i == 0:
-        counters[CG_ITER_MATVEC] = -1
-        counters[CG_BREAKDOWN] = 0
-        counters[CG_ACTIVE] = 1
+    add_row_sums(worlds, uniform, lane, go, w, sums, scalars, slot(0))
+    if i < n:
+        if is_first_row(worlds, i):
+            counters[CG_ITER_MATVEC, w] = -1
+            counters[CG_BREAKDOWN, w] = 0
+            counters[CG_ACTIVE, w] = wp.where(go, 1, 0)
+            counters[CG_CONTINUE, w] = wp.where(go, 1, 0)
+            if go:
+                wp.atomic_add(loop, 0, 1)
 
 
 @wp.func
-def update_active(i: int, counters: wp.array(dtype=int)) -> bool:
-    """Whether CG goes on (``CG_CONTINUE``, which the last mat-vec set); row 0 passes it on to the
-    mat-vec that follows in ``CG_ACTIVE``."""
-    go = counters[CG_CONTINUE] != 0
-    if i == 0:
-        counters[CG_ACTIVE] = wp.where(go, 1, 0)
+def update_active(worlds: RowWorlds, i: int, w: int, counters: wp.array2d(dtype=int)) -> bool:
+    """Whether world ``w``'s CG goes on (``CG_CONTINUE``, which its last mat-vec set); its first row
+    passes it on to the mat-vec that follows in ``CG_ACTIVE``."""
+    go = counters[CG_CONTINUE, w] != 0
+    if is_first_row(worlds, i):
+        counters[CG_ACTIVE, w] = wp.where(go, 1, 0)
     return go
 
 
@@ -262,26 +359,29 @@ def step_coefficients(it: int, gamma: wp.float64, delta: wp.float64, gamma_prev:
 @wp.func
 def update_row(
     i: int,
+    w: int,
+    first: bool,
     precond: wp.array(dtype=wp.mat33d),
-    scalars: wp.array(dtype=wp.float64),
-    counters: wp.array(dtype=int),
-    w: wp.array(dtype=wp.vec3d),
+    scalars: wp.array2d(dtype=wp.float64),
+    counters: wp.array2d(dtype=int),
+    w_vec: wp.array(dtype=wp.vec3d),
     x: wp.array(dtype=wp.vec3d),
     r: wp.array(dtype=wp.vec3d),
     u: wp.array(dtype=wp.vec3d),
     p: wp.array(dtype=wp.vec3d),
     s: wp.array(dtype=wp.vec3d),
 ):
-    """Row ``i`` of one CG step (:func:`step_coefficients`): p = u + beta p, s = A p = w + beta s,
-    x += alpha p, r -= alpha s, u = M^-1 r. Returns the row's (r.u, r.r) for the next iteration's sums."""
-    it = counters[CG_ITER]
+    """Row ``i`` (of world ``w``; ``first`` its first row) of one CG step (:func:`step_coefficients`):
+    p = u + beta p, s = A p = w + beta s, x += alpha p, r -= alpha s, u = M^-1 r. Returns the row's
+    (r.u, r.r) for the next iteration's sums."""
+    it = counters[CG_ITER, w]
     sums = slot(it)
-    coefficients = step_coefficients(it, scalars[sums + GAMMA], scalars[sums + DELTA], scalars[GAMMA_PREV], scalars[ALPHA + ((it + 1) & 1)])
+    coefficients = step_coefficients(it, scalars[sums + GAMMA, w], scalars[sums + DELTA, w], scalars[GAMMA_PREV, w], scalars[ALPHA + ((it + 1) & 1), w])
     alpha = coefficients[0]
     beta = coefficients[1]
     pap = coefficients[2]
     pi = u[i] + beta * p[i]
-    si = w[i] + beta * s[i]
+    si = w_vec[i] + beta * s[i]
     p[i] = pi
     s[i] = si
     x[i] = x[i] + alpha * pi
@@ -289,88 +389,113 @@ def update_row(
     ui = precond[i] * ri
     r[i] = ri
     u[i] = ui
-    if i == 0:
-        scalars[ALPHA + (it & 1)] = alpha
-        counters[CG_ITER_MATVEC] = it
+    if first:
+        scalars[ALPHA + (it & 1), w] = alpha
+        counters[CG_ITER_MATVEC, w] = it
         if pap <= wp.float64(0.0):
-            counters[CG_BREAKDOWN] = 1
+            counters[CG_BREAKDOWN, w] = 1
     return wp.vec2d(wp.dot(ri, ui), wp.dot(ri, ri))
 
 
 @wp.kernel
 def cg_update(
     precond: wp.array(dtype=wp.mat33d),
-    scalars: wp.array(dtype=wp.float64),
-    counters: wp.array(dtype=int),
-    w: wp.array(dtype=wp.vec3d),
+    worlds: RowWorlds,
+    scalars: wp.array2d(dtype=wp.float64),
+    counters: wp.array2d(dtype=int),
+    w_vec: wp.array(dtype=wp.vec3d),
     x: wp.array(dtype=wp.vec3d),
     r: wp.array(dtype=wp.vec3d),
     u: wp.array(dtype=wp.vec3d),
     p: wp.array(dtype=wp.vec3d),
     s: wp.array(dtype=wp.vec3d),
 ):
-    """One CG step (:func:`update_row`), a thread per row; the new r.u and r.r into the next
-    iteration's sums."""
+    """One CG step (:func:`update_row`), a thread per row of the worlds whose CG goes on; the new r.u
+    and r.r into the world's next iteration's sums."""
     i = wp.tid()
-    if not update_active(i, counters):
+    w = row_world(worlds, i)
+    if not update_active(worlds, i, w, counters):
         return
-    sums = update_row(i, precond, scalars, counters, w, x, r, u, p, s)
-    nxt = slot(counters[CG_ITER] + 1)
-    wp.atomic_add(scalars, nxt + GAMMA, sums[0])
-    wp.atomic_add(scalars, nxt + RR, sums[1])
+    sums = update_row(i, w, is_first_row(worlds, i), precond, scalars, counters, w_vec, x, r, u, p, s)
+    nxt = slot(counters[CG_ITER, w] + 1)
+    wp.atomic_add(scalars, nxt + GAMMA, w, sums[0])
+    wp.atomic_add(scalars, nxt + RR, w, sums[1])
 
 
 @wp.kernel
 def cg_update_lanes(
     n: int,
     precond: wp.array(dtype=wp.mat33d),
-    scalars: wp.array(dtype=wp.float64),
-    counters: wp.array(dtype=int),
-    w: wp.array(dtype=wp.vec3d),
+    worlds: RowWorlds,
+    scalars: wp.array2d(dtype=wp.float64),
+    counters: wp.array2d(dtype=int),
+    w_vec: wp.array(dtype=wp.vec3d),
     x: wp.array(dtype=wp.vec3d),
     r: wp.array(dtype=wp.vec3d),
     u: wp.array(dtype=wp.vec3d),
     p: wp.array(dtype=wp.vec3d),
     s: wp.array(dtype=wp.vec3d),
 ):
-    """:func:`cg_update` for rows ``block * block_dim + lane`` < n, the sums added once per block
-    (``wp.launch_tiled``)."""
+    """:func:`cg_update` for rows ``block * block_dim + lane`` < n, the sums added once per block of
+    one world (``wp.launch_tiled``)."""
     block, lane = wp.tid()
     i = block * wp.block_dim() + lane
-    if not update_active(i, counters):
-        return
-    sums = wp.vec2d()
+    uniform = uniform_world(worlds, block * wp.block_dim(), wp.block_dim(), n)
+    if uniform >= 0:
+        if counters[CG_CONTINUE, uniform] == 0:
+            if i < n and is_first_row(worlds, i):
+                counters[CG_ACTIVE, uniform] = 0
+            return  # the whole thread block: one world's, stopped
+    w = int(-1)
+    go = False
     if i < n:
-        sums = update_row(i, precond, scalars, counters, w, x, r, u, p, s)
-    total = wp.tile_sum(wp.tile(sums, preserve_type=True))[0]
-    if lane == 0:
-        nxt = slot(counters[CG_ITER] + 1)
-        wp.atomic_add(scalars, nxt + GAMMA, total[0])
-        wp.atomic_add(scalars, nxt + RR, total[1])
+        w = row_world(worlds, i)
+        go = update_active(worlds, i, w, counters)
+    sums = wp.vec2d()
+    if go:
+        sums = update_row(i, w, is_first_row(worlds, i), precond, scalars, counters, w_vec, x, r, u, p, s)
+    first = 0
+    if uniform >= 0:
+        first = slot(counters[CG_ITER, uniform] + 1)
+    elif go:
+        first = slot(counters[CG_ITER, w] + 1)
+    add_row_sums(worlds, uniform, lane, go, w, sums, scalars, first)
 
 
 class BlockCG:
-    """The device buffers and launch sequence of one preconditioned CG solve, ``A x = -grad``.
+    """The device buffers and launch sequence of one preconditioned CG solve, ``A x = -grad``, per
+    world of a batch (a row per scalar, a column per world; ``worlds`` splits the rows,
+    :class:`RowWorlds`; one world by default).
 
     ``counters[CG_TOTAL]`` sums the iterations over solves until the caller zeroes it. All decisions
     are made on the device, so :meth:`launch` can be captured in a graph. ``matvec_lanes`` is the CUDA
     mat-vec's threads per row (:func:`lanes_for`), ``unroll`` the iterations per loop pass.
     """
 
-    def __init__(self, n_blocks: int, max_iterations: int, tolerance: float, device, matvec_lanes: int = 32, unroll: int = 1) -> None:
+    def __init__(
+        self, n_blocks: int, max_iterations: int, tolerance: float, device, matvec_lanes: int = 32, unroll: int = 1,
+        worlds: "RowWorlds | None" = None, count: int = 1,
+    ) -> None:  # fmt: skip
         self.device = device
         self.matvec_lanes = matvec_lanes
         self.unroll = unroll
+        if worlds is None:
+            worlds = RowWorlds()
+            worlds.n_nodes, worlds.world_nodes, worlds.world_bodies = n_blocks, n_blocks, 1
+        self.worlds = worlds
         self.r, self.u, self.w, self.p, self.s = (wp.zeros(n_blocks, dtype=wp.vec3d, device=device) for _ in range(5))
-        scalars = np.zeros(N_CG_SCALARS)
+        scalars = np.zeros((N_CG_SCALARS, count))
         scalars[TOL2] = tolerance**2
         self.scalars = wp.array(scalars, dtype=wp.float64, device=device)
-        counters = np.zeros(N_CG_INTS, dtype=np.int32)
+        counters = np.zeros((N_CG_INTS, count), dtype=np.int32)
         counters[CG_MAX] = max_iterations
         self.counters = wp.array(counters, dtype=int, device=device)
+        self.loop = wp.zeros(1, dtype=int, device=device)
+        """The worlds whose CG goes on: the device-side loop's condition."""
+        self.all_worlds = wp.ones(count, dtype=int, device=device)
 
     def _matvec(self, A) -> None:
-        inputs = [A.offsets, A.columns, A.values, self.u, self.scalars, self.counters, self.w]
+        inputs = [A.offsets, A.columns, A.values, self.u, self.worlds, self.scalars, self.counters, self.loop, self.w]
         if is_cuda(self.device):
             lanes = self.matvec_lanes
             rows = max(1, MATVEC_BLOCK // lanes)
@@ -381,7 +506,7 @@ class BlockCG:
 
     def _iteration(self, A, precond: wp.array, x: wp.array) -> None:
         n = A.nrow
-        vectors = [precond, self.scalars, self.counters, self.w, x, self.r, self.u, self.p, self.s]
+        vectors = [precond, self.worlds, self.scalars, self.counters, self.w, x, self.r, self.u, self.p, self.s]
         # The CPU keeps the plain kernel: the tiled one runs a thread per block there, which is slower.
         if is_cuda(self.device):
             wp.launch_tiled(cg_update_lanes, dim=[(n + UPDATE_ROWS - 1) // UPDATE_ROWS], inputs=[n, *vectors], block_dim=UPDATE_ROWS, device=self.device)
@@ -393,15 +518,17 @@ class BlockCG:
         for _ in range(self.unroll):
             self._iteration(A, precond, x)
 
-    def launch(self, A, precond: wp.array, grad: wp.array, x: wp.array) -> None:
-        """Launch the solve for ``x`` with block-Jacobi preconditioner ``precond`` (inverse diagonal blocks)."""
+    def launch(self, A, precond: wp.array, grad: wp.array, x: wp.array, active: wp.array | None = None) -> None:
+        """Launch the solve for ``x`` with block-Jacobi preconditioner ``precond`` (inverse diagonal
+        blocks) in the worlds ``active`` (all if None); ``x`` keeps its values in the others."""
         self.scalars[0:TOL2].zero_()
         n = A.nrow
         rows = UPDATE_ROWS if is_cuda(self.device) else 1
-        inputs = [n, grad, precond, self.scalars, self.counters, x, self.r, self.u, self.p, self.s]
+        active = self.all_worlds if active is None else active
+        inputs = [n, grad, precond, self.worlds, active, self.scalars, self.counters, self.loop, x, self.r, self.u, self.p, self.s]
         wp.launch_tiled(cg_begin, dim=[(n + rows - 1) // rows], inputs=inputs, block_dim=rows, device=self.device)
         self._matvec(A)
-        wp.capture_while(self.counters[CG_CONTINUE : CG_CONTINUE + 1], lambda: self._loop_body(A, precond, x))
+        wp.capture_while(self.loop, lambda: self._loop_body(A, precond, x))
 
 
 def refill_plan(rows: np.ndarray, cols: np.ndarray, bsr_offsets: np.ndarray, bsr_columns: np.ndarray):

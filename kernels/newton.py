@@ -1,11 +1,16 @@
-"""Newton-loop control on the device: backtracking line search on the energy and convergence tests.
+"""Newton-loop control on the device: backtracking line search on the energy and convergence tests,
+per world of a batch (kernels/worlds.py).
 
-Scalars (``ls`` array, float64): ``E0`` energy of the current state, ``E_TRIAL`` energy of the trial
-state, ``SLOPE`` = grad . step, ``ALPHA`` step length, ``RESIDUAL`` the accepted step's infinity norm
-(m; rotation blocks count ``ROTATION_SCALE`` metres per radian), ``TOL`` its convergence threshold.
-Counters (``nt`` array): ``N_ITER``, ``N_CONTINUE``, ``N_MAX``, ``LS_TRIES``, ``LS_CONTINUE``,
-``LS_MAX``, ``ACCEPTED``, ``CONVERGED``, ``HESSIAN_DUE`` (1 when this iteration rebuilds the matrix),
-``MATRIX_BUILDS`` (in this frame).
+Scalars (``ls``, float64, a row per scalar and a column per world): ``E0`` energy of the current
+state, ``E_TRIAL`` energy of the trial state, ``SLOPE`` = grad . step, ``ALPHA`` step length,
+``RESIDUAL`` the accepted step's infinity norm (m; rotation blocks count ``ROTATION_SCALE`` metres per
+radian), ``TOL`` its convergence threshold. Counters (``nt``, int, rows likewise): ``N_ITER``,
+``N_CONTINUE``, ``N_MAX``, ``LS_TRIES``, ``LS_CONTINUE``, ``LS_MAX``, ``ACCEPTED``, ``CONVERGED``,
+``HESSIAN_DUE`` (1 when this iteration rebuilds the world's matrix blocks), ``MATRIX_BUILDS`` (in this
+frame), ``ALWAYS`` (1: every world, the mask of the frame's start). ``loop`` counts the worlds still
+in the Newton loop (``LOOP_NEWTON``), still line-searching (``LOOP_LINE_SEARCH``) and rebuilding their
+matrix this iteration (``LOOP_MATRIX``): the device-side loops go on while a count is not zero, and a
+world that is done takes no more work.
 """
 
 import warp as wp
@@ -13,18 +18,20 @@ import warp as wp
 from . import MODULE_OPTIONS
 from .integrator import step_state
 from .object_contact import HAND_CONTACTS
+from .worlds import N_BONES, thread_world
 
 wp.set_module_options(MODULE_OPTIONS)
 
 E0, E_TRIAL, SLOPE, ALPHA, RESIDUAL, TOL = 0, 1, 2, 3, 4, 5
 N_ITER, N_CONTINUE, N_MAX, LS_TRIES, LS_CONTINUE, LS_MAX, ACCEPTED, CONVERGED = 0, 1, 2, 3, 4, 5, 6, 7
-HESSIAN_DUE, MATRIX_BUILDS = 8, 9
-N_LS_SCALARS, N_NEWTON_INTS = 8, 10
+HESSIAN_DUE, MATRIX_BUILDS, ALWAYS = 8, 9, 10
+N_LS_SCALARS, N_NEWTON_INTS = 8, 11
+LOOP_NEWTON, LOOP_LINE_SEARCH, LOOP_MATRIX = 0, 1, 2
+N_LOOP_COUNTS = 3
 
 ARMIJO = 1e-4
 ROTATION_SCALE = 0.01
 """Metres per radian when a rotation increment is measured against the residual tolerance."""
-N_BONES = 16
 OBJECT_SCALE = 10.0
 """Rigid objects' steps count ten times: their stiff contacts need them converged to a tenth of the
 tolerance (measured: at 0.1 mm a resting 5 g box kept 28 um of penetration error, enough to make the
@@ -32,35 +39,43 @@ next frame's lagged friction force 30x its weight)."""
 
 
 @wp.func
-def reset_line_search(ls: wp.array(dtype=wp.float64), nt: wp.array(dtype=int)):
-    ls[ALPHA] = wp.float64(1.0)
-    ls[E_TRIAL] = wp.float64(0.0)
-    ls[SLOPE] = wp.float64(0.0)
-    ls[RESIDUAL] = wp.float64(0.0)
-    nt[LS_TRIES] = 0
-    nt[LS_CONTINUE] = 1
-    nt[ACCEPTED] = 0
+def reset_line_search(ls: wp.array2d(dtype=wp.float64), nt: wp.array2d(dtype=int), w: int):
+    ls[ALPHA, w] = wp.float64(1.0)
+    ls[E_TRIAL, w] = wp.float64(0.0)
+    ls[SLOPE, w] = wp.float64(0.0)
+    ls[RESIDUAL, w] = wp.float64(0.0)
+    nt[LS_TRIES, w] = 0
+    nt[LS_CONTINUE, w] = 1
+    nt[ACCEPTED, w] = 0
 
 
 @wp.kernel
-def line_search_begin(ls: wp.array(dtype=wp.float64), nt: wp.array(dtype=int)):
-    reset_line_search(ls, nt)
+def line_search_begin(ls: wp.array2d(dtype=wp.float64), nt: wp.array2d(dtype=int)):
+    """A thread per world: step length 1 and the other line-search scalars reset."""
+    reset_line_search(ls, nt, wp.tid())
 
 
 @wp.kernel
-def newton_begin(ls: wp.array(dtype=wp.float64), nt: wp.array(dtype=int), history: wp.array(dtype=wp.float64)):
-    """Start a frame's Newton loop from the lower of the two start energies in E0 and E_TRIAL (see
-    :func:`keep_better_start`); ``history[k]`` will hold the energy after k iterations. The first
-    iteration builds the matrix."""
-    ls[E0] = wp.min(ls[E0], ls[E_TRIAL])
-    history[0] = ls[E0]
-    nt[N_ITER] = 0
-    go = nt[N_MAX] > 0
-    nt[N_CONTINUE] = wp.where(go, 1, 0)
-    nt[HESSIAN_DUE] = 1
-    nt[MATRIX_BUILDS] = wp.where(go, 1, 0)
-    nt[CONVERGED] = 0
-    reset_line_search(ls, nt)
+def newton_begin(ls: wp.array2d(dtype=wp.float64), nt: wp.array2d(dtype=int), history: wp.array2d(dtype=wp.float64), loop: wp.array(dtype=int)):
+    """A thread per world: start a frame's Newton loop from the lower of the two start energies in E0
+    and E_TRIAL (see :func:`keep_better_start`); ``history[k, world]`` will hold the energy after k
+    iterations. The first iteration builds the matrix. ``loop`` (zeroed by :func:`keep_better_start`)
+    counts the worlds that start."""
+    w = wp.tid()
+    ls[E0, w] = wp.min(ls[E0, w], ls[E_TRIAL, w])
+    history[0, w] = ls[E0, w]
+    nt[N_ITER, w] = 0
+    go = wp.where(nt[N_MAX, w] > 0, 1, 0)
+    nt[N_CONTINUE, w] = go
+    nt[HESSIAN_DUE, w] = go
+    nt[MATRIX_BUILDS, w] = go
+    nt[CONVERGED, w] = 0
+    reset_line_search(ls, nt, w)
+    nt[LS_CONTINUE, w] = go
+    if go != 0:
+        wp.atomic_add(loop, LOOP_NEWTON, 1)
+        wp.atomic_add(loop, LOOP_LINE_SEARCH, 1)
+        wp.atomic_add(loop, LOOP_MATRIX, 1)
 
 
 LAGGED_HESSIAN_RESIDUAL = 10.0
@@ -69,97 +84,121 @@ was within this many tolerances: near convergence, where a lagged Hessian costs 
 
 
 @wp.func
-def hessian_due(ls: wp.array(dtype=wp.float64), contact_stats: wp.array(dtype=wp.float64), period: int, it: int) -> int:
-    """1 if iteration ``it`` rebuilds the matrix: every ``period``-th iteration, after an iteration far
-    from convergence (``ls`` still holds its step length and residual) and whenever the last frame had
-    contacts of the skin (``contact_stats[HAND_CONTACTS]``): contacts switching on and off change the
-    Hessian too much to reuse it (measured: more frames at the iteration budget in the pinch and grasp).
-    Objects resting on the floor or on each other do not count."""
-    near = ls[ALPHA] == wp.float64(1.0) and ls[RESIDUAL] < wp.float64(LAGGED_HESSIAN_RESIDUAL) * ls[TOL]
-    near = near and contact_stats[HAND_CONTACTS] == wp.float64(0.0)
+def hessian_due(ls: wp.array2d(dtype=wp.float64), contact_stats: wp.array2d(dtype=wp.float64), period: int, it: int, w: int) -> int:
+    """1 if iteration ``it`` rebuilds world ``w``'s matrix: every ``period``-th iteration, after an
+    iteration far from convergence (``ls`` still holds its step length and residual) and whenever the
+    last frame had contacts of the skin (``contact_stats[w, HAND_CONTACTS]``): contacts switching on and
+    off change the Hessian too much to reuse it (measured: more frames at the iteration budget in the
+    pinch and grasp). Objects resting on the floor or on each other do not count."""
+    near = ls[ALPHA, w] == wp.float64(1.0) and ls[RESIDUAL, w] < wp.float64(LAGGED_HESSIAN_RESIDUAL) * ls[TOL, w]
+    near = near and contact_stats[w, HAND_CONTACTS] == wp.float64(0.0)
     return wp.where(it % period == 0 or not near, 1, 0)
 
 
 @wp.kernel
-def line_search_decide(ls: wp.array(dtype=wp.float64), nt: wp.array(dtype=int)):
-    """Accept the trial on sufficient decrease (Armijo), or when it matches E0 to round-off; else halve."""
-    e0 = ls[E0]
-    et = ls[E_TRIAL]
-    alpha = ls[ALPHA]
-    slope = wp.min(ls[SLOPE], wp.float64(0.0))
+def line_search_decide(ls: wp.array2d(dtype=wp.float64), nt: wp.array2d(dtype=int), loop: wp.array(dtype=int)):
+    """A thread per world still line-searching: accept the trial on sufficient decrease (Armijo), or
+    when it matches E0 to round-off; else halve. A world that stops leaves ``loop[LOOP_LINE_SEARCH]``."""
+    w = wp.tid()
+    if nt[LS_CONTINUE, w] == 0:
+        return
+    e0 = ls[E0, w]
+    et = ls[E_TRIAL, w]
+    alpha = ls[ALPHA, w]
+    slope = wp.min(ls[SLOPE, w], wp.float64(0.0))
     ok = et <= e0 + wp.float64(ARMIJO) * alpha * slope or et - e0 <= wp.float64(1e-13) * wp.abs(e0)
+    go = 0
     if ok:
-        nt[ACCEPTED] = 1
-        nt[LS_CONTINUE] = 0
+        nt[ACCEPTED, w] = 1
     else:
-        tries = nt[LS_TRIES] + 1
-        nt[LS_TRIES] = tries
-        ls[ALPHA] = wp.float64(0.5) * alpha
-        ls[E_TRIAL] = wp.float64(0.0)
-        nt[LS_CONTINUE] = wp.where(tries < nt[LS_MAX], 1, 0)
+        tries = nt[LS_TRIES, w] + 1
+        nt[LS_TRIES, w] = tries
+        ls[ALPHA, w] = wp.float64(0.5) * alpha
+        ls[E_TRIAL, w] = wp.float64(0.0)
+        go = wp.where(tries < nt[LS_MAX, w], 1, 0)
+    nt[LS_CONTINUE, w] = go
+    if go == 0:
+        wp.atomic_sub(loop, LOOP_LINE_SEARCH, 1)
 
 
 @wp.kernel
 def trial_state(
-    ls: wp.array(dtype=wp.float64),
-    nt: wp.array(dtype=int),
+    ls: wp.array2d(dtype=wp.float64),
+    nt: wp.array2d(dtype=int),
     grad: wp.array(dtype=wp.vec3d),
     x: wp.array(dtype=wp.vec3d),
     com: wp.array(dtype=wp.vec3d),
     rot: wp.array(dtype=wp.mat33d),
     step: wp.array(dtype=wp.vec3d),
     n_nodes: int,
+    world_nodes: int,
+    world_bodies: int,
     x_out: wp.array(dtype=wp.vec3d),
     com_out: wp.array(dtype=wp.vec3d),
     rot_out: wp.array(dtype=wp.mat33d),
 ):
-    """The line search's trial state at ``ls[ALPHA]`` (``integrator.step_state``), a thread per node and
-    per body; on its first trial also the slope grad . step into ``ls[SLOPE]``."""
+    """The line search's trial state at the world's ``ls[ALPHA]`` (``integrator.step_state``), a thread
+    per node and per body of the worlds still line-searching; on a world's first trial also the slope
+    grad . step into its ``ls[SLOPE]``."""
     i = wp.tid()
-    step_state(i, x, com, rot, step, ls[ALPHA], n_nodes, x_out, com_out, rot_out)
-    if nt[LS_TRIES] == 0:
+    w = thread_world(i, n_nodes, world_nodes, world_bodies)
+    if nt[LS_CONTINUE, w] == 0:
+        return
+    step_state(i, x, com, rot, step, ls[ALPHA, w], n_nodes, x_out, com_out, rot_out)
+    if nt[LS_TRIES, w] == 0:
         if i < n_nodes:
-            wp.atomic_add(ls, SLOPE, wp.dot(grad[i], step[i]))
+            wp.atomic_add(ls, SLOPE, w, wp.dot(grad[i], step[i]))
         else:
             k = n_nodes + 2 * (i - n_nodes)
-            wp.atomic_add(ls, SLOPE, wp.dot(grad[k], step[k]))
-            wp.atomic_add(ls, SLOPE, wp.dot(grad[k + 1], step[k + 1]))
+            wp.atomic_add(ls, SLOPE, w, wp.dot(grad[k], step[k]))
+            wp.atomic_add(ls, SLOPE, w, wp.dot(grad[k + 1], step[k + 1]))
 
 
 @wp.func
-def scaled_length(step: wp.array(dtype=wp.vec3d), k: int, n_nodes: int) -> wp.float64:
+def scaled_length(step: wp.array(dtype=wp.vec3d), k: int, n_nodes: int, world_bodies: int) -> wp.float64:
     """|step[k]| in residual units (m): rotation blocks count ROTATION_SCALE m/rad, objects' OBJECT_SCALE times."""
     scale = wp.float64(1.0)
-    if k >= n_nodes and (k - n_nodes) % 2 == 1:
-        scale = wp.float64(ROTATION_SCALE)
-    if k >= n_nodes + 2 * N_BONES:
-        scale = scale * wp.float64(OBJECT_SCALE)
+    if k >= n_nodes:
+        if (k - n_nodes) % 2 == 1:
+            scale = wp.float64(ROTATION_SCALE)
+        if ((k - n_nodes) // 2) % world_bodies >= N_BONES:
+            scale = scale * wp.float64(OBJECT_SCALE)
     return scale * wp.length(step[k])
 
 
 @wp.kernel
 def accept_trial(
-    ls: wp.array(dtype=wp.float64),
-    nt: wp.array(dtype=int),
+    ls: wp.array2d(dtype=wp.float64),
+    nt: wp.array2d(dtype=int),
     step: wp.array(dtype=wp.vec3d),
     n_nodes: int,
+    world_nodes: int,
+    world_bodies: int,
     x_trial: wp.array(dtype=wp.vec3d),
     com_trial: wp.array(dtype=wp.vec3d),
     rot_trial: wp.array(dtype=wp.mat33d),
     x: wp.array(dtype=wp.vec3d),
     com: wp.array(dtype=wp.vec3d),
     rot: wp.array(dtype=wp.mat33d),
+    loop: wp.array(dtype=int),
 ):
-    """After a line search, a thread per node and per body: the residual, the largest |alpha step| of
-    a block, into ``ls[RESIDUAL]``; the trial state becomes the current one if it was accepted."""
+    """After a line search, a thread per node and per body of the worlds in the Newton loop: the
+    residual, the largest |alpha step| of a block, into the world's ``ls[RESIDUAL]``; the trial state
+    becomes the current one if it was accepted. Thread 0 zeroes ``loop[LOOP_MATRIX]`` for
+    :func:`newton_decide`."""
     i = wp.tid()
-    alpha = ls[ALPHA]
+    if i == 0:
+        loop[LOOP_MATRIX] = 0
+    w = thread_world(i, n_nodes, world_nodes, world_bodies)
+    if nt[N_CONTINUE, w] == 0:
+        return
+    alpha = ls[ALPHA, w]
     if i < n_nodes:
-        wp.atomic_max(ls, RESIDUAL, alpha * scaled_length(step, i, n_nodes))
+        wp.atomic_max(ls, RESIDUAL, w, alpha * scaled_length(step, i, n_nodes, world_bodies))
     else:
         k = n_nodes + 2 * (i - n_nodes)
-        wp.atomic_max(ls, RESIDUAL, alpha * wp.max(scaled_length(step, k, n_nodes), scaled_length(step, k + 1, n_nodes)))
-    if nt[ACCEPTED] == 0:
+        wp.atomic_max(ls, RESIDUAL, w, alpha * wp.max(scaled_length(step, k, n_nodes, world_bodies), scaled_length(step, k + 1, n_nodes, world_bodies)))
+    if nt[ACCEPTED, w] == 0:
         return
     if i < n_nodes:
         x[i] = x_trial[i]
@@ -171,52 +210,70 @@ def accept_trial(
 
 @wp.kernel
 def newton_decide(
-    ls: wp.array(dtype=wp.float64),
-    nt: wp.array(dtype=int),
-    history: wp.array(dtype=wp.float64),
-    contact_stats: wp.array(dtype=wp.float64),
+    ls: wp.array2d(dtype=wp.float64),
+    nt: wp.array2d(dtype=int),
+    history: wp.array2d(dtype=wp.float64),
+    contact_stats: wp.array2d(dtype=wp.float64),
     hessian_period: int,
+    loop: wp.array(dtype=int),
 ):
-    """After a line search: commit its energy; stop when converged (the whole step below the
-    tolerance), stuck or out of iterations; else
-    decide whether the next iteration rebuilds the matrix (:func:`hessian_due`) and reset the line search."""
-    it = nt[N_ITER] + 1
-    nt[N_ITER] = it
-    accepted = nt[ACCEPTED] != 0
+    """A thread per world in the Newton loop, after its line search: commit its energy; stop when
+    converged (the whole step below the tolerance), stuck or out of iterations (and leave
+    ``loop[LOOP_NEWTON]``); else decide whether the next iteration rebuilds the matrix
+    (:func:`hessian_due`, counted in ``loop[LOOP_MATRIX]``) and reset the line search."""
+    w = wp.tid()
+    if nt[N_CONTINUE, w] == 0:
+        return
+    it = nt[N_ITER, w] + 1
+    nt[N_ITER, w] = it
+    accepted = nt[ACCEPTED, w] != 0
     if accepted:
-        ls[E0] = ls[E_TRIAL]
-    history[it] = ls[E0]
+        ls[E0, w] = ls[E_TRIAL, w]
+    history[it, w] = ls[E0, w]
     # Converged when the whole Newton step is below the tolerance (RESIDUAL is alpha x its length):
     # a step the line search cut short can be tiny while the state is millimetres off. A whole step
     # that small converges the frame even where no trial lowered the energy: near the minimum the
     # energy's round-off (float32 mesh distances) can exceed its decrease.
-    converged = ls[RESIDUAL] < ls[TOL] * ls[ALPHA]
-    nt[CONVERGED] = wp.where(converged, 1, 0)
-    go = accepted and not converged and it < nt[N_MAX]
-    nt[N_CONTINUE] = wp.where(go, 1, 0)
+    converged = ls[RESIDUAL, w] < ls[TOL, w] * ls[ALPHA, w]
+    nt[CONVERGED, w] = wp.where(converged, 1, 0)
+    go = accepted and not converged and it < nt[N_MAX, w]
+    nt[N_CONTINUE, w] = wp.where(go, 1, 0)
     if go:
-        due = hessian_due(ls, contact_stats, hessian_period, it)
-        nt[HESSIAN_DUE] = due
-        nt[MATRIX_BUILDS] = nt[MATRIX_BUILDS] + due
-        reset_line_search(ls, nt)
+        due = hessian_due(ls, contact_stats, hessian_period, it, w)
+        nt[HESSIAN_DUE, w] = due
+        nt[MATRIX_BUILDS, w] = nt[MATRIX_BUILDS, w] + due
+        reset_line_search(ls, nt, w)
+        wp.atomic_add(loop, LOOP_LINE_SEARCH, 1)
+        if due != 0:
+            wp.atomic_add(loop, LOOP_MATRIX, 1)
+    else:
+        nt[HESSIAN_DUE, w] = 0
+        wp.atomic_sub(loop, LOOP_NEWTON, 1)
 
 
 @wp.kernel
 def keep_better_start(
-    ls: wp.array(dtype=wp.float64),
+    ls: wp.array2d(dtype=wp.float64),
     n_nodes: int,
+    world_nodes: int,
+    world_bodies: int,
     x_prev: wp.array(dtype=wp.vec3d),
     com_prev: wp.array(dtype=wp.vec3d),
     rot_prev: wp.array(dtype=wp.mat33d),
     x: wp.array(dtype=wp.vec3d),
     com: wp.array(dtype=wp.vec3d),
     rot: wp.array(dtype=wp.mat33d),
+    loop: wp.array(dtype=int),
 ):
-    """Start Newton at the last frame's state instead of the velocity-carried one when its energy
-    (in E_TRIAL) is lower than the carried one's (in E0): after a violent frame the carried state can
-    overshoot far."""
+    """Start Newton at the last frame's state instead of the velocity-carried one in each world where
+    its energy (in E_TRIAL) is lower than the carried one's (in E0): after a violent frame the carried
+    state can overshoot far. Thread 0 zeroes the ``loop`` counts for :func:`newton_begin`."""
     i = wp.tid()
-    if ls[E_TRIAL] >= ls[E0]:
+    if i == 0:
+        for k in range(N_LOOP_COUNTS):
+            loop[k] = 0
+    w = thread_world(i, n_nodes, world_nodes, world_bodies)
+    if ls[E_TRIAL, w] >= ls[E0, w]:
         return
     if i < n_nodes:
         x[i] = x_prev[i]

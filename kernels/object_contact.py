@@ -21,6 +21,7 @@ import warp as wp
 
 from . import MODULE_OPTIONS
 from .friction import friction_terms, slide_body_anchor
+from .worlds import node_world
 
 wp.set_module_options(MODULE_OPTIONS)
 
@@ -90,6 +91,12 @@ def shape_normal(kind: int, size: wp.vec3d, mesh: wp.uint64, p: wp.vec3d):
     return wp.vec3d(wp.float64(0.0), wp.float64(1.0), wp.float64(0.0))
 
 
+@wp.func
+def pair_object(skin_node: int, o: int, world_nodes: int, world_objects: int) -> int:
+    """The index among all worlds' objects of object ``o`` of the skin node's world."""
+    return node_world(skin_node, world_nodes) * world_objects + o
+
+
 @wp.kernel
 def contact_lag(
     # Model:
@@ -101,6 +108,8 @@ def contact_lag(
     shape_offset: wp.array(dtype=wp.vec3d),
     stiffness: wp.float64,
     eps: wp.float64,
+    world_nodes: int,
+    world_objects: int,
     # Data in:
     x_in: wp.array(dtype=wp.vec3d),
     body_com_in: wp.array(dtype=wp.vec3d),
@@ -114,14 +123,16 @@ def contact_lag(
 ):
     """At the start of a frame, per (node, object): normal force, world normal, and the friction
     anchor: kept (or dragged behind, :func:`kernels.friction.slide_anchor`) if the pair was in contact
-    at the last frame's start too (``_in``), else the object's material point under the node."""
+    at the last frame's start too (``_in``), else the object's material point under the node. Pair
+    ``(i, o)`` is skin node ``i`` and object ``o`` of its world (``world_objects`` a world)."""
     i, o = wp.tid()
-    b = object_body[o]
+    og = pair_object(skin_nodes[i], o, world_nodes, world_objects)
+    b = object_body[og]
     R = body_rot_in[b]
     d = x_in[skin_nodes[i]] - body_com_in[b]
     p = wp.transpose(R) * d
-    depth = -shape_sdf(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
-    n = R * shape_normal(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
+    depth = -shape_sdf(shape_kind[og], shape_size[og], shape_mesh[og], p - shape_offset[og])
+    n = R * shape_normal(shape_kind[og], shape_size[og], shape_mesh[og], p - shape_offset[og])
     lam = stiffness * wp.max(depth, wp.float64(0.0))
     if lam > wp.float64(0.0) and normal_force_in[i, o] > wp.float64(0.0):
         material_point_out[i, o] = slide_body_anchor(material_point_in[i, o], d, R, n, eps)
@@ -135,6 +146,7 @@ def contact_lag(
 def _pair_terms(
     i: int,
     o: int,
+    og: int,
     skin_nodes: wp.array(dtype=int),
     object_body: wp.array(dtype=int),
     shape_kind: wp.array(dtype=int),
@@ -152,17 +164,18 @@ def _pair_terms(
     body_rot_in: wp.array(dtype=wp.mat33d),
 ):
     """Energy of a pair, and the world-space gradient and Gauss–Newton Hessian of its normal part
-    (``fn``, ``Kn``; lever ``d = x_in - c``) and of its friction part (``ff``, ``Kf``; lever ``a = R r``)."""
-    b = object_body[o]
+    (``fn``, ``Kn``; lever ``d = x_in - c``) and of its friction part (``ff``, ``Kf``; lever ``a = R r``).
+    ``o`` is the object among its world's (the lagged arrays' column), ``og`` among all worlds'."""
+    b = object_body[og]
     R = body_rot_in[b]
     d = x_in[skin_nodes[i]] - body_com_in[b]
     p = wp.transpose(R) * d
-    depth = -shape_sdf(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
+    depth = -shape_sdf(shape_kind[og], shape_size[og], shape_mesh[og], p - shape_offset[og])
     e = wp.float64(0.0)
     fn = wp.vec3d()
     Kn = wp.mat33d()
     if depth > wp.float64(0.0):
-        n = R * shape_normal(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
+        n = R * shape_normal(shape_kind[og], shape_size[og], shape_mesh[og], p - shape_offset[og])
         e = wp.float64(0.5) * stiffness * depth * depth
         fn = -stiffness * depth * n
         Kn = stiffness * wp.outer(n, n)
@@ -173,7 +186,7 @@ def _pair_terms(
     if lam > wp.float64(0.0):
         nl = normal_in[i, o]
         T = wp.identity(3, dtype=wp.float64) - wp.outer(nl, nl)
-        ef, ff, Kf = friction_terms(T * (d - a), T, friction[o] * lam, eps)
+        ef, ff, Kf = friction_terms(T * (d - a), T, friction[og] * lam, eps)
         e += ef
     return e, fn, Kn, ff, Kf, d, a
 
@@ -190,6 +203,8 @@ def contact_energy(
     friction: wp.array(dtype=wp.float64),
     stiffness: wp.float64,
     eps: wp.float64,
+    world_nodes: int,
+    world_objects: int,
     # Data in:
     normal_force_in: wp.array2d(dtype=wp.float64),
     normal_in: wp.array2d(dtype=wp.vec3d),
@@ -197,15 +212,21 @@ def contact_energy(
     x_in: wp.array(dtype=wp.vec3d),
     body_com_in: wp.array(dtype=wp.vec3d),
     body_rot_in: wp.array(dtype=wp.mat33d),
+    # In:
+    active_in: wp.array(dtype=int),
     # Data out:
     energy_out: wp.array(dtype=wp.float64),
 ):
+    """Add every pair's energy (J) to its world's ``energy_out[world]``, in the worlds ``active_in``."""
     i, o = wp.tid()
+    world = node_world(skin_nodes[i], world_nodes)
+    if active_in[world] == 0:
+        return
     e, fn, Kn, ff, Kf, d, a = _pair_terms(
-        i, o, skin_nodes, object_body, shape_kind, shape_size, shape_mesh, shape_offset, friction, stiffness, eps,
+        i, o, world * world_objects + o, skin_nodes, object_body, shape_kind, shape_size, shape_mesh, shape_offset, friction, stiffness, eps,
         normal_force_in, normal_in, material_point_in, x_in, body_com_in, body_rot_in,
     )  # fmt: skip
-    wp.atomic_add(energy_out, 0, e)
+    wp.atomic_add(energy_out, world, e)
 
 
 @wp.kernel
@@ -221,6 +242,8 @@ def contact_gradient_hessian(
     stiffness: wp.float64,
     eps: wp.float64,
     n_nodes: int,
+    world_nodes: int,
+    world_objects: int,
     # Data in:
     normal_force_in: wp.array2d(dtype=wp.float64),
     normal_in: wp.array2d(dtype=wp.vec3d),
@@ -228,17 +251,24 @@ def contact_gradient_hessian(
     x_in: wp.array(dtype=wp.vec3d),
     body_com_in: wp.array(dtype=wp.vec3d),
     body_rot_in: wp.array(dtype=wp.mat33d),
+    # In:
+    active_in: wp.array(dtype=int),
     # Data out:
     grad_out: wp.array(dtype=wp.vec3d),
     hess_out: wp.array(dtype=wp.mat33d),
 ):
-    """Gradient into the node and the object's blocks; 9 Gauss–Newton Hessian blocks per pair."""
+    """Gradient into the node and the object's blocks; 9 Gauss–Newton Hessian blocks per pair; in the
+    worlds ``active_in``."""
     i, o = wp.tid()
+    world = node_world(skin_nodes[i], world_nodes)
+    if active_in[world] == 0:
+        return
+    og = world * world_objects + o
     e, fn, Kn, ff, Kf, d, a = _pair_terms(
-        i, o, skin_nodes, object_body, shape_kind, shape_size, shape_mesh, shape_offset, friction, stiffness, eps,
+        i, o, og, skin_nodes, object_body, shape_kind, shape_size, shape_mesh, shape_offset, friction, stiffness, eps,
         normal_force_in, normal_in, material_point_in, x_in, body_com_in, body_rot_in,
     )  # fmt: skip
-    b = object_body[o]
+    b = object_body[og]
     node = skin_nodes[i]
     t_dof = n_nodes + 2 * b
     f = fn + ff
@@ -250,7 +280,7 @@ def contact_gradient_hessian(
     Jn = wp.skew(d)
     Jf = wp.skew(a)
     KJ = Kn * Jn + Kf * Jf
-    base = (i * object_body.shape[0] + o) * 9
+    base = (i * world_objects + o) * 9
     hess_out[base + 0] = K
     hess_out[base + 1] = -K
     hess_out[base + 2] = KJ
@@ -273,16 +303,19 @@ def contact_step_bound(
     shape_offset: wp.array(dtype=wp.vec3d),
     allowance: wp.array(dtype=wp.float64),
     n_nodes: int,
+    world_nodes: int,
+    world_objects: int,
     # Data in:
     x_in: wp.array(dtype=wp.vec3d),
     body_com_in: wp.array(dtype=wp.vec3d),
     body_rot_in: wp.array(dtype=wp.mat33d),
     # In:
     step: wp.array(dtype=wp.vec3d),
+    active_in: wp.array(dtype=int),
     # Data out:
     alpha_out: wp.array(dtype=wp.float64),
 ):
-    """Lower ``alpha_out[0]`` so that no skin node goes into an object along ``alpha step`` by more than
+    """In the worlds ``active_in``, lower the world's ``alpha_out[world]`` so that no skin node goes into an object along ``alpha step`` by more than
     ``allowance`` past its surface, or past where the node is if it is already inside (continuous
     collision: a fast hand cannot pass through a small object in one step).
 
@@ -293,20 +326,24 @@ def contact_step_bound(
     let a node that a squeeze has pressed to that depth hold every step at ~0, the whole hand frozen
     with its tracking energy rising (a pinched mesh cube, 2.5 mm deep, froze 0.4 s that way)."""
     i, o = wp.tid()
-    b = object_body[o]
-    R = body_rot_in[b]
     node = skin_nodes[i]
+    world = node_world(node, world_nodes)
+    if active_in[world] == 0:
+        return
+    og = world * world_objects + o
+    b = object_body[og]
+    R = body_rot_in[b]
     d = x_in[node] - body_com_in[b]
-    p = wp.transpose(R) * d - shape_offset[o]
-    phi = shape_sdf(shape_kind[o], shape_size[o], shape_mesh[o], p)
-    room = wp.max(phi, wp.float64(0.0)) + allowance[o]
+    p = wp.transpose(R) * d - shape_offset[og]
+    phi = shape_sdf(shape_kind[og], shape_size[og], shape_mesh[og], p)
+    room = wp.max(phi, wp.float64(0.0)) + allowance[og]
     t_dof = n_nodes + 2 * b
     w = step[node] - step[t_dof] - wp.cross(step[t_dof + 1], d)
     approach = wp.length(w)  # a mesh may be concave: only the distance's 1-Lipschitz bound holds
-    if shape_kind[o] != MESH:
-        approach = -wp.dot(R * shape_normal(shape_kind[o], shape_size[o], shape_mesh[o], p), w)
+    if shape_kind[og] != MESH:
+        approach = -wp.dot(R * shape_normal(shape_kind[og], shape_size[og], shape_mesh[og], p), w)
     if approach > room:
-        wp.atomic_min(alpha_out, 0, room / approach)
+        wp.atomic_min(alpha_out, world, room / approach)
 
 
 @wp.kernel
@@ -319,21 +356,26 @@ def contact_penetration(
     shape_mesh: wp.array(dtype=wp.uint64),
     shape_offset: wp.array(dtype=wp.vec3d),
     stiffness: wp.float64,
+    world_nodes: int,
+    world_objects: int,
     # Data in:
     x_in: wp.array(dtype=wp.vec3d),
     body_com_in: wp.array(dtype=wp.vec3d),
     body_rot_in: wp.array(dtype=wp.mat33d),
     # Data out:
-    stats_out: wp.array(dtype=wp.float64),
+    stats_out: wp.array2d(dtype=wp.float64),
 ):
-    """stats_out[0] = deepest penetration (m), stats_out[1] and stats_out[3] += pairs in contact,
-    stats_out[2] += their normal force (N)."""
+    """Per world w: stats_out[w, 0] = deepest penetration (m), stats_out[w, 1] and stats_out[w, 3] +=
+    pairs in contact, stats_out[w, 2] += their normal force (N)."""
     i, o = wp.tid()
-    b = object_body[o]
-    p = wp.transpose(body_rot_in[b]) * (x_in[skin_nodes[i]] - body_com_in[b])
-    depth = -shape_sdf(shape_kind[o], shape_size[o], shape_mesh[o], p - shape_offset[o])
+    node = skin_nodes[i]
+    world = node_world(node, world_nodes)
+    og = world * world_objects + o
+    b = object_body[og]
+    p = wp.transpose(body_rot_in[b]) * (x_in[node] - body_com_in[b])
+    depth = -shape_sdf(shape_kind[og], shape_size[og], shape_mesh[og], p - shape_offset[og])
     if depth > wp.float64(0.0):
-        wp.atomic_max(stats_out, 0, depth)
-        wp.atomic_add(stats_out, 1, wp.float64(1.0))
-        wp.atomic_add(stats_out, 2, stiffness * depth)
-        wp.atomic_add(stats_out, HAND_CONTACTS, wp.float64(1.0))
+        wp.atomic_max(stats_out, world, 0, depth)
+        wp.atomic_add(stats_out, world, 1, wp.float64(1.0))
+        wp.atomic_add(stats_out, world, 2, stiffness * depth)
+        wp.atomic_add(stats_out, world, HAND_CONTACTS, wp.float64(1.0))

@@ -20,6 +20,7 @@ import warp as wp
 
 from . import MODULE_OPTIONS
 from .friction import friction_terms, slide_body_anchor
+from .worlds import body_world
 from .object_contact import shape_normal, shape_sdf
 
 wp.set_module_options(MODULE_OPTIONS)
@@ -170,20 +171,28 @@ def object_pair_energy(
     stiffness: wp.array(dtype=wp.float64),
     friction: wp.array(dtype=wp.float64),
     eps: wp.float64,
+    world_bodies: int,
     # Data in:
     normal_force_in: wp.array(dtype=wp.float64),
     normal_in: wp.array(dtype=wp.vec3d),
     anchor_in: wp.array(dtype=wp.vec3d),
     body_com_in: wp.array(dtype=wp.vec3d),
     body_rot_in: wp.array(dtype=wp.mat33d),
+    # In:
+    active_in: wp.array(dtype=int),
     # Data out:
     energy_out: wp.array(dtype=wp.float64),
 ):
+    """Add every pair's energy (J) to its world's ``energy_out[world]``, in the worlds ``active_in``."""
+    k = wp.tid()
+    world = body_world(sample_body[pair_sample[k]], world_bodies)
+    if active_in[world] == 0:
+        return
     e, fn, Kn, ff, Kf, a, d, l = _pair_terms(
-        wp.tid(), pair_sample, pair_object, sample_body, sample_local, object_body, shape_kind, shape_size, shape_mesh,
+        k, pair_sample, pair_object, sample_body, sample_local, object_body, shape_kind, shape_size, shape_mesh,
         shape_offset, stiffness, friction, eps, normal_force_in, normal_in, anchor_in, body_com_in, body_rot_in,
     )  # fmt: skip
-    wp.atomic_add(energy_out, 0, e)
+    wp.atomic_add(energy_out, world, e)
 
 
 @wp.kernel
@@ -202,18 +211,23 @@ def object_pair_gradient_hessian(
     friction: wp.array(dtype=wp.float64),
     eps: wp.float64,
     n_nodes: int,
+    world_bodies: int,
     # Data in:
     normal_force_in: wp.array(dtype=wp.float64),
     normal_in: wp.array(dtype=wp.vec3d),
     anchor_in: wp.array(dtype=wp.vec3d),
     body_com_in: wp.array(dtype=wp.vec3d),
     body_rot_in: wp.array(dtype=wp.mat33d),
+    # In:
+    active_in: wp.array(dtype=int),
     # Data out:
     grad_out: wp.array(dtype=wp.vec3d),
     hess_out: wp.array(dtype=wp.mat33d),
 ):
-    """Gradient into both bodies' blocks; 16 Gauss–Newton Hessian blocks per pair."""
+    """Gradient into both bodies' blocks; 16 Gauss–Newton Hessian blocks per pair; in the worlds ``active_in``."""
     k = wp.tid()
+    if active_in[body_world(sample_body[pair_sample[k]], world_bodies)] == 0:
+        return
     e, fn, Kn, ff, Kf, a, d, l = _pair_terms(
         k, pair_sample, pair_object, sample_body, sample_local, object_body, shape_kind, shape_size, shape_mesh,
         shape_offset, stiffness, friction, eps, normal_force_in, normal_in, anchor_in, body_com_in, body_rot_in,
@@ -245,20 +259,22 @@ def object_pair_penetration(
     shape_mesh: wp.array(dtype=wp.uint64),
     shape_offset: wp.array(dtype=wp.vec3d),
     stiffness: wp.array(dtype=wp.float64),
+    world_bodies: int,
     # Data in:
     body_com_in: wp.array(dtype=wp.vec3d),
     body_rot_in: wp.array(dtype=wp.mat33d),
     # Data out:
-    stats_out: wp.array(dtype=wp.float64),
+    stats_out: wp.array2d(dtype=wp.float64),
 ):
-    """stats_out[0] = deepest sample inside another object (m), stats_out[1] += pairs in contact,
-    stats_out[2] += their normal force (N)."""
+    """Per world w: stats_out[w, 0] = deepest sample inside another object (m), stats_out[w, 1] +=
+    pairs in contact, stats_out[w, 2] += their normal force (N)."""
     k = wp.tid()
     depth, n, a, d, R = _pair_geometry(
         k, pair_sample, pair_object, sample_body, sample_local, object_body, shape_kind, shape_size, shape_mesh,
         shape_offset, body_com_in, body_rot_in,
     )  # fmt: skip
     if depth > wp.float64(0.0):
-        wp.atomic_max(stats_out, 0, depth)
-        wp.atomic_add(stats_out, 1, wp.float64(1.0))
-        wp.atomic_add(stats_out, 2, stiffness[pair_sample[k]] * depth)
+        w = body_world(sample_body[pair_sample[k]], world_bodies)
+        wp.atomic_max(stats_out, w, 0, depth)
+        wp.atomic_add(stats_out, w, 1, wp.float64(1.0))
+        wp.atomic_add(stats_out, w, 2, stiffness[pair_sample[k]] * depth)

@@ -22,6 +22,7 @@ from . import MODULE_OPTIONS
 from .friction import f0 as friction_f0
 from .friction import friction_terms, slide_anchor
 from .object_contact import HAND_CONTACTS
+from .worlds import body_world, object_index
 
 wp.set_module_options(MODULE_OPTIONS)
 
@@ -81,6 +82,8 @@ def sample_lag(
     margin: wp.float64,
     stiffness: wp.float64,
     eps: wp.float64,
+    world_bodies: int,
+    world_skin: int,
     # Data in:
     x_in: wp.array(dtype=wp.vec3d),
     body_com_in: wp.array(dtype=wp.vec3d),
@@ -100,9 +103,11 @@ def sample_lag(
     sample's closest point on it, the normal force, and the friction anchor as an offset from that
     point: where the anchor of the last frame's start (``_in``) is now on the skin (kept, or dragged
     behind by :func:`kernels.friction.slide_anchor`) if the sample was in contact then too, else the
-    sample's own offset (no pull). A sample with no triangle gets zeros."""
+    sample's own offset (no pull). A sample with no triangle gets zeros. The triangles are its world's
+    (``world_skin`` skin nodes a world)."""
     s = wp.tid()
     b = sample_body[s]
+    first_skin = body_world(b, world_bodies) * world_skin
     p = body_com_in[b] + body_rot_in[b] * sample_local[s]
     anchored = face_in[s] >= 0 and normal_force_in[s] > wp.float64(0.0)
     anchor = p
@@ -112,7 +117,7 @@ def sample_lag(
         anchor = w[0] * x_in[f[0]] + w[1] * x_in[f[1]] + w[2] * x_in[f[2]] + anchor_offset_in[s]
     best = int(-1)
     best_d2 = margin * margin
-    for k in range(skin_nodes.shape[0]):
+    for k in range(first_skin, first_skin + world_skin):
         d = x_in[skin_nodes[k]] - p
         d2 = wp.dot(d, d)
         if d2 < best_d2:
@@ -187,6 +192,7 @@ def sample_energy(
     friction: wp.array(dtype=wp.float64),
     stiffness: wp.float64,
     eps: wp.float64,
+    world_bodies: int,
     # Data in:
     face_in: wp.array(dtype=int),
     normal_in: wp.array(dtype=wp.vec3d),
@@ -196,11 +202,16 @@ def sample_energy(
     x_in: wp.array(dtype=wp.vec3d),
     body_com_in: wp.array(dtype=wp.vec3d),
     body_rot_in: wp.array(dtype=wp.mat33d),
+    # In:
+    active_in: wp.array(dtype=int),
     # Data out:
     energy_out: wp.array(dtype=wp.float64),
 ):
+    """Add every sample's contact and friction energy (J) to its world's ``energy_out[world]``, in the
+    worlds ``active_in``."""
     s = wp.tid()
-    if face_in[s] < 0:
+    world = body_world(sample_body[s], world_bodies)
+    if face_in[s] < 0 or active_in[world] == 0:
         return
     g, a, offset = _gap(s, sample_body, sample_local, faces, face_in, normal_in, weights_in, x_in, body_com_in, body_rot_in)
     e = wp.float64(0.0)
@@ -210,7 +221,7 @@ def sample_energy(
     if lam > wp.float64(0.0):
         u = _slip(normal_in[s], offset, anchor_offset_in[s])
         e += friction[s] * lam * friction_f0(wp.length(u), eps)
-    wp.atomic_add(energy_out, 0, e)
+    wp.atomic_add(energy_out, world, e)
 
 
 @wp.func
@@ -256,6 +267,7 @@ def sample_gradient_hessian(
     stiffness: wp.float64,
     eps: wp.float64,
     n_nodes: int,
+    world_bodies: int,
     # Data in:
     face_in: wp.array(dtype=int),
     normal_in: wp.array(dtype=wp.vec3d),
@@ -266,21 +278,25 @@ def sample_gradient_hessian(
     body_com_in: wp.array(dtype=wp.vec3d),
     body_rot_in: wp.array(dtype=wp.mat33d),
     # In:
-    add_blocks: int,
+    active_in: wp.array(dtype=int),
+    add_blocks_in: wp.array(dtype=int),
     bsr_offsets: wp.array(dtype=int),
     bsr_columns: wp.array(dtype=int),
     # Data out:
     grad_out: wp.array(dtype=wp.vec3d),
     bsr_values_out: wp.array(dtype=wp.mat33d),
 ):
-    """Gradient into the body's and the triangle's blocks; Gauss–Newton blocks added into the matrix
-    if ``add_blocks`` (not when the solver reuses an earlier iteration's matrix).
+    """In the worlds ``active_in``: gradient into the body's and the triangle's blocks; Gauss–Newton
+    blocks added into the matrix where the world's ``add_blocks_in`` (not when the solver reuses an
+    earlier iteration's matrix).
 
     Both parts act on the sample's offset from its triangle point ``o = p - sum b_m x_m``, whose
     Jacobian per unknown block is ``I`` (body translation), ``-[a]x`` (rotation), ``-b_m I`` (node m)."""
     s = wp.tid()
-    if face_in[s] < 0:
+    world = body_world(sample_body[s], world_bodies)
+    if face_in[s] < 0 or active_in[world] == 0:
         return
+    add_blocks = add_blocks_in[world]
     g, a, offset = _gap(s, sample_body, sample_local, faces, face_in, normal_in, weights_in, x_in, body_com_in, body_rot_in)
     n = normal_in[s]
     f = wp.vec3d()  # gradient w.r.t. the offset
@@ -315,7 +331,7 @@ def sample_step_bound(
     sample_body: wp.array(dtype=int),
     sample_local: wp.array(dtype=wp.vec3d),
     faces: wp.array(dtype=wp.vec3i),
-    first_object_body: int,
+    world_bodies: int,
     allowance: wp.array(dtype=wp.float64),
     n_nodes: int,
     # Data in:
@@ -327,16 +343,18 @@ def sample_step_bound(
     body_rot_in: wp.array(dtype=wp.mat33d),
     # In:
     step: wp.array(dtype=wp.vec3d),
+    active_in: wp.array(dtype=int),
     # Data out:
     alpha_out: wp.array(dtype=wp.float64),
 ):
-    """Lower ``alpha_out[0]`` so that no sample outside the skin moves, relative to its triangle point,
+    """In the worlds ``active_in``, lower the world's ``alpha_out[world]`` so that no sample outside the skin moves, relative to its triangle point,
     farther than its distance from it plus the object's ``allowance``: an object's corner cannot pass
     between skin nodes into the hand in one step (the node bound, kernels/object_contact.py, only
     keeps nodes out of objects). The motion is first order in the rotation; a sample already inside
     is left to the penalty."""
     s = wp.tid()
-    if face_in[s] < 0:
+    world = body_world(sample_body[s], world_bodies)
+    if face_in[s] < 0 or active_in[world] == 0:
         return
     _lagged_gap, a, offset = _gap(s, sample_body, sample_local, faces, face_in, normal_in, weights_in, x_in, body_com_in, body_rot_in)
     b = sample_body[s]
@@ -345,12 +363,12 @@ def sample_step_bound(
     # Inside or outside by the triangle's current normal (the lagged one steers the penalty).
     if wp.dot(wp.cross(x_in[f[1]] - x_in[f[0]], x_in[f[2]] - x_in[f[0]]), offset) < wp.float64(0.0):
         return
-    room = wp.length(offset) + allowance[b - first_object_body]
+    room = wp.length(offset) + allowance[object_index(b, world_bodies)]
     t_dof = n_nodes + 2 * b
     relative = step[t_dof] + wp.cross(step[t_dof + 1], a) - (w[0] * step[f[0]] + w[1] * step[f[1]] + w[2] * step[f[2]])
     motion = wp.length(relative)
     if motion > room:
-        wp.atomic_min(alpha_out, 0, room / motion)
+        wp.atomic_min(alpha_out, world, room / motion)
 
 
 @wp.kernel
@@ -360,6 +378,7 @@ def sample_penetration(
     sample_local: wp.array(dtype=wp.vec3d),
     faces: wp.array(dtype=wp.vec3i),
     stiffness: wp.float64,
+    world_bodies: int,
     # Data in:
     face_in: wp.array(dtype=int),
     normal_in: wp.array(dtype=wp.vec3d),
@@ -368,16 +387,17 @@ def sample_penetration(
     body_com_in: wp.array(dtype=wp.vec3d),
     body_rot_in: wp.array(dtype=wp.mat33d),
     # Data out:
-    stats_out: wp.array(dtype=wp.float64),
+    stats_out: wp.array2d(dtype=wp.float64),
 ):
-    """stats_out[0] = deepest sample below its skin triangle (m), stats_out[1] and stats_out[3] +=
-    samples in contact, stats_out[2] += their normal force (N)."""
+    """Per world w: stats_out[w, 0] = deepest sample below its skin triangle (m), stats_out[w, 1] and
+    stats_out[w, 3] += samples in contact, stats_out[w, 2] += their normal force (N)."""
     s = wp.tid()
     if face_in[s] < 0:
         return
     g, a, offset = _gap(s, sample_body, sample_local, faces, face_in, normal_in, weights_in, x_in, body_com_in, body_rot_in)
     if g < wp.float64(0.0):
-        wp.atomic_max(stats_out, 0, -g)
-        wp.atomic_add(stats_out, 1, wp.float64(1.0))
-        wp.atomic_add(stats_out, 2, -stiffness * g)
-        wp.atomic_add(stats_out, HAND_CONTACTS, wp.float64(1.0))
+        w = body_world(sample_body[s], world_bodies)
+        wp.atomic_max(stats_out, w, 0, -g)
+        wp.atomic_add(stats_out, w, 1, wp.float64(1.0))
+        wp.atomic_add(stats_out, w, 2, -stiffness * g)
+        wp.atomic_add(stats_out, w, HAND_CONTACTS, wp.float64(1.0))

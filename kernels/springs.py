@@ -21,6 +21,7 @@ import numpy as np
 import warp as wp
 
 from . import MODULE_OPTIONS
+from .worlds import body_world, node_world
 
 wp.set_module_options(MODULE_OPTIONS)
 
@@ -157,6 +158,14 @@ def spring_pattern(
 
 
 @wp.func
+def spring_world(kind_a: int, index_a: int, world_nodes: int, world_bodies: int) -> int:
+    """The world of a spring, its first end's (a node or a body, never fixed)."""
+    if kind_a == NODE:
+        return node_world(index_a, world_nodes)
+    return body_world(index_a, world_bodies)
+
+
+@wp.func
 def spring_energy_at(
     s: int,
     kind_a: wp.array(dtype=int),
@@ -185,15 +194,23 @@ def spring_energy(
     index_b: wp.array(dtype=int),
     local_b: wp.array(dtype=wp.vec3d),
     stiffness: wp.array(dtype=wp.float64),
+    world_nodes: int,
+    world_bodies: int,
     # Data in:
     x_in: wp.array(dtype=wp.vec3d),
     body_com_in: wp.array(dtype=wp.vec3d),
     body_rot_in: wp.array(dtype=wp.mat33d),
+    # In:
+    active_in: wp.array(dtype=int),
     # Data out:
     energy_out: wp.array(dtype=wp.float64),
 ):
-    e = spring_energy_at(wp.tid(), kind_a, index_a, local_a, kind_b, index_b, local_b, stiffness, x_in, body_com_in, body_rot_in)
-    wp.atomic_add(energy_out, 0, e)
+    """Add every spring's energy (J) to its world's ``energy_out[world]``, in the worlds ``active_in``."""
+    s = wp.tid()
+    w = spring_world(kind_a[s], index_a[s], world_nodes, world_bodies)
+    if active_in[w] != 0:
+        e = spring_energy_at(s, kind_a, index_a, local_a, kind_b, index_b, local_b, stiffness, x_in, body_com_in, body_rot_in)
+        wp.atomic_add(energy_out, w, e)
 
 
 @wp.kernel
@@ -208,18 +225,24 @@ def spring_gradient_hessian(
     stiffness: wp.array(dtype=wp.float64),
     hess_offset: wp.array(dtype=int),
     n_nodes: int,
+    world_nodes: int,
+    world_bodies: int,
     # Data in:
     x_in: wp.array(dtype=wp.vec3d),
     body_com_in: wp.array(dtype=wp.vec3d),
     body_rot_in: wp.array(dtype=wp.mat33d),
     # In:
     project_spd: int,
+    active_in: wp.array(dtype=int),
     # Data out:
     grad_out: wp.array(dtype=wp.vec3d),
     hess_out: wp.array(dtype=wp.mat33d),
 ):
-    """Add each spring's gradient to ``grad_out`` (per unknown block); write its Hessian blocks."""
+    """Add each spring's gradient to ``grad_out`` (per unknown block); write its Hessian blocks; in
+    the worlds ``active_in``."""
     s = wp.tid()
+    if active_in[spring_world(kind_a[s], index_a[s], world_nodes, world_bodies)] == 0:
+        return
     ka = kind_a[s]
     kb = kind_b[s]
     k = stiffness[s]

@@ -126,8 +126,9 @@ class Bodies:
     angular_velocity: np.ndarray
 
     @staticmethod
-    def concatenate(a: "Bodies", b: "Bodies") -> "Bodies":
-        return Bodies(*(np.concatenate([getattr(a, f), getattr(b, f)]) for f in a.__dataclass_fields__))
+    def concatenate(*parts: "Bodies") -> "Bodies":
+        """The bodies of ``parts``, one after another."""
+        return Bodies(*(np.concatenate([getattr(p, f) for p in parts]) for f in parts[0].__dataclass_fields__))
 
 
 def _cylinder_parts(hand: Hand) -> list[list[tuple[np.ndarray, np.ndarray, float]]]:
@@ -309,10 +310,39 @@ class HandModel:
     pair_sample: np.ndarray
     pair_object: np.ndarray
     pair_friction: np.ndarray
+    worlds: int = 1
+    """Worlds of the batch the arrays hold (:func:`softhand.sim.batch.stack_models`): 1 for one scene."""
 
     @property
     def n_blocks(self) -> int:
         return self.n_nodes + 2 * len(self.bodies.mass)
+
+    @property
+    def world_nodes(self) -> int:
+        """Skin nodes of one world."""
+        return self.n_nodes // self.worlds
+
+    @property
+    def world_bodies(self) -> int:
+        """Bodies of one world: its 16 bones, then its objects."""
+        return len(self.bodies.mass) // self.worlds
+
+    @property
+    def world_objects(self) -> int:
+        """Objects of one world."""
+        return len(self.object_shape_kind) // self.worlds
+
+    @property
+    def object_body(self) -> np.ndarray:
+        """The body index of each object (of every world)."""
+        k = np.arange(len(self.object_shape_kind))
+        per = max(self.world_objects, 1)
+        return (k // per) * self.world_bodies + N_BONES + k % per
+
+    @property
+    def world_skin_nodes(self) -> int:
+        """Skin surface nodes of one world."""
+        return len(self.skin_nodes) // self.worlds
 
 
 def build_hand_model(hand: Hand, material: Material, dt: float, objects=(), friction: float = 0.8) -> HandModel:

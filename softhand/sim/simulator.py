@@ -14,12 +14,13 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 import warp as wp
 
-from softhand.checks import number, vector3, warp_device
+from softhand.checks import integer, number, vector3, warp_device
 from softhand.hand.anthropometry import N_BONES
-from softhand.hand.kinematics import check_pose, exp_so3
+from softhand.hand.kinematics import bone_transforms_batch, check_poses, exp_so3
 from softhand.hand.model import Hand
 from softhand.kernels import linalg, newton
 from softhand.kernels.object_contact import N_CONTACT_STATS
+from softhand.sim.batch import stack_models
 from softhand.sim.control import Control
 from softhand.sim.model import Material, build_hand_model
 from softhand.sim.objects import RIGID_OBJECT_TYPES
@@ -44,12 +45,24 @@ class Simulator:
     ``normal_force`` (N, summed over those contacts), ``inverted_tets``, ``replaced`` (the hand was
     moved onto a target that jumped, see ``replace_distance``) and ``seconds`` (wall time).
 
+    **Worlds.** With ``worlds=N`` the simulator steps N independent scenes in one set of launches per
+    frame (one block-diagonal solve; a world that has converged takes no more work): the same hand
+    mesh (each world may have its own uniformly scaled :class:`~softhand.hand.model.Hand`) and the same
+    list of object kinds (each world its own poses, sizes, masses and friction). Then
+    :meth:`set_target` and :meth:`reset` take ``(N, n_dofs)`` (or ``(n_dofs,)`` for every world),
+    :meth:`vertices` is ``(N, V, 3)``, :meth:`bone_transforms` ``(N, 16, 4, 4)``,
+    :meth:`object_transforms` ``(N, n_objects, 4, 4)`` and every ``stats`` value but ``seconds`` an
+    array over the worlds (``energy_history`` a list); world k matches the same scene simulated alone.
+    ``worlds=1`` keeps the shapes of one scene.
+
     Args:
-        hand: the hand to simulate (:func:`softhand.load_hand`).
+        hand: the hand to simulate (:func:`softhand.load_hand`), or one per world (alike but for a
+            uniform scale: one mesh and skeleton).
         objects: rigid objects (:class:`~softhand.sim.objects.Box`, ``Sphere``, ``Capsule``, ``MeshObject``),
             simulated in the same solve; they touch the floor and the skin (the skin's surface nodes
             against each object's signed distance, the object's surface samples against the skin's
-            triangles).
+            triangles). With worlds: one list for every world, or a list of lists, one per world (the
+            same kinds in the same order).
         floor: height of the floor plane y = floor (m); the hand does not touch it (as in the paper).
         gravity: (3,) m/s^2.
         dt: time step (s), one frame per :meth:`step`.
@@ -62,6 +75,8 @@ class Simulator:
             the next :meth:`step` first moves the simulated hand rigidly onto the new root, at rest
             velocity, instead of dragging the skin through space; objects stay. ``stats["replaced"]``
             says so.
+        worlds: how many independent scenes to step at once (see above); by default the count of
+            ``hand`` or of ``objects`` where they are per world, else 1.
     """
 
     def __init__(
@@ -76,20 +91,18 @@ class Simulator:
         material: Material | None = None,
         settings: SolverSettings | None = None,
         replace_distance: float = 0.1,
+        worlds: int | None = None,
     ) -> None:
-        if not isinstance(hand, Hand):
-            raise ValueError(f"hand must be a softhand.Hand, got {type(hand).__name__}")
-        if isinstance(objects, (*RIGID_OBJECT_TYPES, str)) or not isinstance(objects, Iterable | None):
-            raise ValueError(f"objects must be a list of softhand objects, got {type(objects).__name__}")
-        objects = tuple(objects or ())
-        for i, o in enumerate(objects):
-            if not isinstance(o, RIGID_OBJECT_TYPES):
-                raise ValueError(f"objects[{i}] must be a softhand Box, Sphere, Capsule or MeshObject, got {type(o).__name__}")
+        hands, world_objects = _per_world(hand, objects, worlds)
+        hand, objects = hands[0], world_objects[0]
         if material is not None and not isinstance(material, Material):
             raise ValueError(f"material must be a softhand.Material, got {type(material).__name__}")
         if settings is not None and not isinstance(settings, SolverSettings):
             raise ValueError(f"settings must be a softhand.SolverSettings, got {type(settings).__name__}")
         self.hand = hand
+        self.hands = hands
+        """The hand of each world."""
+        self.worlds = len(hands)
         self._dt = number("dt", dt, positive=True)
         self.floor = number("floor", floor)
         self.friction = number("friction", friction, minimum=0.0)
@@ -99,7 +112,14 @@ class Simulator:
         self.settings = settings or SolverSettings()
         self.device = warp_device("device", device)
         self.objects = objects
-        self.model = build_hand_model(hand, self.material, self.dt, objects, self.friction)
+        """World 0's objects (each world's: :attr:`world_objects`)."""
+        self.world_objects = world_objects
+        models: dict = {}  # alike worlds share one model: a batch of one scene builds it once
+        keys = [(id(h), tuple(id(o) for o in objs)) for h, objs in zip(hands, world_objects)]
+        for key, h, objs in zip(keys, hands, world_objects):
+            if key not in models:
+                models[key] = build_hand_model(h, self.material, self.dt, objs, self.friction)
+        self.model = stack_models([models[key] for key in keys])
         self.frame = 0
         self.stats: dict = {}
         with wp.ScopedDevice(self.device):
@@ -118,12 +138,17 @@ class Simulator:
             # frame is one captured graph per direction.
             self._states = [self._solver.new_state(), self._solver.new_state()]
         self._current = 0
-        self.control = Control(self.device)
+        self.control = Control(self.device, self.worlds)
         self._graphs: list = [None, None]
-        self._start_contacts = wp.zeros(N_CONTACT_STATS, dtype=wp.float64, device=self.device)
-        self._joint_minus_com = hand.joint_positions - self.model.bodies.rest_com[:N_BONES]
-        self._target_root = np.zeros(3)
-        self._replace_at: np.ndarray | None = None  # (4, 4) root frame to move the hand onto
+        W, nb = self.worlds, self.model.world_bodies
+        self._start_contacts = wp.zeros((W, N_CONTACT_STATS), dtype=wp.float64, device=self.device)
+        # The body indices of each world's bones and objects, world after world.
+        self._bones = (np.arange(W)[:, None] * nb + np.arange(N_BONES)).ravel()
+        self._objects = np.setdiff1d(np.arange(W * nb), self._bones)
+        rest_com = self.model.bodies.rest_com[self._bones].reshape(W, N_BONES, 3)
+        self._joint_minus_com = np.stack([h.joint_positions for h in hands]) - rest_com
+        self._target_root = np.zeros((W, 3))
+        self._replace_at: np.ndarray | None = None  # (W, 4, 4) root frames to move the hands onto, NaN where none
         self.set_target(hand.zero_pose())
 
     @property
@@ -134,47 +159,65 @@ class Simulator:
 
     # --- driving --------------------------------------------------------------------------------
     def set_target(self, q: np.ndarray) -> None:
-        """Pull the bones toward pose ``q`` (the retargeted intermediate hand) from the next step on.
+        """Pull the bones toward pose ``q`` (the retargeted intermediate hand) from the next step on:
+        ``(n_dofs,)``, or with worlds ``(worlds, n_dofs)`` (a pose per world; one pose is every world's).
 
         A root more than ``replace_distance`` from the last target's re-places the hand at the next
         step (see the class). ``q`` must be finite, real and plausible (:func:`~softhand.hand.kinematics.check_pose`).
         """
-        q = check_pose(self.hand.skeleton, q)
-        T = self.hand.bone_transforms(q)
-        if np.linalg.norm(T[0, :3, 3] - self._target_root) > self.replace_distance:
-            self._replace_at = T[0]
-        self._target_root = T[0, :3, 3].copy()
-        R = T[:, :3, :3]
-        self.control.set(T[:, :3, 3] - np.einsum("bij,bj->bi", R, self._joint_minus_com), R)
+        q = check_poses(self.hand.skeleton, q, self.worlds)
+        if all(h is self.hand for h in self.hands):
+            T = bone_transforms_batch(self.hand.skeleton, q)
+        else:
+            T = np.concatenate([bone_transforms_batch(h.skeleton, q[k : k + 1]) for k, h in enumerate(self.hands)])
+        roots = T[:, 0, :3, 3]
+        jumped = np.linalg.norm(roots - self._target_root, axis=1) > self.replace_distance
+        if jumped.any():
+            if self._replace_at is None:
+                self._replace_at = np.full((self.worlds, 4, 4), np.nan)
+            self._replace_at[jumped] = T[jumped, 0]
+        self._target_root = roots.copy()
+        R = T[:, :, :3, :3]
+        com = T[:, :, :3, 3] - np.einsum("wbij,wbj->wbi", R, self._joint_minus_com)
+        self.control.set(com.reshape(-1, 3), R.reshape(-1, 3, 3))
 
     def reset(self, q: np.ndarray | None = None) -> None:
         """Start over at frame 0 with the hand at rest, placed rigidly at the root pose of ``q`` (the
-        rest pose if None), at zero velocity; objects stay as they are. The target becomes ``q``."""
-        q = self.hand.zero_pose() if q is None else check_pose(self.hand.skeleton, q)
-        R = exp_so3(q[3:6])
-        t = q[0:3]
-        self._place_hand(self.model.rest_positions @ R.T + t, self.model.bodies.rest_com[:N_BONES] @ R.T + t,
-                         np.broadcast_to(R, (N_BONES, 3, 3)))  # fmt: skip
+        rest pose if None; with worlds one pose or one per world), at zero velocity; objects stay as
+        they are. The target becomes ``q``."""
+        q = check_poses(self.hand.skeleton, self.hand.zero_pose() if q is None else q, self.worlds)
+        W = self.worlds
+        R = np.stack([exp_so3(r) for r in q[:, 3:6]])
+        t = q[:, None, 0:3]
+        rest_x = self.model.rest_positions.reshape(W, -1, 3)
+        rest_com = self.model.bodies.rest_com[self._bones].reshape(W, N_BONES, 3)
+        self._place_hands(rest_x @ R.transpose(0, 2, 1) + t, rest_com @ R.transpose(0, 2, 1) + t, np.repeat(R, N_BONES, axis=0))
         self._solver.assume_contact(self._state)
         self.frame = 0
         self.stats = {}
         self.set_target(q)
-        self._replace_at = None  # the hand is at q's root already
+        self._replace_at = None  # the hands are at q's roots already
 
-    def _replace_hand(self, root: np.ndarray) -> None:
-        """Move every skin node and bone rigidly so that the root bone's frame becomes ``root`` (4, 4),
-        at rest velocity (:meth:`_place_hand`). Objects stay."""
-        current = self.bone_transforms()[0]
-        turn = root[:3, :3] @ current[:3, :3].T
-        shift = root[:3, 3] - turn @ current[:3, 3]
-        state = self._state
-        self._place_hand(self.vertices() @ turn.T + shift, state.com.numpy()[:N_BONES] @ turn.T + shift,
-                         np.einsum("ij,bjk->bik", turn, state.rot.numpy()[:N_BONES]))  # fmt: skip
+    def _replace_hands(self, roots: np.ndarray) -> None:
+        """Move every skin node and bone of each world whose ``roots`` (W, 4, 4) entry is not NaN
+        rigidly so that its root bone's frame becomes it, at rest velocity (:meth:`_place_hands`).
+        Objects, and the other worlds' hands, stay."""
+        W, state = self.worlds, self._state
+        x = state.x.numpy().reshape(W, -1, 3)
+        com = state.com.numpy()[self._bones].reshape(W, N_BONES, 3)
+        rot = state.rot.numpy()[self._bones].reshape(W, N_BONES, 3, 3)
+        current = self._bone_transforms()[:, 0]
+        for w in np.flatnonzero(~np.isnan(roots[:, 0, 0])):
+            turn = roots[w, :3, :3] @ current[w, :3, :3].T
+            shift = roots[w, :3, 3] - turn @ current[w, :3, 3]
+            x[w], com[w], rot[w] = x[w] @ turn.T + shift, com[w] @ turn.T + shift, np.einsum("ij,bjk->bik", turn, rot[w])
+        self._place_hands(x, com, rot.reshape(-1, 3, 3))
 
-    def _place_hand(self, x: np.ndarray, com: np.ndarray, rot: np.ndarray) -> None:
-        """Put the skin nodes at ``x`` (N, 3) and the bones' centres and rotations at ``com``
-        (N_BONES, 3) and ``rot`` (N_BONES, 3, 3) at rest; drop the contacts' friction anchors. Objects stay."""
-        self._state.place(x, com, rot)
+    def _place_hands(self, x: np.ndarray, com: np.ndarray, rot: np.ndarray) -> None:
+        """Put the skin nodes at ``x`` (W, N, 3) and the bones' centres and rotations at ``com``
+        (W, N_BONES, 3) and ``rot`` (W N_BONES, 3, 3), at rest; drop the contacts' friction anchors.
+        Objects stay."""
+        self._state.place(x.reshape(-1, 3), self._bones, com.reshape(-1, 3), rot)
         self._solver.forget_contacts(self._state)
 
     @property
@@ -188,15 +231,16 @@ class Simulator:
         start or end: the scene started with an object inside the hand, the floor or another object."""
         solver, k = self._solver, self._current
         start = time.perf_counter()
-        replaced = self._replace_at is not None
-        if replaced:
-            self._replace_hand(self._replace_at)
+        replaced = np.zeros(self.worlds, dtype=bool)
+        if self._replace_at is not None:
+            replaced = ~np.isnan(self._replace_at[:, 0, 0])
+            self._replace_hands(self._replace_at)
             self._replace_at = None
         with wp.ScopedDevice(self.device):
             start_depth = 0.0
             if self.frame == 0:
                 solver.measure_contacts(self._state, self._start_contacts, with_lagged=False)
-                start_depth = float(self._start_contacts.numpy()[0])
+                start_depth = float(self._start_contacts.numpy()[:, 0].max())
             # The whole frame is one captured graph on either device (Newton, CG and line-search loops
             # included, as conditional nodes): on the CPU too, replaying it is faster than launching
             # with bitwise equal results (docs/performance.md).
@@ -209,27 +253,30 @@ class Simulator:
             nt = solver.nt.numpy()
             ls = solver.ls.numpy()
             cg_int = solver.cg.counters.numpy()
-            inverted = int(solver.inverted.numpy()[0])
+            inverted = solver.inverted.numpy()
             contact = state_out.contact_stats.numpy()
-            history = solver.energy_history.numpy()[: int(nt[newton.N_ITER]) + 1].copy()
+            history = solver.energy_history.numpy()
         self._current = 1 - k
         self.frame += 1
-        self.stats = {
-            "newton_iterations": int(nt[newton.N_ITER]),
-            "matrix_builds": int(nt[newton.MATRIX_BUILDS]),
-            "linear_iterations": int(cg_int[linalg.CG_TOTAL]),
-            "residual": float(ls[newton.RESIDUAL]),
-            "converged": bool(nt[newton.CONVERGED]),
-            "energy": float(ls[newton.E0]),
-            "energy_history": history,
-            "max_penetration": float(contact[0]),
-            "contacts": int(contact[1]),
-            "normal_force": float(contact[2]),
-            "inverted_tets": inverted,
+        iterations = nt[newton.N_ITER].astype(int)
+        stats = {
+            "newton_iterations": iterations,
+            "matrix_builds": nt[newton.MATRIX_BUILDS].astype(int),
+            "linear_iterations": cg_int[linalg.CG_TOTAL].astype(int),
+            "residual": ls[newton.RESIDUAL].copy(),
+            "converged": nt[newton.CONVERGED] != 0,
+            "energy": ls[newton.E0].copy(),
+            "energy_history": [history[: it + 1, w].copy() for w, it in enumerate(iterations)],
+            "max_penetration": contact[:, 0].copy(),
+            "contacts": contact[:, 1].astype(int),
+            "normal_force": contact[:, 2].copy(),
+            "inverted_tets": inverted.astype(int),
             "replaced": replaced,
-            "seconds": time.perf_counter() - start,
         }
-        depth = max(start_depth, float(contact[0]))
+        if self.worlds == 1:  # one scene: plain numbers
+            stats = {name: v[0] if name == "energy_history" else v[0].item() for name, v in stats.items()}
+        self.stats = {**stats, "seconds": time.perf_counter() - start}
+        depth = max(start_depth, float(contact[:, 0].max()))
         if self.frame == 1 and depth > START_PENETRATION_WARNING:
             warnings.warn(
                 f"in the first frame a contact is {depth * 1e3:.1f} mm deep: an object started inside the hand, the floor "
@@ -246,7 +293,8 @@ class Simulator:
         :meth:`set_state` on this or another simulator of the same hand, objects and settings continues
         from it bit for bit."""
         arrays = {name: a.numpy().copy() for name, a in self._state_arrays().items()}
-        return State(self.frame, arrays, self._target_root.copy(), None if self._replace_at is None else self._replace_at.copy())
+        replace_at = None if self._replace_at is None else self._one_or_all(self._replace_at.copy())
+        return State(self.frame, arrays, self._one_or_all(self._target_root.copy()), replace_at)
 
     def set_state(self, state: State) -> None:
         """Continue from ``state`` (:meth:`get_state`). A state of another scene (other arrays or
@@ -265,8 +313,8 @@ class Simulator:
         for name, a in carried.items():  # only once every array is known good: a bad state changes nothing
             a.assign(checked[name])
         self.frame = int(state.frame)
-        self._target_root = np.asarray(state.target_root, dtype=np.float64).copy()
-        self._replace_at = None if state.replace_at is None else np.asarray(state.replace_at, dtype=np.float64).copy()
+        self._target_root = np.asarray(state.target_root, dtype=np.float64).reshape(self.worlds, 3).copy()
+        self._replace_at = None if state.replace_at is None else np.asarray(state.replace_at, dtype=np.float64).reshape(self.worlds, 4, 4).copy()
         self.stats = {}
 
     def _state_arrays(self) -> dict[str, wp.array]:
@@ -274,27 +322,65 @@ class Simulator:
         return {**self._state.arrays(), **self.control.arrays()}
 
     # --- reading the state ----------------------------------------------------------------------
+    def _one_or_all(self, values: np.ndarray) -> np.ndarray:
+        """``values`` (worlds, ...) as the API gives them: without the world axis for one world."""
+        return values[0] if self.worlds == 1 else values
+
     def vertices(self) -> np.ndarray:
-        """(N, 3) tet node positions (m), a copy."""
-        return self._state.x.numpy().copy()
+        """(N, 3) tet node positions (m), a copy; with worlds (worlds, N, 3)."""
+        return self._one_or_all(self._state.x.numpy().reshape(self.worlds, -1, 3))
+
+    def _bone_transforms(self) -> np.ndarray:
+        W = self.worlds
+        R = self._state.rot.numpy()[self._bones].reshape(W, N_BONES, 3, 3)
+        com = self._state.com.numpy()[self._bones].reshape(W, N_BONES, 3)
+        T = np.zeros((W, N_BONES, 4, 4))
+        T[..., :3, :3] = R
+        T[..., :3, 3] = com + np.einsum("wbij,wbj->wbi", R, self._joint_minus_com)
+        T[..., 3, 3] = 1.0
+        return T
 
     def bone_transforms(self) -> np.ndarray:
-        """(N_BONES, 4, 4) world transforms of the bone frames (origin at each bone's proximal joint)."""
-        R = self._state.rot.numpy()[:N_BONES]
-        com = self._state.com.numpy()[:N_BONES]
-        T = np.zeros((N_BONES, 4, 4))
-        T[:, :3, :3] = R
-        T[:, :3, 3] = com + np.einsum("bij,bj->bi", R, self._joint_minus_com)
-        T[:, 3, 3] = 1.0
-        return T
+        """(N_BONES, 4, 4) world transforms of the bone frames (origin at each bone's proximal joint);
+        with worlds (worlds, N_BONES, 4, 4)."""
+        return self._one_or_all(self._bone_transforms())
 
     def object_transforms(self) -> np.ndarray:
-        """(n_objects, 4, 4) world transforms of the objects' frames."""
-        n = len(self.objects)
-        R = self._state.rot.numpy()[N_BONES:].reshape(n, 3, 3)
-        com = self._state.com.numpy()[N_BONES:].reshape(n, 3)
-        T = np.zeros((n, 4, 4))
-        T[:, :3, :3] = R
-        T[:, :3, 3] = com - np.einsum("bij,bj->bi", R, self.model.object_com_local)
-        T[:, 3, 3] = 1.0
-        return T
+        """(n_objects, 4, 4) world transforms of the objects' frames; with worlds (worlds, n_objects, 4, 4)."""
+        W, n = self.worlds, len(self.objects)
+        R = self._state.rot.numpy()[self._objects].reshape(W, n, 3, 3)
+        com = self._state.com.numpy()[self._objects].reshape(W, n, 3)
+        T = np.zeros((W, n, 4, 4))
+        T[..., :3, :3] = R
+        T[..., :3, 3] = com - np.einsum("wbij,wbj->wbi", R, self.model.object_com_local.reshape(W, n, 3))
+        T[..., 3, 3] = 1.0
+        return self._one_or_all(T)
+
+
+def _per_world(hand, objects, worlds) -> tuple[list[Hand], list[tuple]]:
+    """The hand and the objects of each world, checked: ``hand`` a Hand or one per world, ``objects``
+    a list of objects or one list per world, ``worlds`` their count (None: theirs, else 1)."""
+    hands = list(hand) if isinstance(hand, Sequence) else [hand]
+    for k, h in enumerate(hands):
+        if not isinstance(h, Hand):
+            raise ValueError(f"hand must be a softhand.Hand or a list of them, got {type(h).__name__}" + (f" at hand[{k}]" if len(hands) > 1 else ""))
+    if isinstance(objects, (*RIGID_OBJECT_TYPES, str)) or not isinstance(objects, Iterable | None):
+        raise ValueError(f"objects must be a list of softhand objects, got {type(objects).__name__}")
+    objects = list(objects or ())
+    nested = bool(objects) and all(isinstance(o, Sequence) and not isinstance(o, str) for o in objects)
+    lists = [tuple(o) for o in objects] if nested else [tuple(objects)]
+    counts = {len(hands), len(lists)} - {1}
+    if worlds is not None:
+        counts.add(integer("worlds", worlds))
+    if len(counts) > 1:
+        raise ValueError(f"worlds: {worlds} worlds, {len(hands)} hands and {len(lists)} object lists do not agree")
+    n = counts.pop() if counts else 1
+    hands, lists = hands * (n // len(hands)), lists * (n // len(lists))
+    for w, objs in enumerate(lists):
+        where = f"objects[{w}]" if nested else "objects"
+        for i, o in enumerate(objs):
+            if not isinstance(o, RIGID_OBJECT_TYPES):
+                raise ValueError(f"{where}[{i}] must be a softhand Box, Sphere, Capsule or MeshObject, got {type(o).__name__}")
+        if [type(o) for o in objs] != [type(o) for o in lists[0]]:
+            raise ValueError(f"{where}: every world needs the same kinds of objects in the same order as world 0's")
+    return hands, lists

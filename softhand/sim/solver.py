@@ -4,7 +4,9 @@ One Newton iteration: gradient and SPD-projected Hessian blocks of every energy 
 (:mod:`softhand.sim.terms`, iterated in one list), refilled into a BSR matrix of fixed sparsity, a
 block-Jacobi preconditioned CG solve, and a backtracking line search on the total energy. All decisions
 (CG convergence, step acceptance, Newton convergence) are made by kernels on device-side scalars and
-looped with ``wp.capture_while``, so on CUDA the whole frame is one graph.
+looped with ``wp.capture_while``, so on CUDA the whole frame is one graph. A model of a batch of
+worlds (:func:`softhand.sim.batch.stack_models`) is one block-diagonal system: every scalar is per
+world, each loop goes on while a world is still in it, and a world that is done takes no more work.
 """
 
 from __future__ import annotations
@@ -109,9 +111,11 @@ class NewtonSolver:
         d = device
         n, nb = model.n_nodes, len(model.bodies.mass)
         self.n_nodes, self.n_bodies, self.n_blocks = n, nb, model.n_blocks
+        self.worlds = model.worlds
+        self._world_layout = [n, model.world_nodes, model.world_bodies]
         self.ctx = TermContext(model, d, launch.element_block(d), float(floor), float(friction_eps), float(contact_stiffness))
         self.terms: list[EnergyTerm] = build_terms(self.ctx)
-        self._energy_terms = energy_terms(self.terms, d)
+        self._energy_terms = energy_terms(self.terms, d, model.worlds)
         self.tets, self.springs = self.term("tets"), self.term("springs")
         self.n_objects = len(model.object_shape_kind)
 
@@ -123,23 +127,27 @@ class NewtonSolver:
         self.body_damping = wp.array(model.body_damping, dtype=wp.float64, device=d)
         self._build_matrix(settings)
 
-        # Device-side scalars.
-        ls = np.zeros(newton.N_LS_SCALARS)
+        # Device-side scalars: a row per scalar, a column per world (kernels/newton.py).
+        W = self.worlds
+        ls = np.zeros((newton.N_LS_SCALARS, W))
         ls[newton.TOL] = settings.newton_tol
         self.ls = wp.array(ls, dtype=wp.float64, device=d)
-        nt = np.zeros(newton.N_NEWTON_INTS, dtype=np.int32)
+        nt = np.zeros((newton.N_NEWTON_INTS, W), dtype=np.int32)
         nt[newton.N_MAX] = settings.max_newton
         nt[newton.LS_MAX] = settings.max_line_search
+        nt[newton.ALWAYS] = 1
         self.nt = wp.array(nt, dtype=int, device=d)
-        self.energy_history = wp.zeros(settings.max_newton + 1, dtype=wp.float64, device=d)
-        self.inverted = wp.zeros(1, dtype=int, device=d)
+        self.loop = wp.zeros(newton.N_LOOP_COUNTS, dtype=int, device=d)
+        """How many worlds are still in the Newton loop, the line search, and rebuilding their matrix."""
+        self.energy_history = wp.zeros((settings.max_newton + 1, W), dtype=wp.float64, device=d)
+        self.inverted = wp.zeros(W, dtype=int, device=d)
 
     def new_state(self) -> StepState:
         """A state of this scene at its start: the hand at rest in its rest pose, the objects where and
         as fast as the model places them, no contact lagged."""
         m = self.model
         lagged = {t.name: lag for t in self.terms if (lag := t.new_lag()) is not None}
-        state = StepState(self.n_nodes, self.n_bodies, lagged, self.device)
+        state = StepState(self.n_nodes, self.n_bodies, self.worlds, lagged, self.device)
         state.x.assign(m.rest_positions)
         state.com.assign(m.bodies.rest_com)
         state.rot.assign(m.bodies.rest_rot)
@@ -190,40 +198,48 @@ class NewtonSolver:
         # CUDA threads per row: the rows of objects in contact scenes are ten times the hand's longest.
         self.gather_lanes = launch.lanes_for(int(np.diff(dest_offsets).max()), 12, 8, 128)
         matvec_lanes = launch.lanes_for(int(np.diff(row_offsets).max()), 6, 32, 256)
-        self.cg = linalg.BlockCG(self.n_blocks, settings.max_cg, settings.cg_tol, d, matvec_lanes, CG_UNROLL)
+        self.row_worlds = linalg.RowWorlds()
+        self.row_worlds.n_nodes, self.row_worlds.world_nodes, self.row_worlds.world_bodies = self._world_layout
+        self.cg = linalg.BlockCG(self.n_blocks, settings.max_cg, settings.cg_tol, d, matvec_lanes, CG_UNROLL, self.row_worlds, self.worlds)
+
+    def _row(self, k: int) -> wp.array:
+        """Row ``k`` of the Newton counters (kernels/newton.py): an int per world."""
+        return self.nt[k]
 
     # --- energy terms -------------------------------------------------------------------------
-    def _energy(self, x, com, rot, slot: int) -> None:
-        """Total energy of the state (x, com, rot) into ``ls[slot]`` (which the caller zeroed)."""
-        out, lagged = self.ls[slot : slot + 1], self._out.lagged
+    def _energy(self, x, com, rot, slot: int, active: wp.array) -> None:
+        """Total energy of the state (x, com, rot) in the worlds ``active`` into their ``ls[slot]``
+        (which the caller zeroed)."""
+        out, lagged = self.ls[slot], self._out.lagged
         for t in self._energy_terms:
-            t.add_energy(x, com, rot, lagged, out)
+            t.add_energy(x, com, rot, lagged, active, out)
 
     # --- linear solve -------------------------------------------------------------------------
     def _fresh_system(self) -> None:
-        """Gradient, matrix and block-Jacobi preconditioner at the current iterate."""
+        """Gradient at the current iterate; matrix and block-Jacobi preconditioner there too in the
+        worlds whose matrix is due (``HESSIAN_DUE``), kept from an earlier iteration in the others."""
         d, A, s = self.device, self.matrix, self._out
+        active, due = self._row(newton.N_CONTINUE), self._row(newton.HESSIAN_DUE)
         self.grad.zero_()
         for t in self.terms:
-            t.add_gradient(s.x, s.com, s.rot, s.lagged, self.grad, with_hessian=True)
-        linalg.launch_rows(
-            linalg.gather_blocks, linalg.gather_blocks_lanes, self.nnz, [self.dest_offsets, self.source_order, self.hess_values, A.values], self.gather_lanes, d
-        )
+            t.add_gradient(s.x, s.com, s.rot, s.lagged, active, due, self.grad)
+        inputs = [self.dest_offsets, self.source_order, self.hess_values, A.columns, *self._world_layout, due, A.values]
+        linalg.launch_rows(linalg.gather_blocks, linalg.gather_blocks_lanes, self.nnz, inputs, self.gather_lanes, d)
         for t in self.terms:
-            t.add_to_matrix(s.x, s.com, s.rot, s.lagged, self.grad, A, add_blocks=True)
-        wp.launch(linalg.invert_blocks, self.n_blocks, [A.values, self.diag_index, self.precond], device=d)
+            t.add_to_matrix(s.x, s.com, s.rot, s.lagged, active, due, self.grad, A)
+        wp.launch(linalg.invert_blocks, self.n_blocks, [A.values, self.diag_index, self.row_worlds, due, self.precond], device=d)
 
     def _lagged_system(self) -> None:
         """Gradient at the current iterate; matrix and preconditioner kept from an earlier iteration."""
-        s = self._out
+        s, active = self._out, self._row(newton.N_CONTINUE)
         self.grad.zero_()
         for t in self.terms:
-            t.add_gradient(s.x, s.com, s.rot, s.lagged, self.grad, with_hessian=False)
+            t.add_gradient(s.x, s.com, s.rot, s.lagged, active, None, self.grad)
         for t in self.terms:
-            t.add_to_matrix(s.x, s.com, s.rot, s.lagged, self.grad, self.matrix, add_blocks=False)
+            t.add_to_matrix(s.x, s.com, s.rot, s.lagged, active, None, self.grad, self.matrix)
 
     def _linear_system(self) -> None:
-        wp.capture_if(self.nt[newton.HESSIAN_DUE : newton.HESSIAN_DUE + 1], self._fresh_system, self._lagged_system)
+        wp.capture_if(self.loop[newton.LOOP_MATRIX : newton.LOOP_MATRIX + 1], self._fresh_system, self._lagged_system)
 
     # --- line search --------------------------------------------------------------------------
     def _line_search_trial(self) -> None:
@@ -231,40 +247,43 @@ class NewtonSolver:
         wp.launch(
             newton.trial_state,
             self.n_nodes + self.n_bodies,
-            [self.ls, self.nt, self.grad, s.x, s.com, s.rot, self.direction, self.n_nodes, self.x_trial, self.com_trial, self.rot_trial],
+            [self.ls, self.nt, self.grad, s.x, s.com, s.rot, self.direction, *self._world_layout, self.x_trial, self.com_trial, self.rot_trial],
             device=d,
         )
-        self._energy(self.x_trial, self.com_trial, self.rot_trial, newton.E_TRIAL)
-        wp.launch(newton.line_search_decide, 1, [self.ls, self.nt], device=d)
+        self._energy(self.x_trial, self.com_trial, self.rot_trial, newton.E_TRIAL, self._row(newton.LS_CONTINUE))
+        wp.launch(newton.line_search_decide, self.worlds, [self.ls, self.nt, self.loop], device=d)
 
     def _newton_iteration(self) -> None:
         d, s = self.device, self._out
         self._linear_system()
-        self.cg.launch(self.matrix, self.precond, self.grad, self.direction)
-        self._bound_step(s.x, s.com, s.rot)
+        active = self._row(newton.N_CONTINUE)
+        self.cg.launch(self.matrix, self.precond, self.grad, self.direction, active)
+        self._bound_step(s.x, s.com, s.rot, active)
         # The first trial is taken outside the loop: on CUDA each loop pass costs a launch of its own.
         self._line_search_trial()
-        wp.capture_while(self.nt[newton.LS_CONTINUE : newton.LS_CONTINUE + 1], self._line_search_trial)
+        wp.capture_while(self.loop[newton.LOOP_LINE_SEARCH : newton.LOOP_LINE_SEARCH + 1], self._line_search_trial)
         wp.launch(
             newton.accept_trial,
             self.n_nodes + self.n_bodies,
-            [self.ls, self.nt, self.direction, self.n_nodes, self.x_trial, self.com_trial, self.rot_trial, s.x, s.com, s.rot],
+            [self.ls, self.nt, self.direction, *self._world_layout, self.x_trial, self.com_trial, self.rot_trial, s.x, s.com, s.rot, self.loop],
             device=d,
         )
         # Whether the matrix is due depends on the contacts of the frame before (the state stepped from).
-        wp.launch(newton.newton_decide, 1, [self.ls, self.nt, self.energy_history, self._in.contact_stats, self.settings.hessian_period], device=d)
+        inputs = [self.ls, self.nt, self.energy_history, self._in.contact_stats, self.settings.hessian_period, self.loop]
+        wp.launch(newton.newton_decide, self.worlds, inputs, device=d)
 
     def assume_contact(self, state: StepState) -> None:
         """Count the frame before ``state`` as one with contacts when there are objects, so that the
         next frame (the first, or the first after a reset) runs plain Newton (``kernels.newton.hessian_due``)."""
         if self.n_objects:
-            state.contact_stats.assign(np.array([0.0, 1.0, 0.0, 1.0]))
+            state.contact_stats.assign(np.tile([0.0, 1.0, 0.0, 1.0], (self.worlds, 1)))
 
-    def _bound_step(self, x, com, rot) -> None:
-        """Cap ``ls[ALPHA]`` so that ``alpha step`` from (x, com, rot) keeps every contact from passing through."""
-        alpha, lagged = self.ls[newton.ALPHA : newton.ALPHA + 1], self._out.lagged
+    def _bound_step(self, x, com, rot, active: wp.array) -> None:
+        """Cap the worlds' ``ls[ALPHA]`` so that ``alpha step`` from (x, com, rot) keeps every contact
+        from passing through, in the worlds ``active``."""
+        alpha, lagged = self.ls[newton.ALPHA], self._out.lagged
         for t in self.terms:
-            t.bound_step(x, com, rot, lagged, self.direction, alpha)
+            t.bound_step(x, com, rot, lagged, active, self.direction, alpha)
 
     def forget_contacts(self, state: StepState) -> None:
         """Drop every contact's friction anchor in ``state`` (after a reset the hand is elsewhere): the
@@ -302,26 +321,28 @@ class NewtonSolver:
             integrator.carried_step,
             n + self.n_bodies,
             [
-                dt, float(self.settings.start_extrapolation), n, s0.v, s0.vel, s0.omega, s0.v_last, s0.vel_last,
-                s0.omega_last, s0.contact_stats, self.direction,
+                dt, float(self.settings.start_extrapolation), *self._world_layout, s0.v, s0.vel, s0.omega, s0.v_last,
+                s0.vel_last, s0.omega_last, s0.contact_stats, self.direction,
             ],  # fmt: skip
             device=d,
         )
-        wp.launch(newton.line_search_begin, 1, [self.ls, self.nt], device=d)
-        self._bound_step(s0.x, s0.com, s0.rot)
+        every = self._row(newton.ALWAYS)
+        wp.launch(newton.line_search_begin, self.worlds, [self.ls, self.nt], device=d)
+        self._bound_step(s0.x, s0.com, s0.rot, every)
         wp.launch(
             integrator.apply_step,
             n + self.n_bodies,
-            [n, s0.x, s0.com, s0.rot, self.direction, self.ls[newton.ALPHA : newton.ALPHA + 1], s1.x, s1.com, s1.rot],
+            [*self._world_layout, s0.x, s0.com, s0.rot, self.direction, self.ls[newton.ALPHA], s1.x, s1.com, s1.rot],
             device=d,
         )
-        self.cg.counters[linalg.CG_TOTAL : linalg.CG_TOTAL + 1].zero_()
+        self.cg.counters[linalg.CG_TOTAL].zero_()
         self.ls[newton.E0 : newton.E_TRIAL + 1].zero_()
-        self._energy(s1.x, s1.com, s1.rot, newton.E0)
-        self._energy(s0.x, s0.com, s0.rot, newton.E_TRIAL)
-        wp.launch(newton.keep_better_start, n + self.n_bodies, [self.ls, n, s0.x, s0.com, s0.rot, s1.x, s1.com, s1.rot], device=d)
-        wp.launch(newton.newton_begin, 1, [self.ls, self.nt, self.energy_history], device=d)
-        wp.capture_while(self.nt[newton.N_CONTINUE : newton.N_CONTINUE + 1], self._newton_iteration)
+        self._energy(s1.x, s1.com, s1.rot, newton.E0, every)
+        self._energy(s0.x, s0.com, s0.rot, newton.E_TRIAL, every)
+        inputs = [self.ls, *self._world_layout, s0.x, s0.com, s0.rot, s1.x, s1.com, s1.rot, self.loop]
+        wp.launch(newton.keep_better_start, n + self.n_bodies, inputs, device=d)
+        wp.launch(newton.newton_begin, self.worlds, [self.ls, self.nt, self.energy_history, self.loop], device=d)
+        wp.capture_while(self.loop[newton.LOOP_NEWTON : newton.LOOP_NEWTON + 1], self._newton_iteration)
         wp.launch(integrator.finish_nodes, n, [dt, s0.x, s0.v, s1.x, s1.v, s1.v_last], device=d)
         wp.launch(
             integrator.finish_bodies,

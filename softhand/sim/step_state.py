@@ -33,15 +33,19 @@ class StepState:
         x, v, v_last: (n_nodes,) skin node positions, velocities and the frame before's velocities.
         com, rot, vel, omega, vel_last, omega_last: (n_bodies,) the same for the bodies (bones, then
             objects): centres of mass, rotations, linear and angular velocities.
-        contact_stats: (N_CONTACT_STATS,) the contact figures measured at the end of the frame.
+        contact_stats: (worlds, N_CONTACT_STATS) each world's contact figures measured at the end of
+            the frame.
         lagged: each energy term's lagged arrays by term name (``EnergyTerm.new_lag``).
+
+    A state of a batch of worlds holds every world's nodes, then every world's bodies
+    (kernels/worlds.py).
     """
 
-    def __init__(self, n_nodes: int, n_bodies: int, lagged: Mapping[str, ArrayGroup], device) -> None:
+    def __init__(self, n_nodes: int, n_bodies: int, worlds: int, lagged: Mapping[str, ArrayGroup], device) -> None:
         counts = {"nodes": n_nodes, "bodies": n_bodies}
         for name, (per, dtype) in MOTION.items():
             setattr(self, name, wp.zeros(counts[per], dtype=dtype, device=device))
-        self.contact_stats = wp.zeros(N_CONTACT_STATS, dtype=wp.float64, device=device)
+        self.contact_stats = wp.zeros((worlds, N_CONTACT_STATS), dtype=wp.float64, device=device)
         self.lagged = dict(lagged)
 
     def arrays(self) -> dict[str, wp.array]:
@@ -52,15 +56,13 @@ class StepState:
             out.update({f"{term}_lag_{f.name}": getattr(group, f.name) for f in fields(group)})
         return out
 
-    def place(self, x: np.ndarray, com: np.ndarray, rot: np.ndarray) -> None:
-        """Put the skin nodes at ``x`` (n_nodes, 3) m and the first ``len(com)`` bodies at ``com`` (m)
-        and ``rot`` (3x3), all at rest; the other bodies (objects) stay as they are."""
-        d, n = self.x.device, len(com)
+    def place(self, x: np.ndarray, bodies: np.ndarray, com: np.ndarray, rot: np.ndarray) -> None:
+        """Put the skin nodes at ``x`` (n_nodes, 3) m and the bodies ``bodies`` (indices) at ``com``
+        (m) and ``rot`` (3x3), all at rest; the other bodies (objects) stay as they are."""
         self.x.assign(np.ascontiguousarray(x, dtype=np.float64))
         self.v.zero_()
         self.v_last.zero_()
-        wp.copy(self.com, wp.array(np.ascontiguousarray(com, dtype=np.float64), dtype=wp.vec3d, device=d), count=n)
-        wp.copy(self.rot, wp.array(np.ascontiguousarray(rot, dtype=np.float64), dtype=wp.mat33d, device=d), count=n)
-        zero = wp.zeros(n, dtype=wp.vec3d, device=d)
-        for a in (self.vel, self.omega, self.vel_last, self.omega_last):
-            wp.copy(a, zero, count=n)
+        for a, values in ((self.com, com), (self.rot, rot), (self.vel, 0.0), (self.omega, 0.0), (self.vel_last, 0.0), (self.omega_last, 0.0)):
+            host = a.numpy()
+            host[bodies] = values
+            a.assign(host)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import warp as wp
@@ -40,8 +41,19 @@ class TermContext:
 
     @property
     def n_nodes(self) -> int:
-        """Skin nodes: the first block rows of the unknowns; body b's rows are ``n_nodes + 2 b`` (+1)."""
+        """Skin nodes (of every world): the first block rows of the unknowns; body b's rows are
+        ``n_nodes + 2 b`` (+1)."""
         return self.model.n_nodes
+
+    @property
+    def worlds(self) -> list[int]:
+        """``[world_nodes, world_bodies]``: how the kernels tell an element's world (kernels/worlds.py)."""
+        return [self.model.world_nodes, self.model.world_bodies]
+
+    @cached_property
+    def no_world(self) -> wp.array:
+        """A per-world flag that is 0 in every world (no matrix blocks rebuilt)."""
+        return wp.zeros(self.model.worlds, dtype=int, device=self.device)
 
     def vec3(self, values) -> wp.array:
         """``values`` (..., 3) as a ``wp.vec3d`` array on the device."""
@@ -68,6 +80,9 @@ class EnergyTerm:
     ``x``, ``com``, ``rot`` are the positions a hook reads: skin nodes (m, ``wp.vec3d``), body centres
     of mass (m) and rotations (``wp.mat33d``). ``lagged`` is the state's lagged arrays by term name
     (:attr:`softhand.sim.step_state.StepState.lagged`); a term reads its own, ``lagged[self.name]``.
+    The model may hold a batch of worlds (:func:`softhand.sim.batch.stack_models`): per-world outputs
+    (energies, step lengths, contact figures) have an entry per world, and ``active`` (an int per
+    world) says which worlds a hook works in; the others take no work.
     """
 
     name = "term"
@@ -82,28 +97,33 @@ class EnergyTerm:
         """Block rows and columns of the Hessian blocks its kernel writes into :attr:`hessian`."""
         return NO_BLOCKS
 
-    def add_energy(self, x, com, rot, lagged: Mapping[str, ArrayGroup], energy_out: wp.array) -> None:
-        """Add the term's energy (J) to ``energy_out[0]``."""
+    def add_energy(self, x, com, rot, lagged: Mapping[str, ArrayGroup], active: wp.array, energy_out: wp.array) -> None:
+        """Add the term's energy (J) in each world to ``energy_out[world]``."""
 
-    def add_gradient(self, x, com, rot, lagged: Mapping[str, ArrayGroup], grad_out: wp.array, with_hessian: bool) -> None:
+    def add_gradient(self, x, com, rot, lagged: Mapping[str, ArrayGroup], active: wp.array, hessian_due: wp.array | None, grad_out: wp.array) -> None:
         """Add its gradient to ``grad_out`` and write its blocks into :attr:`hessian`; a term whose
-        blocks are costly writes them only ``with_hessian``."""
+        blocks are costly writes them only in the worlds ``hessian_due`` (an int per world; None: in none)."""
 
-    def add_to_matrix(self, x, com, rot, lagged: Mapping[str, ArrayGroup], grad_out: wp.array, matrix, add_blocks: bool) -> None:
+    def add_to_matrix(
+        self, x, com, rot, lagged: Mapping[str, ArrayGroup], active: wp.array, hessian_due: wp.array | None, grad_out: wp.array, matrix
+    ) -> None:
         """For a term whose pattern changes from frame to frame: add its gradient to ``grad_out`` and,
-        if ``add_blocks``, its blocks straight into ``matrix`` (whose pattern holds them already)."""
+        in the worlds ``hessian_due`` (None: in none), its blocks straight into ``matrix`` (whose
+        pattern holds them already)."""
 
     def update_lag(self, x, com, rot, lagged_in: Mapping[str, ArrayGroup], lagged_out: Mapping[str, ArrayGroup]) -> None:
         """At a frame's start, from the state it starts from (positions and ``lagged_in``): what the
         term keeps fixed over the frame, such as contact normal forces and friction anchors, into
         ``lagged_out``."""
 
-    def bound_step(self, x, com, rot, lagged: Mapping[str, ArrayGroup], step: wp.array, alpha_out: wp.array) -> None:
-        """Lower ``alpha_out[0]`` so that ``x + alpha step`` keeps the term's contacts from passing through."""
+    def bound_step(self, x, com, rot, lagged: Mapping[str, ArrayGroup], active: wp.array, step: wp.array, alpha_out: wp.array) -> None:
+        """Lower each world's ``alpha_out[world]`` so that ``x + alpha step`` keeps the term's contacts
+        from passing through."""
 
     def measure(self, x, com, rot, lagged: Mapping[str, ArrayGroup], stats_out: wp.array, lagged_valid: bool) -> None:
-        """Add its contact figures (``kernels.object_contact.N_CONTACT_STATS``) to ``stats_out``; a term
-        that needs its lagged data does so only where ``lagged_valid``."""
+        """Add its contact figures (``kernels.object_contact.N_CONTACT_STATS``) to each world's row of
+        ``stats_out`` (worlds, N_CONTACT_STATS); a term that needs its lagged data does so only where
+        ``lagged_valid``."""
 
     def forget(self, lagged: Mapping[str, ArrayGroup]) -> None:
         """Drop what it lagged (after a reset or a re-placement of the hand): with no lagged normal

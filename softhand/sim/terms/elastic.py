@@ -26,18 +26,21 @@ class ElasticTets(EnergyTerm):
         """The model's arrays as ``kernels.elasticity.tet_energy`` takes them."""
         return [self.tets, self.dm_inv, self.rest_volume, self.ctx.model.mu, self.ctx.model.lam]
 
+    def _model(self) -> list:
+        return [*self.energy_inputs(), self.ctx.model.world_nodes]
+
     def hessian_pattern(self) -> tuple[np.ndarray, np.ndarray]:
         return dense_blocks(self.ctx.model.tets)
 
-    def add_energy(self, x, com, rot, lagged, energy_out) -> None:
-        wp.launch(elasticity.tet_energy, self.count, [*self.energy_inputs(), x, energy_out], device=self.ctx.device)
+    def add_energy(self, x, com, rot, lagged, active, energy_out) -> None:
+        wp.launch(elasticity.tet_energy, self.count, [*self._model(), x, active, energy_out], device=self.ctx.device)
 
-    def add_gradient(self, x, com, rot, lagged, grad_out, with_hessian) -> None:
-        if with_hessian:
-            self.ctx.launch(elasticity.tet_gradient_hessian, self.count, [*self.energy_inputs(), x, 1, grad_out, self.hessian])
+    def add_gradient(self, x, com, rot, lagged, active, hessian_due, grad_out) -> None:
+        if hessian_due is not None:
+            self.ctx.launch(elasticity.tet_gradient_hessian, self.count, [*self._model(), x, 1, active, hessian_due, grad_out, self.hessian])
         else:
-            self.ctx.launch(elasticity.tet_gradient, self.count, [*self.energy_inputs(), x, grad_out])
+            self.ctx.launch(elasticity.tet_gradient, self.count, [*self._model(), x, active, grad_out])
 
     def count_inverted(self, x, count_out: wp.array) -> None:
-        """Add the tets of ``x`` with a non-positive volume to ``count_out[0]``."""
-        wp.launch(elasticity.count_inverted, self.count, [self.tets, x, count_out], device=self.ctx.device)
+        """Add each world's tets of ``x`` with a non-positive volume to ``count_out[world]``."""
+        wp.launch(elasticity.count_inverted, self.count, [self.tets, self.ctx.model.world_nodes, x, count_out], device=self.ctx.device)

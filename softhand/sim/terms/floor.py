@@ -32,14 +32,14 @@ class FloorContact(EnergyTerm):
         t = m.n_nodes + 2 * m.sample_body
         return dense_blocks(np.stack([t, t + 1], axis=1))
 
-    def add_energy(self, x, com, rot, lagged, energy_out) -> None:
+    def add_energy(self, x, com, rot, lagged, active, energy_out) -> None:
         if self.count:
-            inputs = [*self.energy_inputs(), *lagged[self.name], com, rot, energy_out]
+            inputs = [*self.energy_inputs(), self.ctx.model.world_bodies, *lagged[self.name], com, rot, active, energy_out]
             wp.launch(floor_contact.floor_energy, self.count, inputs, device=self.ctx.device)
 
-    def add_gradient(self, x, com, rot, lagged, grad_out, with_hessian) -> None:
+    def add_gradient(self, x, com, rot, lagged, active, hessian_due, grad_out) -> None:
         if self.count:
-            inputs = [*self.energy_inputs(), self.ctx.n_nodes, *lagged[self.name], com, rot, 1, grad_out, self.hessian]
+            inputs = [*self.energy_inputs(), self.ctx.n_nodes, self.ctx.model.world_bodies, *lagged[self.name], com, rot, 1, active, grad_out, self.hessian]
             self.ctx.launch(floor_contact.floor_gradient_hessian, self.count, inputs)
 
     def update_lag(self, x, com, rot, lagged_in, lagged_out) -> None:
@@ -51,4 +51,5 @@ class FloorContact(EnergyTerm):
     def measure(self, x, com, rot, lagged, stats_out, lagged_valid) -> None:
         if self.count:
             c, s = self.ctx, self.samples
-            wp.launch(floor_contact.floor_penetration, self.count, [*s.points, s.stiffness, c.floor_height, com, rot, stats_out], device=c.device)
+            inputs = [*s.points, s.stiffness, c.floor_height, c.model.world_bodies, com, rot, stats_out]
+            wp.launch(floor_contact.floor_penetration, self.count, inputs, device=c.device)

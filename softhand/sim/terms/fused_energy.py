@@ -36,16 +36,18 @@ class FusedHandEnergy(EnergyTerm):
         """The four terms' model arrays and constants in the kernel's order."""
         return [a for t in self.terms for a in t.energy_inputs()]
 
-    def add_energy(self, x, com, rot, lagged, energy_out) -> None:
+    def add_energy(self, x, com, rot, lagged, active, energy_out) -> None:
         blocks = (sum(self.counts) + ENERGY_BLOCK - 1) // ENERGY_BLOCK
         inputs = [*self.counts, *self.energy_inputs(), x, com, rot, *lagged[self.terms[3].name], energy_out]
         wp.launch_tiled(hand_energy.hand_energy, dim=[blocks], inputs=inputs, block_dim=ENERGY_BLOCK, device=self.device)
 
 
-def energy_terms(terms: list[EnergyTerm], device) -> list[EnergyTerm]:
-    """What adds the total energy on ``device``: on CUDA the :data:`FUSED` terms (the first four of
-    ``terms``) as one :class:`FusedHandEnergy`, then the rest; on the CPU ``terms`` themselves."""
-    if not is_cuda(device):
+def energy_terms(terms: list[EnergyTerm], device, worlds: int) -> list[EnergyTerm]:
+    """What adds the total energy on ``device``: on CUDA, for one world, the :data:`FUSED` terms (the
+    first four of ``terms``) as one :class:`FusedHandEnergy`, then the rest; on the CPU, and for a
+    batch of worlds (whose launches are long enough for a launch's cost not to count), ``terms``
+    themselves."""
+    if not is_cuda(device) or worlds > 1:
         return terms
     n = len(FUSED)
     if tuple(type(t) for t in terms[:n]) != FUSED:

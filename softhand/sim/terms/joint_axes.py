@@ -39,8 +39,9 @@ class JointAxisTerms(EnergyTerm):
         rb = m.n_nodes + 2 * m.axes.body_b + 1
         return dense_blocks(np.stack([ra, rb], axis=1))
 
-    def add_energy(self, x, com, rot, lagged, energy_out) -> None:
-        wp.launch(joint_axes.axis_energy, self.count, [*self.axes, rot, energy_out], device=self.ctx.device)
+    def add_energy(self, x, com, rot, lagged, active, energy_out) -> None:
+        wp.launch(joint_axes.axis_energy, self.count, [*self.axes, self.ctx.model.world_bodies, rot, active, energy_out], device=self.ctx.device)
 
-    def add_gradient(self, x, com, rot, lagged, grad_out, with_hessian) -> None:
-        self.ctx.launch(joint_axes.axis_gradient_hessian, self.count, [*self.axes, self.ctx.n_nodes, rot, 1, grad_out, self.hessian])
+    def add_gradient(self, x, com, rot, lagged, active, hessian_due, grad_out) -> None:
+        inputs = [*self.axes, self.ctx.n_nodes, self.ctx.model.world_bodies, rot, 1, active, grad_out, self.hessian]
+        self.ctx.launch(joint_axes.axis_gradient_hessian, self.count, inputs)

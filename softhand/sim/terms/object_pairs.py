@@ -37,14 +37,15 @@ class ObjectPairContact(EnergyTerm):
         # (A translation, A rotation, B translation, B rotation) squared, row-major.
         m = self.ctx.model
         ta = m.n_nodes + 2 * m.sample_body[m.pair_sample]
-        tb = m.n_nodes + 2 * (newton.N_BONES + m.pair_object)
+        tb = m.n_nodes + 2 * m.object_body[m.pair_object]
         return dense_blocks(np.stack([ta, ta + 1, tb, tb + 1], axis=1))
 
-    def add_energy(self, x, com, rot, lagged, energy_out) -> None:
-        self.ctx.launch(object_pair_contact.object_pair_energy, self.count, [*self._model(), *lagged[self.name], com, rot, energy_out])
+    def add_energy(self, x, com, rot, lagged, active, energy_out) -> None:
+        inputs = [*self._model(), self.ctx.model.world_bodies, *lagged[self.name], com, rot, active, energy_out]
+        self.ctx.launch(object_pair_contact.object_pair_energy, self.count, inputs)
 
-    def add_gradient(self, x, com, rot, lagged, grad_out, with_hessian) -> None:
-        inputs = [*self._model(), self.ctx.n_nodes, *lagged[self.name], com, rot, grad_out, self.hessian]
+    def add_gradient(self, x, com, rot, lagged, active, hessian_due, grad_out) -> None:
+        inputs = [*self._model(), self.ctx.n_nodes, self.ctx.model.world_bodies, *lagged[self.name], com, rot, active, grad_out, self.hessian]
         self.ctx.launch(object_pair_contact.object_pair_gradient_hessian, self.count, inputs)
 
     def update_lag(self, x, com, rot, lagged_in, lagged_out) -> None:
@@ -53,5 +54,5 @@ class ObjectPairContact(EnergyTerm):
         c.launch(object_pair_contact.object_pair_lag, self.count, inputs)
 
     def measure(self, x, com, rot, lagged, stats_out, lagged_valid) -> None:
-        inputs = [*self.pairs, self.samples.stiffness, com, rot, stats_out]
+        inputs = [*self.pairs, self.samples.stiffness, self.ctx.model.world_bodies, com, rot, stats_out]
         wp.launch(object_pair_contact.object_pair_penetration, self.count, inputs, device=self.ctx.device)

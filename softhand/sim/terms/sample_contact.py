@@ -48,12 +48,14 @@ class SampleContact(EnergyTerm):
         c = self.ctx
         return [*self.samples.points, self.faces, self.samples.friction, c.contact_stiffness, c.friction_eps]
 
-    def add_energy(self, x, com, rot, lagged, energy_out) -> None:
-        self.ctx.launch(sample_contact.sample_energy, self.count, [*self._model(), *lagged[self.name], x, com, rot, energy_out])
+    def add_energy(self, x, com, rot, lagged, active, energy_out) -> None:
+        inputs = [*self._model(), self.ctx.model.world_bodies, *lagged[self.name], x, com, rot, active, energy_out]
+        self.ctx.launch(sample_contact.sample_energy, self.count, inputs)
 
-    def add_to_matrix(self, x, com, rot, lagged, grad_out, matrix, add_blocks) -> None:
+    def add_to_matrix(self, x, com, rot, lagged, active, hessian_due, grad_out, matrix) -> None:
+        due = self.ctx.no_world if hessian_due is None else hessian_due
         inputs = [
-            *self._model(), self.ctx.n_nodes, *lagged[self.name], x, com, rot, int(add_blocks),
+            *self._model(), self.ctx.n_nodes, self.ctx.model.world_bodies, *lagged[self.name], x, com, rot, active, due,
             matrix.offsets, matrix.columns, grad_out, matrix.values,
         ]  # fmt: skip
         self.ctx.launch(sample_contact.sample_gradient_hessian, self.count, inputs)
@@ -62,20 +64,20 @@ class SampleContact(EnergyTerm):
         c, lag_in = self.ctx, lagged_in[self.name]
         inputs = [
             *self.samples.points, self.skin.pairs.nodes, self.node_face_offsets, self.node_faces, self.faces,
-            SAMPLE_MARGIN, c.contact_stiffness, c.friction_eps, x, com, rot,
+            SAMPLE_MARGIN, c.contact_stiffness, c.friction_eps, c.model.world_bodies, c.model.world_skin_nodes, x, com, rot,
             lag_in.face, lag_in.weights, lag_in.force, lag_in.anchor, *lagged_out[self.name],
         ]  # fmt: skip
         c.launch(sample_contact.sample_lag, self.count, inputs)
 
-    def bound_step(self, x, com, rot, lagged, step, alpha_out) -> None:
+    def bound_step(self, x, com, rot, lagged, active, step, alpha_out) -> None:
         inputs = [
-            *self.samples.points, self.faces, newton.N_BONES, self.skin.allowance, self.ctx.n_nodes,
-            *lagged[self.name].triangle, x, com, rot, step, alpha_out,
+            *self.samples.points, self.faces, self.ctx.model.world_bodies, self.skin.allowance, self.ctx.n_nodes,
+            *lagged[self.name].triangle, x, com, rot, step, active, alpha_out,
         ]  # fmt: skip
         self.ctx.launch(sample_contact.sample_step_bound, self.count, inputs)
 
     def measure(self, x, com, rot, lagged, stats_out, lagged_valid) -> None:
         if lagged_valid:
             c = self.ctx
-            inputs = [*self.samples.points, self.faces, c.contact_stiffness, *lagged[self.name].triangle, x, com, rot, stats_out]
+            inputs = [*self.samples.points, self.faces, c.contact_stiffness, c.model.world_bodies, *lagged[self.name].triangle, x, com, rot, stats_out]
             wp.launch(sample_contact.sample_penetration, self.count, inputs, device=c.device)

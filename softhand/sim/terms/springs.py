@@ -52,9 +52,9 @@ class Springs(EnergyTerm):
         )
         return rows.numpy(), cols.numpy()
 
-    def add_energy(self, x, com, rot, lagged, energy_out) -> None:
-        wp.launch(springs.spring_energy, self.count, [*self.energy_inputs(), x, com, rot, energy_out], device=self.ctx.device)
+    def add_energy(self, x, com, rot, lagged, active, energy_out) -> None:
+        wp.launch(springs.spring_energy, self.count, [*self.energy_inputs(), *self.ctx.worlds, x, com, rot, active, energy_out], device=self.ctx.device)
 
-    def add_gradient(self, x, com, rot, lagged, grad_out, with_hessian) -> None:
-        inputs = [*self.energy_inputs(), self.hess_offset, self.ctx.n_nodes, x, com, rot, 1, grad_out, self.hessian]
+    def add_gradient(self, x, com, rot, lagged, active, hessian_due, grad_out) -> None:
+        inputs = [*self.energy_inputs(), self.hess_offset, self.ctx.n_nodes, *self.ctx.worlds, x, com, rot, 1, active, grad_out, self.hessian]
         self.ctx.launch(springs.spring_gradient_hessian, self.count, inputs)
