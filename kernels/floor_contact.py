@@ -14,10 +14,10 @@ the point-space Hessians here are already positive semi-definite).
 import warp as wp
 
 from . import MODULE_OPTIONS
-from .worlds import body_world
 from .friction import f0 as friction_f0
 from .friction import friction_terms, slide_anchor
 from .springs import lever_curvature
+from .worlds import body_world
 
 wp.set_module_options(MODULE_OPTIONS)
 

@@ -20,8 +20,8 @@ import warp as wp
 
 from . import MODULE_OPTIONS
 from .friction import friction_terms, slide_body_anchor
-from .worlds import body_world
 from .object_contact import shape_normal, shape_sdf
+from .worlds import body_world
 
 wp.set_module_options(MODULE_OPTIONS)
 

@@ -23,9 +23,11 @@ def tet_terms(x: np.ndarray, rest: np.ndarray, tets: np.ndarray, project: bool =
         wp.array(np.linalg.det(dm) / 6.0, dtype=wp.float64, device="cpu"),
         MU,
         LAM,
+        len(x),  # one world of every node
     ]
-    wp.launch(elasticity.tet_energy, len(tets), [*model, x_in, energy], device="cpu")
-    wp.launch(elasticity.tet_gradient_hessian, len(tets), [*model, x_in, int(project), grad, blocks], device="cpu")
+    active = wp.ones(1, dtype=int, device="cpu")  # the one world, its Hessian due
+    wp.launch(elasticity.tet_energy, len(tets), [*model, x_in, active, energy], device="cpu")
+    wp.launch(elasticity.tet_gradient_hessian, len(tets), [*model, x_in, int(project), active, active, grad, blocks], device="cpu")
     H = np.zeros((3 * len(x), 3 * len(x)))
     b = blocks.numpy().reshape(len(tets), 4, 4, 3, 3)
     for t, tet in enumerate(tets):
@@ -106,7 +108,8 @@ def test_inverted_tets_are_counted():
     x = rest.copy()
     x[3, 2] = -0.004
     count = wp.zeros(1, dtype=int, device="cpu")
-    wp.launch(elasticity.count_inverted, len(tets), [wp.array(tets, dtype=wp.vec4i, device="cpu"), wp.array(x, dtype=wp.vec3d, device="cpu"), count], device="cpu")
+    inputs = [wp.array(tets, dtype=wp.vec4i, device="cpu"), len(x), wp.array(x, dtype=wp.vec3d, device="cpu"), count]  # one world
+    wp.launch(elasticity.count_inverted, len(tets), inputs, device="cpu")
     assert count.numpy()[0] == 1
 
 

@@ -130,9 +130,10 @@ def test_the_step_bound_stops_a_fast_node_at_the_allowance():
                 wp.array(nodes, dtype=int, device=dev), wp.array([0], dtype=int, device=dev),
                 wp.array([0], dtype=int, device=dev), wp.array([[half] * 3], dtype=wp.vec3d, device=dev),
                 wp.zeros(1, dtype=wp.uint64, device=dev),
-                wp.zeros(1, dtype=wp.vec3d, device=dev), wp.array([allowance], dtype=wp.float64, device=dev), 6,
+                wp.zeros(1, dtype=wp.vec3d, device=dev), wp.array([allowance], dtype=wp.float64, device=dev), 6, 6, 1,
                 wp.array(x, dtype=wp.vec3d, device=dev), wp.zeros(1, dtype=wp.vec3d, device=dev),
-                wp.array(np.eye(3)[None], dtype=wp.mat33d, device=dev), wp.array(step, dtype=wp.vec3d, device=dev), alpha,
+                wp.array(np.eye(3)[None], dtype=wp.mat33d, device=dev), wp.array(step, dtype=wp.vec3d, device=dev),
+                wp.ones(1, dtype=int, device=dev), alpha,
             ],  # fmt: skip
             device=dev,
         )

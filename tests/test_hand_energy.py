@@ -23,7 +23,7 @@ def test_one_launch_sums_every_term_of_the_hand_and_the_floor(hand, monkeypatch)
     lag = s.lagged["floor"]
     lag.force.assign(np.full(floor.count, 0.5))  # lagged normal forces (N), so friction counts
     lag.anchor.assign(lag.anchor.numpy() + [2e-4, 0.0, 0.0])
-    state = (s.x, s.com, s.rot, s.lagged)
+    state = (s.x, s.com, s.rot, s.lagged, wp.ones(1, dtype=int, device=DEV))  # one world, active
     fused = solver.terms[: len(FUSED)]
     assert tuple(type(t) for t in fused) == FUSED
     terms = []

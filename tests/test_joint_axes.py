@@ -24,11 +24,13 @@ def evaluate(terms, rot, project=False):
         wp.array(rot, dtype=wp.mat33d, device=dev),
     ]
     energy = wp.zeros(1, dtype=wp.float64, device=dev)
-    wp.launch(joint_axes.axis_energy, n, [*args, energy], device=dev)
+    world_bodies = len(rot)  # one world of every body
+    active = wp.ones(1, dtype=int, device=dev)
+    wp.launch(joint_axes.axis_energy, n, [*args[:-1], world_bodies, args[-1], active, energy], device=dev)
     n_blocks = N_NODES + 2 * len(rot)
     grad = wp.zeros(n_blocks, dtype=wp.vec3d, device=dev)
     hess = wp.zeros(4 * n, dtype=wp.mat33d, device=dev)
-    wp.launch(joint_axes.axis_gradient_hessian, n, [*args[:-1], N_NODES, args[-1], int(project), grad, hess], device=dev)
+    wp.launch(joint_axes.axis_gradient_hessian, n, [*args[:-1], N_NODES, world_bodies, args[-1], int(project), active, grad, hess], device=dev)
     H = np.zeros((3 * len(rot), 3 * len(rot)))
     blocks = hess.numpy().reshape(n, 2, 2, 3, 3)
     for t in range(n):

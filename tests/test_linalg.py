@@ -35,16 +35,29 @@ def bsr(n_blocks, rows, cols, blocks):
     return A
 
 
+def one_world(n_rows: int) -> linalg.RowWorlds:
+    """The rows of a one-world system: every row a node's, one world of them."""
+    worlds = linalg.RowWorlds()
+    worlds.n_nodes, worlds.world_nodes, worlds.world_bodies = n_rows, n_rows, 1
+    return worlds
+
+
+def ones(n: int = 1) -> wp.array:
+    """A per-world mask with every world (of ``n``) on."""
+    return wp.ones(n, dtype=int, device=DEV)
+
+
 def block_cg(A, diag_index, rhs: np.ndarray, tol: float, max_iter: int, unroll: int = 1):
     n = len(rhs)
     precond = wp.zeros(n, dtype=wp.mat33d, device=DEV)
-    wp.launch(linalg.invert_blocks, n, [A.values, diag_index, precond], device=DEV)
+    wp.launch(linalg.invert_blocks, n, [A.values, diag_index, one_world(n), ones(), precond], device=DEV)
     cg = linalg.BlockCG(n, max_iter, tol, DEV, unroll=unroll)
     x = wp.zeros(n, dtype=wp.vec3d, device=DEV)
     cg.launch(A, precond, wp.array(-rhs, dtype=wp.vec3d, device=DEV), x)
     counters = cg.counters.numpy()
-    assert counters[linalg.CG_TOTAL] == counters[linalg.CG_ITER]
-    return x.numpy(), int(counters[linalg.CG_ITER])
+    assert counters[linalg.CG_TOTAL, 0] == counters[linalg.CG_ITER, 0]
+    assert cg.loop.numpy()[0] == 0, "the one world left the loop when its CG stopped"
+    return x.numpy(), int(counters[linalg.CG_ITER, 0])
 
 
 def reference_pcg(dense: np.ndarray, rhs: np.ndarray, iterations: int) -> np.ndarray:
@@ -116,7 +129,8 @@ def test_refill_gathers_every_source_block_into_its_place(kernel):
     nnz = A.nnz
     dest, order, diag = linalg.refill_plan(src_rows, src_cols, A.offsets.numpy()[:26], A.columns.numpy()[:nnz])
     out = wp.zeros(nnz, dtype=wp.mat33d, device=DEV)
-    inputs = [wp.array(dest, dtype=int, device=DEV), wp.array(order, dtype=int, device=DEV), wp.array(src_blocks, dtype=wp.mat33d, device=DEV), out]
+    inputs = [wp.array(dest, dtype=int, device=DEV), wp.array(order, dtype=int, device=DEV), wp.array(src_blocks, dtype=wp.mat33d, device=DEV)]
+    inputs += [A.columns, 25, 25, 1, ones(), out]  # one world of 25 node blocks
     if kernel == "gather_blocks_lanes":  # on the CPU a tiled launch has one thread per block
         wp.launch_tiled(linalg.gather_blocks_lanes, dim=[nnz], inputs=inputs, block_dim=8, device=DEV)
     else:
@@ -135,26 +149,28 @@ def test_matvec_kernels_multiply_gather_the_dot_and_close_the_iteration(system, 
     u = wp.array(u_np.reshape(-1, 3), dtype=wp.vec3d, device=DEV)
     w = wp.zeros_like(u)
     it = 4
-    scalars = np.full(linalg.N_CG_SCALARS, 0.25)  # u.w adds onto 0.25
+    scalars = np.full((linalg.N_CG_SCALARS, 1), 0.25)  # u.w adds onto 0.25
     scalars[linalg.slot(it + 1) + linalg.RR] = 2.0
     scalars[linalg.TOL2], scalars[linalg.RR_START] = 1.0, 1.0  # r.r = 2 > 1: go on
     scalars = wp.array(scalars, dtype=wp.float64, device=DEV)
-    counters = np.zeros(linalg.N_CG_INTS, dtype=np.int32)
+    counters = np.zeros((linalg.N_CG_INTS, 1), dtype=np.int32)
     counters[linalg.CG_ITER_MATVEC], counters[linalg.CG_MAX], counters[linalg.CG_TOTAL] = it, 30, 7
     counters[linalg.CG_ACTIVE] = 1
     counters = wp.array(counters, dtype=int, device=DEV)
-    inputs = [A.offsets, A.columns, A.values, u, scalars, counters, w]
+    loop = wp.ones(1, dtype=int, device=DEV)  # the one world's CG goes on
+    inputs = [A.offsets, A.columns, A.values, u, one_world(A.nrow), scalars, counters, loop, w]
     if kernel == "cg_matvec_rows":  # on the CPU a tiled launch has one thread per block
         wp.launch_tiled(linalg.matvec_rows_kernel(1, 1), dim=[A.nrow], inputs=[A.nrow, *inputs], block_dim=1, device=DEV)
     else:
         wp.launch(linalg.cg_matvec, A.nrow, inputs, device=DEV)
     np.testing.assert_allclose(w.numpy().ravel(), dense @ u_np, rtol=1e-12, atol=1e-12)
-    out = scalars.numpy()
+    out = scalars.numpy()[:, 0]
     assert out[linalg.slot(it + 1) + linalg.DELTA] == pytest.approx(0.25 + u_np @ dense @ u_np, rel=1e-12)
     assert out[linalg.GAMMA_PREV] == 0.25, "the retired sums' r.u"
     np.testing.assert_array_equal(out[linalg.slot(it) : linalg.slot(it) + 3], 0.0)
-    c = counters.numpy()
+    c = counters.numpy()[:, 0]
     assert (c[linalg.CG_ITER], c[linalg.CG_TOTAL], c[linalg.CG_CONTINUE]) == (it + 1, 8, 1)
+    assert loop.numpy()[0] == 1, "a world that goes on stays in the loop"
 
 
 @pytest.mark.parametrize("kernel", ["cg_update", "cg_update_lanes"])
@@ -164,14 +180,14 @@ def test_update_kernels_take_the_textbook_step(kernel):
     w, x, r, u, p, s = (rng.normal(size=(n, 3)) for _ in range(6))
     precond = rng.normal(size=(n, 3, 3))
     it, gamma, delta, gamma_prev, alpha_prev = 3, 2.0, 5.0, 4.0, 0.5
-    scalars = np.zeros(linalg.N_CG_SCALARS)
+    scalars = np.zeros((linalg.N_CG_SCALARS, 1))
     scalars[linalg.slot(it) + linalg.GAMMA], scalars[linalg.slot(it) + linalg.DELTA] = gamma, delta
     scalars[linalg.GAMMA_PREV], scalars[linalg.ALPHA + (it + 1) % 2] = gamma_prev, alpha_prev
-    counters = np.zeros(linalg.N_CG_INTS, dtype=np.int32)
+    counters = np.zeros((linalg.N_CG_INTS, 1), dtype=np.int32)
     counters[linalg.CG_ITER], counters[linalg.CG_CONTINUE] = it, 1
     dev = {k: wp.array(v, dtype=wp.vec3d, device=DEV) for k, v in dict(w=w, x=x, r=r, u=u, p=p, s=s).items()}
     sc, co = wp.array(scalars, dtype=wp.float64, device=DEV), wp.array(counters, dtype=int, device=DEV)
-    vectors = [wp.array(precond, dtype=wp.mat33d, device=DEV), sc, co, *dev.values()]
+    vectors = [wp.array(precond, dtype=wp.mat33d, device=DEV), one_world(n), sc, co, *dev.values()]
     if kernel == "cg_update_lanes":  # on the CPU a tiled launch has one thread per block
         wp.launch_tiled(linalg.cg_update_lanes, dim=[n], inputs=[n, *vectors], block_dim=32, device=DEV)
     else:
@@ -183,12 +199,12 @@ def test_update_kernels_take_the_textbook_step(kernel):
     u_new = np.einsum("nij,nj->ni", precond, r_new)
     for name, want in dict(p=p_new, s=s_new, x=x + alpha * p_new, r=r_new, u=u_new).items():
         np.testing.assert_allclose(dev[name].numpy(), want, rtol=1e-12, atol=1e-12, err_msg=name)
-    out = sc.numpy()
+    out = sc.numpy()[:, 0]
     assert out[linalg.slot(it + 1) + linalg.GAMMA] == pytest.approx(np.sum(r_new * u_new), rel=1e-12)
     assert out[linalg.slot(it + 1) + linalg.RR] == pytest.approx(np.sum(r_new * r_new), rel=1e-12)
     assert out[linalg.ALPHA + it % 2] == pytest.approx(alpha, rel=1e-14)
-    assert co.numpy()[linalg.CG_ITER_MATVEC] == it
-    assert co.numpy()[linalg.CG_ACTIVE] == 1, "the mat-vec that follows runs"
+    assert co.numpy()[linalg.CG_ITER_MATVEC, 0] == it
+    assert co.numpy()[linalg.CG_ACTIVE, 0] == 1, "the mat-vec that follows runs"
 
 
 @pytest.mark.parametrize("kernel", ["cg_update", "cg_update_lanes", "cg_matvec", "cg_matvec_rows"])
@@ -198,21 +214,23 @@ def test_iteration_kernels_do_nothing_once_cg_has_stopped(system, kernel):
     rng = np.random.default_rng(8)
     vectors = {name: wp.array(rng.normal(size=(n, 3)), dtype=wp.vec3d, device=DEV) for name in "wxrups"}
     before = {name: v.numpy() for name, v in vectors.items()}
-    scalars = wp.array(rng.normal(size=linalg.N_CG_SCALARS), dtype=wp.float64, device=DEV)
+    scalars = wp.array(rng.normal(size=(linalg.N_CG_SCALARS, 1)), dtype=wp.float64, device=DEV)
     scalars_before = scalars.numpy()
-    counters = np.zeros(linalg.N_CG_INTS, dtype=np.int32)
+    counters = np.zeros((linalg.N_CG_INTS, 1), dtype=np.int32)
     counters[linalg.CG_ITER], counters[linalg.CG_ITER_MATVEC], counters[linalg.CG_MAX] = 5, 4, 30
     counters[linalg.CG_ACTIVE] = 1 if kernel.startswith("cg_update") else 0  # what the update would have passed on
     counters = wp.array(counters, dtype=int, device=DEV)
+    loop = wp.zeros(1, dtype=int, device=DEV)  # the one world has left the loop
     v = vectors
     if kernel.startswith("cg_update"):
-        inputs = [wp.array(rng.normal(size=(n, 3, 3)), dtype=wp.mat33d, device=DEV), scalars, counters, v["w"], v["x"], v["r"], v["u"], v["p"], v["s"]]
+        precond = wp.array(rng.normal(size=(n, 3, 3)), dtype=wp.mat33d, device=DEV)
+        inputs = [precond, one_world(n), scalars, counters, v["w"], v["x"], v["r"], v["u"], v["p"], v["s"]]
         if kernel == "cg_update_lanes":
             wp.launch_tiled(linalg.cg_update_lanes, dim=[n], inputs=[n, *inputs], block_dim=32, device=DEV)
         else:
             wp.launch(linalg.cg_update, n, inputs, device=DEV)
     else:
-        inputs = [A.offsets, A.columns, A.values, v["u"], scalars, counters, v["w"]]
+        inputs = [A.offsets, A.columns, A.values, v["u"], one_world(n), scalars, counters, loop, v["w"]]
         if kernel == "cg_matvec_rows":
             wp.launch_tiled(linalg.matvec_rows_kernel(1, 1), dim=[n], inputs=[n, *inputs], block_dim=1, device=DEV)
         else:
@@ -220,8 +238,9 @@ def test_iteration_kernels_do_nothing_once_cg_has_stopped(system, kernel):
     for name, vec in vectors.items():
         np.testing.assert_array_equal(vec.numpy(), before[name], err_msg=name)
     np.testing.assert_array_equal(scalars.numpy(), scalars_before)
-    c = counters.numpy()
+    c = counters.numpy()[:, 0]
     assert (c[linalg.CG_ITER], c[linalg.CG_ITER_MATVEC], c[linalg.CG_ACTIVE]) == (5, 4, 0)
+    assert loop.numpy()[0] == 0, "a stopped world does not leave the loop again"
 
 
 def test_lanes_leave_each_thread_a_few_entries_of_the_longest_row():

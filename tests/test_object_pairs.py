@@ -53,10 +53,12 @@ def pair_terms(c, com, rot, eps=1e-4):
         wp.array(com, dtype=wp.vec3d, device=DEV), wp.array(rot, dtype=wp.mat33d, device=DEV),
     ]  # fmt: skip
     energy = wp.zeros(1, dtype=wp.float64, device=DEV)
-    wp.launch(object_pair_contact.object_pair_energy, n, [*args, energy], device=DEV)
+    world_bodies = 3  # one world of the three bodies
+    active = wp.ones(1, dtype=int, device=DEV)
+    wp.launch(object_pair_contact.object_pair_energy, n, [*args[:12], world_bodies, *args[12:], active, energy], device=DEV)
     grad = wp.zeros(6, dtype=wp.vec3d, device=DEV)
     hess = wp.zeros(16 * n, dtype=wp.mat33d, device=DEV)
-    wp.launch(object_pair_contact.object_pair_gradient_hessian, n, [*args[:12], 0, *args[12:], grad, hess], device=DEV)
+    wp.launch(object_pair_contact.object_pair_gradient_hessian, n, [*args[:12], 0, world_bodies, *args[12:], active, grad, hess], device=DEV)
     H = np.zeros((18, 18))
     blocks = hess.numpy().reshape(n, 4, 4, 3, 3)
     for k in range(n):

@@ -46,10 +46,11 @@ def evaluate(case, com, rot, eps=1e-4, project=False):
         wp.array(rot, dtype=wp.mat33d, device=dev),
     ]
     energy = wp.zeros(1, dtype=wp.float64, device=dev)
-    wp.launch(floor_contact.floor_energy, n, [*args, *data_in, energy], device=dev)
+    active = wp.ones(1, dtype=int, device=dev)  # one world of the nb bodies
+    wp.launch(floor_contact.floor_energy, n, [*args, nb, *data_in, active, energy], device=dev)
     grad = wp.zeros(2 * nb, dtype=wp.vec3d, device=dev)
     hess = wp.zeros(4 * n, dtype=wp.mat33d, device=dev)
-    wp.launch(floor_contact.floor_gradient_hessian, n, [*args, 0, *data_in, int(project), grad, hess], device=dev)
+    wp.launch(floor_contact.floor_gradient_hessian, n, [*args, 0, nb, *data_in, int(project), active, grad, hess], device=dev)
     H = np.zeros((6 * nb, 6 * nb))
     blocks = hess.numpy().reshape(n, 2, 2, 3, 3)
     for i, b in enumerate(case["body"]):
@@ -137,15 +138,20 @@ def test_only_skin_contacts_make_every_newton_iteration_rebuild_the_matrix(hand)
     assert all(s["contacts"] > 0 for s in stats), "the box rests on the floor"
     assert [s["matrix_builds"] for s in stats[1:]] == [s["matrix_builds"] for s in alone_stats[1:]]
     # After a near-converged full step, iteration 1 of 8 reuses the matrix unless the skin touches.
-    for skin_contacts, due in ((0.0, 0), (3.0, 1)):
-        ls = np.zeros(newton.N_LS_SCALARS)
+    for skin_contacts, due in ((0.0, 0), (3.0, 1)):  # one world: column 0 of ls and nt, row 0 of the stats
+        ls = np.zeros((newton.N_LS_SCALARS, 1))
         ls[newton.ALPHA], ls[newton.RESIDUAL], ls[newton.TOL] = 1.0, 2e-4, 1e-4
-        nt = np.zeros(newton.N_NEWTON_INTS, dtype=np.int32)
-        nt[newton.ACCEPTED], nt[newton.N_MAX] = 1, 8
+        nt = np.zeros((newton.N_NEWTON_INTS, 1), dtype=np.int32)
+        nt[newton.ACCEPTED], nt[newton.N_MAX], nt[newton.N_CONTINUE] = 1, 8, 1  # the world is in the Newton loop
         ls, nt = wp.array(ls, dtype=wp.float64, device="cpu"), wp.array(nt, dtype=int, device="cpu")
-        contact_stats = wp.array([0.0, 25.0, 0.1, skin_contacts], dtype=wp.float64, device="cpu")
-        wp.launch(newton.newton_decide, 1, [ls, nt, wp.zeros(9, dtype=wp.float64, device="cpu"), contact_stats, 8], device="cpu")
-        assert nt.numpy()[newton.HESSIAN_DUE] == due
+        contact_stats = wp.array([[0.0, 25.0, 0.1, skin_contacts]], dtype=wp.float64, device="cpu")
+        loop = np.zeros(newton.N_LOOP_COUNTS, dtype=np.int32)
+        loop[newton.LOOP_NEWTON] = 1
+        loop = wp.array(loop, dtype=int, device="cpu")
+        history = wp.zeros((9, 1), dtype=wp.float64, device="cpu")
+        wp.launch(newton.newton_decide, 1, [ls, nt, history, contact_stats, 8, loop], device="cpu")
+        assert nt.numpy()[newton.HESSIAN_DUE, 0] == due
+        assert loop.numpy()[newton.LOOP_MATRIX] == due, "a world that rebuilds its matrix is counted"
 
 
 @pytest.mark.parametrize("degrees, slides", [(20.0, False), (25.0, False), (40.0, True)])
@@ -269,11 +275,13 @@ def contact_terms(c, x, com, rot, eps=1e-5, k=2000.0):
     ]  # fmt: skip
     energy = wp.zeros(1, dtype=wp.float64, device=dev)
     shape = (len(x), len(com))
-    wp.launch(object_contact.contact_energy, shape, [*args, energy], device=dev)
     n_nodes = len(x)
+    worlds = [n_nodes, len(com)]  # one world: every node, every object
+    active = wp.ones(1, dtype=int, device=dev)
+    wp.launch(object_contact.contact_energy, shape, [*args[:9], *worlds, *args[9:], active, energy], device=dev)
     grad = wp.zeros(n_nodes + 2 * len(com), dtype=wp.vec3d, device=dev)
     hess = wp.zeros(len(x) * len(com) * 9, dtype=wp.mat33d, device=dev)
-    wp.launch(object_contact.contact_gradient_hessian, shape, [*args[:9], n_nodes, *args[9:], grad, hess], device=dev)
+    wp.launch(object_contact.contact_gradient_hessian, shape, [*args[:9], n_nodes, *worlds, *args[9:], active, grad, hess], device=dev)
     return energy.numpy()[0], grad.numpy().ravel(), hess.numpy()
 
 

@@ -82,6 +82,6 @@ def test_the_readmes_floor_term_is_the_real_one(hand) -> None:
     energies = []
     for term in (mine, real):
         out = wp.zeros(1, dtype=wp.float64, device="cpu")
-        term.add_energy(s.x, s.com, s.rot, {"floor": lag}, out)
+        term.add_energy(s.x, s.com, s.rot, {"floor": lag}, wp.ones(1, dtype=int, device="cpu"), out)
         energies.append(out.numpy()[0])
     assert energies[0] == energies[1] > 0.0

@@ -182,8 +182,8 @@ def test_newton_starts_at_the_last_frames_acceleration_without_skin_contacts():
     for contacts, skin_contacts, c in ((0.0, 0.0, 1.0), (5.0, 0.0, 1.0), (7.0, 2.0, 0.0)):
         step = wp.zeros(n_nodes + 2 * n_bodies, dtype=wp.vec3d, device="cpu")
         arrays = [wp.array(a, dtype=wp.vec3d, device="cpu") for a in (v, vel, omega, v_last, vel_last, omega_last)]
-        stats = wp.array([0.0, contacts, 0.0, skin_contacts], dtype=wp.float64, device="cpu")
-        wp.launch(integrator.carried_step, n_nodes + n_bodies, [h, 1.0, n_nodes, *arrays, stats, step], device="cpu")
+        stats = wp.array([[0.0, contacts, 0.0, skin_contacts]], dtype=wp.float64, device="cpu")  # one world
+        wp.launch(integrator.carried_step, n_nodes + n_bodies, [h, 1.0, n_nodes, n_nodes, n_bodies, *arrays, stats, step], device="cpu")
         want = np.concatenate([h * (v + c * (v - v_last)), h * (vel + c * (vel - vel_last)), h * (omega + c * (omega - omega_last))])
         np.testing.assert_allclose(step.numpy(), want, rtol=1e-14)
 
@@ -207,16 +207,18 @@ def test_a_frame_converges_on_the_whole_newton_step(alpha, residual, accepted, c
     """The whole step (residual / alpha) must be below the tolerance, with contacts or without: a step
     the line search cut short is no sign of convergence, and a whole step below the tolerance is one,
     even where the line search found no lower energy (round-off near the minimum)."""
-    ls = np.zeros(newton.N_LS_SCALARS)
+    ls = np.zeros((newton.N_LS_SCALARS, 1))  # one world
     ls[newton.ALPHA], ls[newton.RESIDUAL], ls[newton.TOL] = alpha, residual, 1e-4
-    nt = np.zeros(newton.N_NEWTON_INTS, dtype=np.int32)
-    nt[newton.ACCEPTED], nt[newton.N_MAX] = accepted, 8
+    nt = np.zeros((newton.N_NEWTON_INTS, 1), dtype=np.int32)
+    nt[newton.ACCEPTED], nt[newton.N_MAX], nt[newton.N_CONTINUE] = accepted, 8, 1
     ls, nt = wp.array(ls, dtype=wp.float64, device="cpu"), wp.array(nt, dtype=int, device="cpu")
-    history = wp.zeros(9, dtype=wp.float64, device="cpu")
-    stats = wp.array([0.0, contacts, 0.0, contacts], dtype=wp.float64, device="cpu")
-    wp.launch(newton.newton_decide, 1, [ls, nt, history, stats, 8], device="cpu")
-    out = nt.numpy()
+    history = wp.zeros((9, 1), dtype=wp.float64, device="cpu")
+    stats = wp.array([[0.0, contacts, 0.0, contacts]], dtype=wp.float64, device="cpu")
+    loop = wp.array([1, 0, 0], dtype=int, device="cpu")  # the world is in the Newton loop
+    wp.launch(newton.newton_decide, 1, [ls, nt, history, stats, 8, loop], device="cpu")
+    out = nt.numpy()[:, 0]
     assert (out[newton.CONVERGED], out[newton.N_CONTINUE]) == (converged, 1 - converged)
+    assert loop.numpy()[newton.LOOP_NEWTON] == 1 - converged, "a world that stops leaves the loop's count"
 
 
 def test_the_fist_cycle_stays_within_the_tolerance_of_a_tightly_converged_one(hand):

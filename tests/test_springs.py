@@ -59,13 +59,15 @@ def evaluate(case, state, project=False):
         wp.array(state["rot"], dtype=wp.mat33d, device=dev),
     ]
     energy = wp.zeros(1, dtype=wp.float64, device=dev)
-    wp.launch(springs.spring_energy, n, [*arrays, energy], device=dev)
+    worlds = [N_NODES, N_BODIES]  # one world of every node and body
+    active = wp.ones(1, dtype=int, device=dev)
+    wp.launch(springs.spring_energy, n, [*arrays[:7], *worlds, *arrays[7:], active, energy], device=dev)
     n_blocks = N_NODES + 2 * N_BODIES
     offsets, total = springs.hessian_offsets(case["kind_a"], case["kind_b"])
     offsets = wp.array(offsets, dtype=int, device=dev)
     grad = wp.zeros(n_blocks, dtype=wp.vec3d, device=dev)
     hess = wp.zeros(total, dtype=wp.mat33d, device=dev)
-    wp.launch(springs.spring_gradient_hessian, n, [*arrays[:7], offsets, N_NODES, *arrays[7:], int(project), grad, hess], device=dev)
+    wp.launch(springs.spring_gradient_hessian, n, [*arrays[:7], offsets, N_NODES, *worlds, *arrays[7:], int(project), active, grad, hess], device=dev)
     rows = wp.zeros(total, dtype=int, device=dev)
     cols = wp.zeros(total, dtype=int, device=dev)
     wp.launch(springs.spring_pattern, n, [arrays[0], arrays[1], arrays[3], arrays[4], offsets, N_NODES, rows, cols], device=dev)

@@ -328,7 +328,7 @@ class Simulator:
 
     def vertices(self) -> np.ndarray:
         """(N, 3) tet node positions (m), a copy; with worlds (worlds, N, 3)."""
-        return self._one_or_all(self._state.x.numpy().reshape(self.worlds, -1, 3))
+        return self._one_or_all(self._state.x.numpy().reshape(self.worlds, -1, 3).copy())
 
     def _bone_transforms(self) -> np.ndarray:
         W = self.worlds

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from softhand.kernels import newton, object_pair_contact
+from softhand.kernels import object_pair_contact
 from softhand.sim.arrays import ContactLag, ObjectSamples
 from softhand.sim.terms.base import EnergyTerm, TermContext, dense_blocks
 from softhand.sim.terms.skin_contact import SkinObjectContact

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from softhand.kernels import newton, sample_contact
+from softhand.kernels import sample_contact
 from softhand.sim.arrays import ObjectSamples, SampleLag
 from softhand.sim.terms.base import EnergyTerm, TermContext
 from softhand.sim.terms.skin_contact import SkinObjectContact

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from softhand.kernels import newton, object_contact
+from softhand.kernels import object_contact
 from softhand.sim.arrays import ContactLag, SkinObjectPairs
 from softhand.sim.terms.base import EnergyTerm, TermContext, dense_blocks
 
