@@ -1,0 +1,89 @@
+"""A batch of worlds (Simulator(worlds=N), softhand/sim/batch.py) against the same scenes run alone."""
+
+import numpy as np
+import pytest
+
+import softhand as sh
+from softhand.study.bench import GRASP_CENTRE_Z, GRASP_TASKS, fist_pose
+from softhand.study.pinch import plan_pinch_lift, run_pinch_lift
+
+CPU_TOLERANCE = 1e-9
+"""m: world k of a batch against its scene alone, on the CPU (the issue's bound; measured: 0)."""
+
+
+def test_each_world_of_a_fist_cycle_matches_its_scene_alone(hand):
+    """Three worlds, one closing to a 60 % fist: every node of every world within 1e-9 m of the same
+    scene stepped alone after the 90-frame cycle, with the same Newton iterations."""
+    amounts = (1.0, 0.6, 1.0)
+    batch = sh.Simulator(hand, worlds=len(amounts))
+    alone = [sh.Simulator(hand) for _ in amounts]
+    apart = 0.0
+    for f in range(90):
+        poses = np.stack([fist_pose(hand, a * (0.5 - 0.5 * np.cos(2.0 * np.pi * f / 90.0))) for a in amounts])
+        batch.set_target(poses)
+        batch.step()
+        for sim, q in zip(alone, poses):
+            sim.set_target(q)
+            sim.step()
+        assert list(batch.stats["newton_iterations"]) == [s.stats["newton_iterations"] for s in alone]
+        apart = max(apart, np.abs(batch.vertices()[1] - batch.vertices()[0]).max())
+    x = batch.vertices()
+    assert x.shape == (3, hand.n_vertices, 3)
+    for k, sim in enumerate(alone):
+        assert np.abs(x[k] - sim.vertices()).max() <= CPU_TOLERANCE
+        np.testing.assert_allclose(batch.bone_transforms()[k], sim.bone_transforms(), rtol=0, atol=CPU_TOLERANCE)
+    assert apart > 5e-3, "the 60 % fist is another motion"
+
+
+@pytest.mark.slow
+def test_each_world_of_a_pinch_matches_its_scene_alone(hand):
+    """Four pinches of a 1 cm cube through its lift: world 1 squeezes less (another target), world 2's
+    cube is twice as heavy and less grippy (another cube). Every world's nodes and cube within 1e-9 m
+    of its scene alone, and each cube lifted off the floor as alone."""
+    half, mass, fingers, squeeze = GRASP_TASKS["pinch"]
+    centre = np.array([0.0, half, GRASP_CENTRE_Z])
+    plans = [plan_pinch_lift(hand, centre, half, squeeze=s, fingers=fingers) for s in (squeeze, 0.8 * squeeze)]
+    plan_of = [plans[0], plans[1], plans[0], plans[0]]
+    cubes = [
+        sh.Box(half_extents=(half,) * 3, mass=m, position=centre, rotation=(0.0, plans[0].box_yaw, 0.0), friction=mu)
+        for m, mu in ((mass, 0.8), (mass, 0.8), (2.0 * mass, 0.6), (mass, 0.8))
+    ]
+    cubes[1] = sh.Box(half_extents=(half,) * 3, mass=mass, position=centre, rotation=(0.0, plans[1].box_yaw, 0.0), friction=0.8)
+    duration = 1.5  # closed, and lifted 4 cm
+    batch = sh.Simulator(hand, objects=[[c] for c in cubes])
+    assert batch.worlds == 4
+    batch.reset(np.stack([p.target(0.0) for p in plan_of]))
+    start = batch.object_transforms()[:, 0, 1, 3]
+    for frame in range(int(round(duration / batch.dt))):
+        batch.set_target(np.stack([p.target(frame * batch.dt) for p in plan_of]))
+        batch.step()
+    for k, (plan, cube) in enumerate(zip(plan_of, cubes)):
+        sim = sh.Simulator(hand, objects=[cube])
+        result = run_pinch_lift(sim, plan, duration=duration)
+        assert np.abs(batch.vertices()[k] - sim.vertices()).max() <= CPU_TOLERANCE
+        np.testing.assert_allclose(batch.object_transforms()[k], sim.object_transforms(), rtol=0, atol=CPU_TOLERANCE)
+        lifted = batch.object_transforms()[k, 0, 1, 3] - start[k]
+        assert lifted == pytest.approx(result.final_height - start[k], abs=CPU_TOLERANCE)
+        assert lifted > 0.02, f"world {k}: the cube rose {lifted * 1e3:.1f} mm"
+
+
+def test_per_world_inputs_are_checked(hand):
+    with pytest.raises(ValueError, match="worlds"):
+        sh.Simulator(hand, worlds=0)
+    with pytest.raises(ValueError, match="do not agree"):
+        sh.Simulator([hand, hand], worlds=3)
+    box = sh.Box(half_extents=(0.01,) * 3, mass=0.01, position=(0.0, 0.01, -0.12))
+    ball = sh.Sphere(radius=0.01, mass=0.01, position=(0.0, 0.01, -0.12))
+    with pytest.raises(ValueError, match="same kinds"):
+        sh.Simulator(hand, objects=[[box], [ball]])
+    sim = sh.Simulator(hand, worlds=2)
+    with pytest.raises(ValueError, match="q"):
+        sim.set_target(np.zeros((3, hand.skeleton.n_dofs)))
+    before = sim.vertices()
+    bad = np.tile(hand.zero_pose(), (2, 1))
+    bad[1, 7] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        sim.set_target(bad)
+    sim.step()
+    assert sim.stats["newton_iterations"].shape == (2,)
+    np.testing.assert_allclose(sim.vertices(), before, atol=1e-3)  # the bad target changed nothing
