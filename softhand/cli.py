@@ -97,6 +97,30 @@ def _cmd_build_hand(args: argparse.Namespace) -> None:
     _print_summary(hand, str(out))
 
 
+def _cmd_replay_many(args: argparse.Namespace) -> None:
+    from softhand.checks import integer, number, warp_device
+    from softhand.replay_many import find_recordings, print_progress, replay_many, write_summary
+
+    integer("--worlds", args.worlds)
+    if args.frames is not None:
+        integer("--frames", args.frames)
+    number("--dt", args.dt, positive=True)
+    warp_device("--device", args.device)
+    hand_option(args.hand)  # a bad --hand fails before any work
+    paths = find_recordings(args.recordings)
+    out_dir = Path(args.out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ValueError(f"--out-dir: {str(out_dir)!r} is a file")
+    options = dict(hand=args.hand, states=args.states, dt=args.dt, device=args.device, strategy=args.strategy, frames=args.frames)
+    rows = replay_many(paths, args.format, out_dir, worlds=args.worlds, use_ray=args.ray is not None, ray_address=args.ray or None,
+                       progress=print_progress, **options)  # fmt: skip
+    write_summary(out_dir / "summary.csv", rows)
+    failed = [r for r in rows if r["error"]]
+    print(f"softhand replay-many: {len(rows) - len(failed)} of {len(rows)} recordings replayed into {out_dir}/ (summary.csv)")
+    for r in failed:
+        print(f"  failed: {r['recording']}: {r['error']}")
+
+
 def _cmd_replay(args: argparse.Namespace) -> None:
     import numpy as np
 
@@ -334,6 +358,20 @@ def make_parser() -> argparse.ArgumentParser:
     build.add_argument("--resolution", choices=tuple(RESOLUTIONS), default="default", help="tet mesh resolution")
     build.add_argument("--out", required=True, metavar="NPZ", help="output .npz")
     build.set_defaults(func=_cmd_build_hand)
+
+    many = command("replay-many", help="a folder of recordings, in batches of worlds (optionally on Ray) -> USD or .npz each + summary CSV")
+    many.add_argument("recordings", metavar="DIR_OR_GLOB", help="a folder of recordings, or a glob (quote it)")
+    many.add_argument("--format", required=True, choices=TRACKING_FORMATS, help="the trackers' file format")
+    many.add_argument("--worlds", type=int, default=16, help="recordings simulated at once, one world each")
+    many.add_argument("--out-dir", required=True, help="where each recording's output and summary.csv go")
+    many.add_argument("--states", action="store_true", help="write a compact .npz per recording (bone transforms, fingertips, contact figures per frame) instead of USD")
+    many.add_argument("--strategy", choices=("ours", "naive"), default="ours", help="retargeting strategy")
+    many.add_argument("--hand", metavar="NPZ", help="a hand .npz from build-hand (default: the shipped hand)")
+    many.add_argument("--device", default="cpu", help="Warp device: cpu or cuda")
+    many.add_argument("--dt", type=float, default=1.0 / 90.0, help="simulation time step, s")
+    many.add_argument("--frames", type=int, help="replay only the first N frames of each recording")
+    many.add_argument("--ray", nargs="?", const="", metavar="ADDRESS", help="run the batches as Ray tasks: on the cluster at ADDRESS, or without one on a Ray started here")
+    many.set_defaults(func=_cmd_replay_many)
 
     replay = command("replay", help="a tracking recording -> retarget -> simulate -> USD")
     replay.add_argument("recording", help="the recording file (e.g. assets/example_pinch_openxr.json)")

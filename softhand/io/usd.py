@@ -38,7 +38,7 @@ from softhand.io.usd_scene import (
     tracked_skeleton_layout,
     with_tips,
 )
-from softhand.sim.simulator import Simulator
+from softhand.sim.simulator import Simulator, WorldView
 from softhand.tracking.tracked_hand import TrackedHand
 
 SUFFIXES = (".usda", ".usdc")
@@ -92,8 +92,8 @@ class UsdRecorder:
 
         from softhand.checks import integer
 
-        if not isinstance(sim, Simulator):
-            raise ValueError(f"sim must be a softhand.Simulator, got {type(sim).__name__}")
+        if not isinstance(sim, (Simulator, WorldView)):
+            raise ValueError(f"sim must be a softhand.Simulator (or a WorldView of one), got {type(sim).__name__}")
         self.path = check_recording_path(path, "path", sim.hand, sim.dt, tetmesh)
         self.flush_frames = frames_per_clip(sim.dt) if flush_frames is None else integer("flush_frames", flush_frames, minimum=1)
         self.folder = frames_folder(self.path)

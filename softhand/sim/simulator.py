@@ -384,3 +384,38 @@ def _per_world(hand, objects, worlds) -> tuple[list[Hand], list[tuple]]:
         if [type(o) for o in objs] != [type(o) for o in lists[0]]:
             raise ValueError(f"{where}: every world needs the same kinds of objects in the same order as world 0's")
     return hands, lists
+
+
+class WorldView:
+    """World ``k`` of a batch :class:`Simulator` seen as one scene's simulator, read-only: its hand,
+    objects, frame, vertices, bone and object transforms and stats, for what records one scene
+    (:class:`~softhand.io.usd.UsdRecorder`). It reads the batch's current state: make a view, then step
+    the batch."""
+
+    def __init__(self, sim: Simulator, k: int) -> None:
+        if not 0 <= integer("k", k, minimum=0) < sim.worlds:
+            raise ValueError(f"k: the batch has worlds 0 to {sim.worlds - 1}, got {k}")
+        self.batch, self.k = sim, k
+        self.hand, self.objects = sim.hands[k], sim.world_objects[k]
+        self.dt, self.floor, self.gravity, self.friction = sim.dt, sim.floor, sim.gravity, sim.friction
+
+    @property
+    def frame(self) -> int:
+        return self.batch.frame
+
+    @property
+    def stats(self) -> dict:
+        """The batch's stats of this world."""
+        s = self.batch.stats
+        return {name: v if name == "seconds" or self.batch.worlds == 1 else v[self.k] for name, v in s.items()}
+
+    def vertices(self) -> np.ndarray:
+        n = self.batch.model.world_nodes
+        return self.batch._state.x.numpy()[self.k * n : (self.k + 1) * n].copy()
+
+    def bone_transforms(self) -> np.ndarray:
+        return self.batch._bone_transforms()[self.k]
+
+    def object_transforms(self) -> np.ndarray:
+        T = self.batch.object_transforms()
+        return T[self.k] if self.batch.worlds > 1 else T
