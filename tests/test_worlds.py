@@ -12,11 +12,15 @@ CPU_TOLERANCE = 1e-9
 
 
 def test_each_world_of_a_fist_cycle_matches_its_scene_alone(hand):
-    """Three worlds, one closing to a 60 % fist: every node of every world within 1e-9 m of the same
-    scene stepped alone after the 90-frame cycle, with the same Newton iterations."""
+    """Three worlds, one closing to a 60 % fist and one with the hand scaled to 90 %: every node of every
+    world within 1e-9 m of the same scene stepped alone after the 90-frame cycle, with the same Newton
+    iterations."""
     amounts = (1.0, 0.6, 1.0)
-    batch = sh.Simulator(hand, worlds=len(amounts))
-    alone = [sh.Simulator(hand) for _ in amounts]
+    hands = [hand, hand, hand.scaled(0.9)]
+    assert hands[2].length == pytest.approx(0.9 * hand.length)
+    batch = sh.Simulator(hands)
+    assert batch.worlds == len(amounts)
+    alone = [sh.Simulator(h) for h in hands]
     apart = 0.0
     for f in range(90):
         poses = np.stack([fist_pose(hand, a * (0.5 - 0.5 * np.cos(2.0 * np.pi * f / 90.0))) for a in amounts])
@@ -33,6 +37,8 @@ def test_each_world_of_a_fist_cycle_matches_its_scene_alone(hand):
         assert np.abs(x[k] - sim.vertices()).max() <= CPU_TOLERANCE
         np.testing.assert_allclose(batch.bone_transforms()[k], sim.bone_transforms(), rtol=0, atol=CPU_TOLERANCE)
     assert apart > 5e-3, "the 60 % fist is another motion"
+    extent = np.ptp(x, axis=1).max(axis=1)
+    assert extent[2] == pytest.approx(0.9 * extent[0], rel=0.02), "world 2's hand is the smaller one"
 
 
 @pytest.mark.slow

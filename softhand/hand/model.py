@@ -14,13 +14,13 @@ import tokenize
 import zipfile
 import zlib
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from softhand.checks import file_path
+from softhand.checks import file_path, number
 from softhand.files import check_output_path, write_atomically
 from softhand.hand import kinematics
 from softhand.hand.anthropometry import DEFAULT_PROPORTIONS, N_BONES, TIP_ORDER, HandProportions, rest_geometry
@@ -155,6 +155,20 @@ class Hand:
         self.bone_radii = _frozen(bone_radii, np.float64)
         self.design_volume = float(design_volume)
         self.build_seconds = float(build_seconds)
+
+    def scaled(self, factor: float) -> "Hand":
+        """This hand uniformly scaled by ``factor`` about its origin (the wrist crease): the same mesh,
+        skeleton and joint limits, every length times ``factor`` (a batch's worlds of other hand sizes)."""
+        f = number("factor", factor, positive=True)
+        sk = self.skeleton
+        a = self.attachment
+        return Hand(
+            length=self.length * f, side=self.side, resolution=self.resolution,
+            skeleton=replace(sk, joint_positions=sk.joint_positions * f, tip_local=sk.tip_local * f),
+            rest_vertices=self.rest_vertices * f, tets=self.tets, surface_faces=self.surface_faces,
+            attachment=Attachment(a.nodes, a.bones, a.local * f), bone_ends=self.bone_ends * f, bone_radii=self.bone_radii * f,
+            design_volume=self.design_volume * f**3, build_seconds=self.build_seconds,
+        )  # fmt: skip
 
     # --- skeleton -------------------------------------------------------------------------------
     @property
