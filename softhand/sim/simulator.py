@@ -142,9 +142,8 @@ class Simulator:
         self._graphs: list = [None, None]
         W, nb = self.worlds, self.model.world_bodies
         self._start_contacts = wp.zeros((W, N_CONTACT_STATS), dtype=wp.float64, device=self.device)
-        # The body indices of each world's bones and objects, world after world.
+        # The body indices of each world's bones, world after world.
         self._bones = (np.arange(W)[:, None] * nb + np.arange(N_BONES)).ravel()
-        self._objects = np.setdiff1d(np.arange(W * nb), self._bones)
         rest_com = self.model.bodies.rest_com[self._bones].reshape(W, N_BONES, 3)
         self._joint_minus_com = np.stack([h.joint_positions for h in hands]) - rest_com
         self._target_root = np.zeros((W, 3))
@@ -330,13 +329,31 @@ class Simulator:
         """(N, 3) tet node positions (m), a copy; with worlds (worlds, N, 3)."""
         return self._one_or_all(self._state.x.numpy().reshape(self.worlds, -1, 3).copy())
 
-    def _bone_transforms(self) -> np.ndarray:
-        W = self.worlds
-        R = self._state.rot.numpy()[self._bones].reshape(W, N_BONES, 3, 3)
-        com = self._state.com.numpy()[self._bones].reshape(W, N_BONES, 3)
-        T = np.zeros((W, N_BONES, 4, 4))
+    def _bodies(self, first: int, count: int, worlds: slice) -> tuple[np.ndarray, np.ndarray]:
+        """Rotations (w, count, 3, 3) and centres of mass (w, count, 3) of bodies ``first ..`` of each
+        world in ``worlds``; only those worlds' bodies come from the device."""
+        nb, (start, stop, _) = self.model.world_bodies, worlds.indices(self.worlds)
+        s = self._state
+        rot = s.rot[start * nb : stop * nb].numpy().reshape(stop - start, nb, 3, 3)[:, first : first + count]
+        com = s.com[start * nb : stop * nb].numpy().reshape(stop - start, nb, 3)[:, first : first + count]
+        return rot, com
+
+    def _bone_transforms(self, worlds: slice = slice(None)) -> np.ndarray:
+        """(w, N_BONES, 4, 4) bone transforms of the worlds ``worlds``."""
+        R, com = self._bodies(0, N_BONES, worlds)
+        T = np.zeros((len(R), N_BONES, 4, 4))
         T[..., :3, :3] = R
-        T[..., :3, 3] = com + np.einsum("wbij,wbj->wbi", R, self._joint_minus_com)
+        T[..., :3, 3] = com + np.einsum("wbij,wbj->wbi", R, self._joint_minus_com[worlds])
+        T[..., 3, 3] = 1.0
+        return T
+
+    def _object_transforms(self, worlds: slice = slice(None)) -> np.ndarray:
+        """(w, n_objects, 4, 4) object transforms of the worlds ``worlds``."""
+        n = len(self.objects)
+        R, com = self._bodies(N_BONES, n, worlds)
+        T = np.zeros((len(R), n, 4, 4))
+        T[..., :3, :3] = R
+        T[..., :3, 3] = com - np.einsum("wbij,wbj->wbi", R, self.model.object_com_local.reshape(self.worlds, n, 3)[worlds])
         T[..., 3, 3] = 1.0
         return T
 
@@ -347,14 +364,7 @@ class Simulator:
 
     def object_transforms(self) -> np.ndarray:
         """(n_objects, 4, 4) world transforms of the objects' frames; with worlds (worlds, n_objects, 4, 4)."""
-        W, n = self.worlds, len(self.objects)
-        R = self._state.rot.numpy()[self._objects].reshape(W, n, 3, 3)
-        com = self._state.com.numpy()[self._objects].reshape(W, n, 3)
-        T = np.zeros((W, n, 4, 4))
-        T[..., :3, :3] = R
-        T[..., :3, 3] = com - np.einsum("wbij,wbj->wbi", R, self.model.object_com_local.reshape(W, n, 3))
-        T[..., 3, 3] = 1.0
-        return self._one_or_all(T)
+        return self._one_or_all(self._object_transforms())
 
 
 def _per_world(hand, objects, worlds) -> tuple[list[Hand], list[tuple]]:
@@ -411,11 +421,10 @@ class WorldView:
 
     def vertices(self) -> np.ndarray:
         n = self.batch.model.world_nodes
-        return self.batch._state.x.numpy()[self.k * n : (self.k + 1) * n].copy()
+        return self.batch._state.x[self.k * n : (self.k + 1) * n].numpy().copy()  # only this world's from the device
 
     def bone_transforms(self) -> np.ndarray:
-        return self.batch._bone_transforms()[self.k]
+        return self.batch._bone_transforms(slice(self.k, self.k + 1))[0]
 
     def object_transforms(self) -> np.ndarray:
-        T = self.batch.object_transforms()
-        return T[self.k] if self.batch.worlds > 1 else T
+        return self.batch._object_transforms(slice(self.k, self.k + 1))[0]
