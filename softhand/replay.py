@@ -53,6 +53,39 @@ class ReplayResult:
         return self.retarget_ms + self.simulate_ms + self.record_ms
 
 
+@dataclass
+class ReplayStart:
+    """What a replay starts from (:func:`prepare_replay`)."""
+
+    recorded: list[TrackedHand]  # the recording, timestamped (one frame per step where it had none)
+    steps: list[TrackedHand]  # resampled to the simulator's step
+    retargeter: Retargeter  # calibrated on the first tracked frame
+    start: np.ndarray  # the pose there, where the simulated hand starts at rest
+    notes: list[str]
+
+
+def prepare_replay(recorded: Sequence[TrackedHand], hand: Hand, dt: float, strategy: str = "ours", frames: int | None = None) -> ReplayStart:
+    """``recorded`` timestamped (one frame per ``dt`` where it has none), resampled to ``dt`` and cut to
+    ``frames``, and a retargeter calibrated on its first tracked frame. A ``ValueError`` if no frame
+    holds a tracked hand."""
+    recorded = list(recorded)
+    if not any(f.valid for f in recorded):
+        raise ValueError("recorded: the recording has no frame with a tracked hand")
+    notes = []
+    if recorded[0].timestamp is None:
+        notes.append(f"no timestamps: one recorded frame per {dt * 1e3:.2f} ms step")
+        recorded = [f.at(k * dt) for k, f in enumerate(recorded)]
+    steps = resample(recorded, dt)[:frames]
+    valid = [f for f in steps if f.valid]
+    if not valid:
+        raise ValueError(f"recorded: no tracked hand in the first {len(steps)} frames")
+    rt = Retargeter(hand, strategy=strategy, frame_dt=dt)
+    rt.calibrate(valid[0])
+    start = rt.retarget(valid[0])
+    rt.reset()
+    return ReplayStart(recorded, steps, rt, start, notes)
+
+
 def replay_recording(
     recorded: Sequence[TrackedHand],
     hand: Hand,
@@ -83,22 +116,10 @@ def replay_recording(
     dt = number("dt", dt, positive=True)
     if frames is not None:
         integer("frames", frames)
-    recorded = list(recorded)
-    if not any(f.valid for f in recorded):
-        raise ValueError("recorded: the recording has no frame with a tracked hand")
-    notes = []
-    if recorded[0].timestamp is None:
-        notes.append(f"no timestamps: one recorded frame per {dt * 1e3:.2f} ms step")
-        recorded = [f.at(k * dt) for k, f in enumerate(recorded)]
-    steps = resample(recorded, dt)[:frames]
-    valid = [f for f in steps if f.valid]
-    if not valid:
-        raise ValueError(f"recorded: no tracked hand in the first {len(steps)} frames")
-    rt = Retargeter(hand, strategy=strategy, frame_dt=dt)
-    rt.calibrate(valid[0])
+    begin = prepare_replay(recorded, hand, dt, strategy, frames)
+    recorded, steps, rt, notes = begin.recorded, begin.steps, begin.retargeter, begin.notes
     sim = Simulator(hand, dt=dt, device=device)
-    sim.reset(rt.retarget(valid[0]))
-    rt.reset()
+    sim.reset(begin.start)
     log: dict[str, list] = {k: [] for k in ("rt", "sim", "rec", "newton", "tips", "pinch")}
     glitches = replaced = unconverged = inverted = 0
     if progress:

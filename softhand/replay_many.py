@@ -27,10 +27,9 @@ from softhand.files import write_atomically
 from softhand.hand.kinematics import tips_of_transforms
 from softhand.hand.model import Hand, load_hand
 from softhand.io.usd import UsdRecorder
-from softhand.retarget.retargeter import Retargeter
+from softhand.replay import ReplayStart, prepare_replay
 from softhand.sim.simulator import Simulator, WorldView
 from softhand.tracking.recordings import read_tracking
-from softhand.tracking.resampling import resample
 
 SUMMARY_COLUMNS = ("recording", "frames", "held", "replaced", "max_penetration_m", "inverted_tets", "seconds", "error")
 """The summary CSV's columns (``held``: frames without a plausible tracked hand or held as a glitch)."""
@@ -48,27 +47,10 @@ def find_recordings(where: str) -> list[Path]:
 
 @dataclass
 class _Stream:
-    """One recording of a batch: its resampled frames and its retargeter."""
+    """One recording of a batch: where it came from, and its resampled frames and retargeter."""
 
     path: Path
-    steps: list
-    retargeter: Retargeter
-    start: np.ndarray
-
-
-def _open(path: Path, hand: Hand, format: str, dt: float, strategy: str, frames: int | None) -> _Stream:
-    recorded = read_tracking(path, format)
-    if recorded and recorded[0].timestamp is None:
-        recorded = [f.at(k * dt) for k, f in enumerate(recorded)]
-    steps = resample(recorded, dt)[:frames]
-    valid = [f for f in steps if f.valid]
-    if not valid:
-        raise ValueError("the recording has no frame with a tracked hand")
-    rt = Retargeter(hand, strategy=strategy, frame_dt=dt)
-    rt.calibrate(valid[0])
-    start = rt.retarget(valid[0])
-    rt.reset()
-    return _Stream(path, steps, rt, start)
+    replay: ReplayStart
 
 
 def replay_batch(
@@ -90,7 +72,7 @@ def replay_batch(
     rows, streams = {}, []
     for p in map(Path, paths):
         try:
-            streams.append(_open(p, hand, format, dt, strategy, frames))
+            streams.append(_Stream(p, prepare_replay(read_tracking(p, format), hand, dt, strategy, frames)))
         except (ValueError, OSError) as error:  # a bad recording is reported; the others go on
             rows[p] = _row(p, error=f"{type(error).__name__}: {error}")
     if streams:
@@ -106,10 +88,10 @@ def _simulate(streams: list[_Stream], hand: Hand, out_dir: Path, states: bool, d
     start_time = time.perf_counter()
     W = len(streams)
     sim = Simulator(hand, dt=dt, device=device, worlds=W)
-    q = np.stack([s.start for s in streams])
+    q = np.stack([s.replay.start for s in streams])
     sim.reset(q)
     views = [WorldView(sim, k) for k in range(W)]
-    lengths = [len(s.steps) for s in streams]
+    lengths = [len(s.replay.steps) for s in streams]
     held, replaced, depth, inverted = np.zeros(W, int), np.zeros(W, int), np.zeros(W), np.zeros(W, int)
     logs: list[dict[str, list]] = [{"bone_transforms": [], "fingertips": [], "contacts": []} for _ in streams]
     with contextlib.ExitStack() as stack:  # every recorder is closed on an error too: what was recorded is kept
@@ -117,22 +99,23 @@ def _simulate(streams: list[_Stream], hand: Hand, out_dir: Path, states: bool, d
         for f in range(max(lengths)):
             going = [k for k in range(W) if f < lengths[k]]
             for k in going:
-                q[k] = streams[k].retargeter.retarget(streams[k].steps[f])
-                held[k] += bool(streams[k].retargeter.last_stats["held"])
+                rt = streams[k].replay.retargeter
+                q[k] = rt.retarget(streams[k].replay.steps[f])
+                held[k] += bool(rt.last_stats["held"])
             sim.set_target(q)
             sim.step()
-            st = sim.stats
             for k in going:
-                replaced[k] += bool(np.atleast_1d(st["replaced"])[k])
-                depth[k] = max(depth[k], float(np.atleast_1d(st["max_penetration"])[k]))
-                inverted[k] = max(inverted[k], int(np.atleast_1d(st["inverted_tets"])[k]))
+                st = views[k].stats
+                replaced[k] += bool(st["replaced"])
+                depth[k] = max(depth[k], float(st["max_penetration"]))
+                inverted[k] = max(inverted[k], int(st["inverted_tets"]))
                 if recorders is not None:
-                    recorders[k].record(tracked=streams[k].steps[f], target=q[k].copy())
+                    recorders[k].record(tracked=streams[k].replay.steps[f], target=q[k].copy())
                 else:
                     T = views[k].bone_transforms()
                     logs[k]["bone_transforms"].append(T)
                     logs[k]["fingertips"].append(tips_of_transforms(hand.skeleton, T))
-                    logs[k]["contacts"].append([float(np.atleast_1d(st[n])[k]) for n in ("max_penetration", "contacts", "normal_force")])
+                    logs[k]["contacts"].append([float(st[n]) for n in ("max_penetration", "contacts", "normal_force")])
     if states:
         for s, log in zip(streams, logs):
             arrays = {name: np.array(v) for name, v in log.items()}
