@@ -32,8 +32,9 @@ PEAK_BANDWIDTH = {"H100": 3.35e12, "H200": 4.8e12}
 """B/s of HBM by card name (NVIDIA's data sheets, SXM parts)."""
 
 
-def device_bytes(sim: sh.Simulator) -> int:
-    """Bytes of every device array the simulator holds (model, states, control, solver scratch)."""
+def device_bytes(root) -> int:
+    """Bytes of every device array ``root`` (a simulator, or one of its energy terms) holds, each once:
+    for a simulator its model, states, control and solver scratch."""
     seen: set[int] = set()
 
     def walk(obj, depth: int = 0) -> int:
@@ -54,7 +55,7 @@ def device_bytes(sim: sh.Simulator) -> int:
             return sum(walk(v, depth + 1) for v in vars(obj).values())
         return 0
 
-    return walk(sim)
+    return walk(root)
 
 
 def frame_bytes(sim: sh.Simulator, newton: float, cg: float) -> float:
@@ -64,12 +65,8 @@ def frame_bytes(sim: sh.Simulator, newton: float, cg: float) -> float:
     s = sim._solver
     matrix = s.nnz * (9 * 8 + 4)
     vectors = 7 * s.n_blocks * 3 * 8
-    terms = sum(device_bytes_of(t) for t in s.terms) + 2 * s.hess_values.capacity
+    terms = sum(device_bytes(t) for t in s.terms) + 2 * s.hess_values.capacity
     return cg * (matrix + vectors) + newton * terms
-
-
-def device_bytes_of(obj) -> int:
-    return sum(a.capacity for a in vars(obj).values() if isinstance(a, wp.array))
 
 
 def fist_scene(hand, worlds: int, device: str):

@@ -46,7 +46,7 @@ class TermContext:
         return self.model.n_nodes
 
     @property
-    def worlds(self) -> list[int]:
+    def world_sizes(self) -> list[int]:
         """``[world_nodes, world_bodies]``: how the kernels tell an element's world (kernels/worlds.py)."""
         return [self.model.world_nodes, self.model.world_bodies]
 

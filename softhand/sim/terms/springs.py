@@ -53,8 +53,8 @@ class Springs(EnergyTerm):
         return rows.numpy(), cols.numpy()
 
     def add_energy(self, x, com, rot, lagged, active, energy_out) -> None:
-        wp.launch(springs.spring_energy, self.count, [*self.energy_inputs(), *self.ctx.worlds, x, com, rot, active, energy_out], device=self.ctx.device)
+        wp.launch(springs.spring_energy, self.count, [*self.energy_inputs(), *self.ctx.world_sizes, x, com, rot, active, energy_out], device=self.ctx.device)
 
     def add_gradient(self, x, com, rot, lagged, active, hessian_due, grad_out) -> None:
-        inputs = [*self.energy_inputs(), self.hess_offset, self.ctx.n_nodes, *self.ctx.worlds, x, com, rot, 1, active, grad_out, self.hessian]
+        inputs = [*self.energy_inputs(), self.hess_offset, self.ctx.n_nodes, *self.ctx.world_sizes, x, com, rot, 1, active, grad_out, self.hessian]
         self.ctx.launch(springs.spring_gradient_hessian, self.count, inputs)
