@@ -10,17 +10,22 @@ from softhand.study.pinch import plan_pinch_lift, run_pinch_lift
 CPU_TOLERANCE = 1e-9
 """m: world k of a batch against its scene alone, on the CPU (the issue's bound; measured: 0)."""
 
+CUDA_TOLERANCE = 1e-6
+"""m: the same on CUDA, where the order of the atomic sums differs between a batch and a scene alone
+(the issue's bound)."""
 
-def test_each_world_of_a_fist_cycle_matches_its_scene_alone(hand):
+
+def test_each_world_of_a_fist_cycle_matches_its_scene_alone(hand, device):
     """Three worlds, one closing to a 60 % fist and one with the hand scaled to 90 %: every node of every
-    world within 1e-9 m of the same scene stepped alone after the 90-frame cycle, with the same Newton
-    iterations."""
+    world within 1e-9 m (CPU; 1e-6 m on CUDA) of the same scene stepped alone after the 90-frame cycle,
+    with the same Newton iterations on the CPU."""
+    tolerance = CPU_TOLERANCE if device == "cpu" else CUDA_TOLERANCE
     amounts = (1.0, 0.6, 1.0)
     hands = [hand, hand, hand.scaled(0.9)]
     assert hands[2].length == pytest.approx(0.9 * hand.length)
-    batch = sh.Simulator(hands)
+    batch = sh.Simulator(hands, device=device)
     assert batch.worlds == len(amounts)
-    alone = [sh.Simulator(h) for h in hands]
+    alone = [sh.Simulator(h, device=device) for h in hands]
     apart = 0.0
     for f in range(90):
         poses = np.stack([fist_pose(hand, a * (0.5 - 0.5 * np.cos(2.0 * np.pi * f / 90.0))) for a in amounts])
@@ -29,13 +34,14 @@ def test_each_world_of_a_fist_cycle_matches_its_scene_alone(hand):
         for sim, q in zip(alone, poses):
             sim.set_target(q)
             sim.step()
-        assert list(batch.stats["newton_iterations"]) == [s.stats["newton_iterations"] for s in alone]
+        if device == "cpu":
+            assert list(batch.stats["newton_iterations"]) == [s.stats["newton_iterations"] for s in alone]
         apart = max(apart, np.abs(batch.vertices()[1] - batch.vertices()[0]).max())
     x = batch.vertices()
     assert x.shape == (3, hand.n_vertices, 3)
     for k, sim in enumerate(alone):
-        assert np.abs(x[k] - sim.vertices()).max() <= CPU_TOLERANCE
-        np.testing.assert_allclose(batch.bone_transforms()[k], sim.bone_transforms(), rtol=0, atol=CPU_TOLERANCE)
+        assert np.abs(x[k] - sim.vertices()).max() <= tolerance
+        np.testing.assert_allclose(batch.bone_transforms()[k], sim.bone_transforms(), rtol=0, atol=tolerance)
     assert apart > 5e-3, "the 60 % fist is another motion"
     extent = np.ptp(x, axis=1).max(axis=1)
     assert extent[2] == pytest.approx(0.9 * extent[0], rel=0.02), "world 2's hand is the smaller one"
