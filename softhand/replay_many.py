@@ -104,6 +104,7 @@ def _simulate(streams: list[_Stream], hand: Hand, out_dir: Path, states: bool, d
                 held[k] += bool(rt.last_stats["held"])
             sim.set_target(q)
             sim.step()
+            transforms = None if recorders is not None else sim.bone_transforms().reshape(W, -1, 4, 4)  # every world's in one read
             for k in going:
                 st = views[k].stats
                 replaced[k] += bool(st["replaced"])
@@ -112,9 +113,8 @@ def _simulate(streams: list[_Stream], hand: Hand, out_dir: Path, states: bool, d
                 if recorders is not None:
                     recorders[k].record(tracked=streams[k].replay.steps[f], target=q[k].copy())
                 else:
-                    T = views[k].bone_transforms()
-                    logs[k]["bone_transforms"].append(T)
-                    logs[k]["fingertips"].append(tips_of_transforms(hand.skeleton, T))
+                    logs[k]["bone_transforms"].append(transforms[k])
+                    logs[k]["fingertips"].append(tips_of_transforms(hand.skeleton, transforms[k]))
                     logs[k]["contacts"].append([float(st[n]) for n in ("max_penetration", "contacts", "normal_force")])
     if states:
         for s, log in zip(streams, logs):
