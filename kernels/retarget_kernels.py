@@ -109,11 +109,39 @@ def log_so3(R: wp.mat33d) -> wp.vec3d:
 
 
 @wp.func
+def bone_frames(
+    tid: int,
+    q: wp.array2d(dtype=wp.float64),
+    parent: wp.array(dtype=int),
+    rest_offset: wp.array2d(dtype=wp.vec3d),
+    skeleton: int,
+    bone_dof_start: wp.array(dtype=int),
+    dof_axis: wp.array(dtype=wp.vec3d),
+    rot: wp.array2d(dtype=wp.mat33d),
+    pos: wp.array2d(dtype=wp.vec3d),
+    axis_world: wp.array2d(dtype=wp.vec3d),
+):
+    """Bone rotations and origins and world joint axes of pose row ``tid`` of ``q``, for the bone
+    offsets (each bone's origin from its parent's at rest) of row ``skeleton`` of ``rest_offset``."""
+    rot[tid, 0] = exp_so3(wp.vec3d(q[tid, 3], q[tid, 4], q[tid, 5]))
+    pos[tid, 0] = wp.vec3d(q[tid, 0], q[tid, 1], q[tid, 2])
+    for b in range(1, rest_offset.shape[1]):
+        p = parent[b]
+        R = rot[tid, p]
+        for d in range(bone_dof_start[b], bone_dof_start[b + 1]):
+            a = dof_axis[d]
+            axis_world[tid, d] = R @ a
+            R = R @ rodrigues(a, q[tid, N_ROOT + d])
+        rot[tid, b] = R
+        pos[tid, b] = pos[tid, p] + rot[tid, p] @ rest_offset[skeleton, b]
+
+
+@wp.func
 def forward(
     tid: int,
     q: wp.array2d(dtype=wp.float64),
     parent: wp.array(dtype=int),
-    rest_offset: wp.array(dtype=wp.vec3d),
+    rest_offset: wp.array2d(dtype=wp.vec3d),
     bone_dof_start: wp.array(dtype=int),
     dof_axis: wp.array(dtype=wp.vec3d),
     tip_bone: wp.array(dtype=int),
@@ -123,18 +151,8 @@ def forward(
     axis_world: wp.array2d(dtype=wp.vec3d),
     tips: wp.array2d(dtype=wp.vec3d),
 ):
-    """Bone rotations and origins, world joint axes and fingertips of pose row ``tid`` of ``q``."""
-    rot[tid, 0] = exp_so3(wp.vec3d(q[tid, 3], q[tid, 4], q[tid, 5]))
-    pos[tid, 0] = wp.vec3d(q[tid, 0], q[tid, 1], q[tid, 2])
-    for b in range(1, rest_offset.shape[0]):
-        p = parent[b]
-        R = rot[tid, p]
-        for d in range(bone_dof_start[b], bone_dof_start[b + 1]):
-            a = dof_axis[d]
-            axis_world[tid, d] = R @ a
-            R = R @ rodrigues(a, q[tid, N_ROOT + d])
-        rot[tid, b] = R
-        pos[tid, b] = pos[tid, p] + rot[tid, p] @ rest_offset[b]
+    """:func:`bone_frames` of pose row ``tid`` (one skeleton, ``rest_offset`` (1, bones)) and its fingertips."""
+    bone_frames(tid, q, parent, rest_offset, 0, bone_dof_start, dof_axis, rot, pos, axis_world)
     for i in range(N_TIPS):
         b = tip_bone[i]
         tips[tid, i] = pos[tid, b] + rot[tid, b] @ tip_local[i]
@@ -544,7 +562,7 @@ def tracked_angles(
 def fingertip_fit(
     # skeleton (shared)
     parent: wp.array(dtype=int),
-    rest_offset: wp.array(dtype=wp.vec3d),
+    rest_offset: wp.array2d(dtype=wp.vec3d),
     bone_dof_start: wp.array(dtype=int),
     dof_axis: wp.array(dtype=wp.vec3d),
     dof_bone: wp.array(dtype=int),
@@ -722,7 +740,7 @@ def fingertip_fit(
 @wp.kernel
 def fingertips_and_jacobian(
     parent: wp.array(dtype=int),
-    rest_offset: wp.array(dtype=wp.vec3d),
+    rest_offset: wp.array2d(dtype=wp.vec3d),
     bone_dof_start: wp.array(dtype=int),
     dof_axis: wp.array(dtype=wp.vec3d),
     dof_bone: wp.array(dtype=int),

@@ -79,6 +79,26 @@ def test_each_world_of_a_pinch_matches_its_scene_alone(hand):
         assert lifted > 0.02, f"world {k}: the cube rose {lifted * 1e3:.1f} mm"
 
 
+def test_set_target_writes_each_worlds_bone_targets_by_its_own_skeleton(hand, device):
+    """The device kinematics of set_target (kernels/pose_targets.py) against softhand.hand.kinematics:
+    three worlds, one at 80 % size, each its own pose; every bone's target centre of mass and axes."""
+    from softhand.hand.kinematics import bone_transforms
+
+    rng = np.random.default_rng(3)
+    hands = [hand, hand.scaled(0.8), hand]
+    sim = sh.Simulator(hands, device=device)
+    lo, hi = hand.dof_limits[6:].T
+    q = np.stack([np.concatenate([rng.normal(scale=0.05, size=3), rng.normal(size=3), rng.uniform(lo, hi)]) for _ in hands])
+    sim.set_target(q)
+    com, axes = sim.control.bone_com.numpy().reshape(3, 16, 3), sim.control.bone_axes.numpy().reshape(3, 16, 3, 3)
+    for k, h in enumerate(hands):
+        T = bone_transforms(h.skeleton, q[k])
+        R = T[:, :3, :3]
+        np.testing.assert_allclose(com[k], T[:, :3, 3] - np.einsum("bij,bj->bi", R, sim._joint_minus_com[k]), rtol=0, atol=1e-13)
+        np.testing.assert_allclose(axes[k], np.transpose(R, (0, 2, 1)), rtol=0, atol=1e-13)
+    assert np.abs(com[1] - com[0]).max() > 1e-2, "the small hand's bones are elsewhere"
+
+
 def test_per_world_inputs_are_checked(hand):
     with pytest.raises(ValueError, match="worlds"):
         sh.Simulator(hand, worlds=0)

@@ -106,7 +106,10 @@ def check_poses(skeleton: Skeleton, q: np.ndarray, count: int, name: str = "q") 
     if q.ndim == 1:
         return np.tile(check_pose(skeleton, q, name), (count, 1))
     q = float_array(name, q, (count, skeleton.n_dofs))
-    return np.stack([check_pose(skeleton, row, f"{name}[{k}]") for k, row in enumerate(q)])
+    bad = (np.linalg.norm(q[:, :3], axis=1) > MAX_ROOT_DISTANCE) | (np.abs(q[:, 3:]).max(axis=1) > MAX_ANGLE)
+    for k in np.flatnonzero(bad)[:1]:  # the first bad row's own message
+        check_pose(skeleton, q[k], f"{name}[{k}]")
+    return q
 
 
 def forward_kinematics_batch(skeleton: Skeleton, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

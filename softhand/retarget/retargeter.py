@@ -321,7 +321,7 @@ class _FitSolver:
         arr = lambda a, dtype: wp.array(np.ascontiguousarray(a), dtype=dtype, device=device)  # noqa: E731
         self.model = [
             arr(np.maximum(PARENTS, 0), int),
-            arr(rest - rest[np.maximum(PARENTS, 0)], wp.vec3d),
+            arr((rest - rest[np.maximum(PARENTS, 0)])[None], wp.vec3d),  # one skeleton's bone offsets (1, bones)
             arr(starts, int),
             arr(sk.dof_axes, wp.vec3d),
             arr(sk.dof_bones, int),

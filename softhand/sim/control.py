@@ -1,11 +1,17 @@
-"""``Control``: what drives a simulation from outside, the bone targets of the tracking springs."""
+"""``Control``: what drives a simulation from outside, the bone targets of the tracking springs, and
+``PoseTargets``, which writes them from poses on the device."""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 import warp as wp
 
 from softhand.hand.anthropometry import N_BONES
+from softhand.hand.model import Hand
+from softhand.hand.skeleton import PARENTS
+from softhand.kernels.pose_targets import bone_targets
 
 
 class Control:
@@ -34,3 +40,41 @@ class Control:
     def arrays(self) -> dict[str, wp.array]:
         """Its arrays by the names a :class:`~softhand.sim.state.State` keeps them under."""
         return {"control_bone_com": self.bone_com, "control_bone_axes": self.bone_axes}
+
+
+class PoseTargets:
+    """Each world's forward kinematics on the device (``kernels.pose_targets.bone_targets``): poses in,
+    a :class:`Control`'s targets out, in one launch for every world.
+
+    Args:
+        hands: the hand of each world (one skeleton layout: the same joint axes and DOFs; bone lengths
+            may differ, as for :meth:`Hand.scaled <softhand.hand.model.Hand.scaled>`).
+        joint_minus_com: (worlds, N_BONES, 3) m, each bone's joint minus its rest centre of mass.
+        device: where the arrays live.
+    """
+
+    def __init__(self, hands: Sequence[Hand], joint_minus_com: np.ndarray, device) -> None:
+        sk = hands[0].skeleton
+        for k, h in enumerate(hands[1:], start=1):
+            if not (np.array_equal(h.skeleton.dof_axes, sk.dof_axes) and np.array_equal(h.skeleton.dof_bones, sk.dof_bones)):
+                raise ValueError(f"hand: world {k}'s skeleton has other joint axes or DOFs than world 0's; a batch's hands share one layout")
+        W, parents = len(hands), np.maximum(PARENTS, 0)
+        rest = np.stack([h.skeleton.joint_positions for h in hands])
+        array = lambda a, dtype: wp.array(np.ascontiguousarray(a), dtype=dtype, device=device)  # noqa: E731
+        self._inputs = [
+            array(parents, int),
+            array(rest - rest[:, parents], wp.vec3d),
+            array(np.searchsorted(sk.dof_bones, np.arange(N_BONES + 1)), int),
+            array(sk.dof_axes, wp.vec3d),
+            array(joint_minus_com, wp.vec3d),
+            wp.zeros((W, N_BONES), dtype=wp.mat33d, device=device),
+            wp.zeros((W, N_BONES), dtype=wp.vec3d, device=device),
+            wp.zeros((W, len(sk.dof_bones)), dtype=wp.vec3d, device=device),
+        ]
+        self._poses = wp.zeros((W, sk.n_dofs), dtype=wp.float64, device=device)
+        self.device = device
+
+    def write(self, q: np.ndarray, control: Control) -> None:
+        """Set ``control``'s targets to the poses ``q`` (worlds, n_dofs), checked by the caller."""
+        self._poses.assign(np.ascontiguousarray(q, dtype=np.float64))
+        wp.launch(bone_targets, len(q), [self._poses, *self._inputs], [control.bone_com, control.bone_axes], device=self.device)

@@ -16,12 +16,12 @@ import warp as wp
 
 from softhand.checks import integer, number, vector3, warp_device
 from softhand.hand.anthropometry import N_BONES
-from softhand.hand.kinematics import bone_transforms_batch, check_poses, exp_so3
+from softhand.hand.kinematics import bone_transforms, check_poses, exp_so3
 from softhand.hand.model import Hand
 from softhand.kernels import linalg, newton
 from softhand.kernels.object_contact import N_CONTACT_STATS
 from softhand.sim.batch import stack_models
-from softhand.sim.control import Control
+from softhand.sim.control import Control, PoseTargets
 from softhand.sim.model import Material, build_hand_model
 from softhand.sim.objects import RIGID_OBJECT_TYPES
 from softhand.sim.solver import NewtonSolver, SolverSettings
@@ -146,6 +146,7 @@ class Simulator:
         self._bones = (np.arange(W)[:, None] * nb + np.arange(N_BONES)).ravel()
         rest_com = self.model.bodies.rest_com[self._bones].reshape(W, N_BONES, 3)
         self._joint_minus_com = np.stack([h.joint_positions for h in hands]) - rest_com
+        self._pose_targets = PoseTargets(hands, self._joint_minus_com, self.device)
         self._target_root = np.zeros((W, 3))
         self._replace_at: np.ndarray | None = None  # (W, 4, 4) root frames to move the hands onto, NaN where none
         self.set_target(hand.zero_pose())
@@ -165,20 +166,15 @@ class Simulator:
         step (see the class). ``q`` must be finite, real and plausible (:func:`~softhand.hand.kinematics.check_pose`).
         """
         q = check_poses(self.hand.skeleton, q, self.worlds)
-        if all(h is self.hand for h in self.hands):
-            T = bone_transforms_batch(self.hand.skeleton, q)
-        else:
-            T = np.concatenate([bone_transforms_batch(h.skeleton, q[k : k + 1]) for k, h in enumerate(self.hands)])
-        roots = T[:, 0, :3, 3]
+        roots = q[:, 0:3]  # the root bone's origin is the pose's translation
         jumped = np.linalg.norm(roots - self._target_root, axis=1) > self.replace_distance
         if jumped.any():
             if self._replace_at is None:
                 self._replace_at = np.full((self.worlds, 4, 4), np.nan)
-            self._replace_at[jumped] = T[jumped, 0]
+            for k in np.flatnonzero(jumped):
+                self._replace_at[k] = bone_transforms(self.hands[k].skeleton, q[k])[0]
         self._target_root = roots.copy()
-        R = T[:, :, :3, :3]
-        com = T[:, :, :3, 3] - np.einsum("wbij,wbj->wbi", R, self._joint_minus_com)
-        self.control.set(com.reshape(-1, 3), R.reshape(-1, 3, 3))
+        self._pose_targets.write(q, self.control)
 
     def reset(self, q: np.ndarray | None = None) -> None:
         """Start over at frame 0 with the hand at rest, placed rigidly at the root pose of ``q`` (the
