@@ -9,7 +9,8 @@ Two scenes in every world: the fist cycle (the default hand closing to a fist an
 frame). The first frames (compilation, graph capture) are not timed. Prints a markdown table: hand-frames
 per second (worlds x frames / wall seconds), ms per batch frame, device memory per world, and a
 roofline line: the bytes a frame must move at least (the matrix and vectors of every CG iteration,
-the element arrays of every Newton iteration; measured iteration counts) against the card's memory
+the element arrays of every Newton iteration, the Hessian blocks of every matrix build; measured
+counts of the worst world) against the card's memory
 bandwidth. ``--separate`` also times N separate one-world simulators (the CPU comparison).
 """
 
@@ -58,15 +59,15 @@ def device_bytes(root) -> int:
     return walk(root)
 
 
-def frame_bytes(sim: sh.Simulator, newton: float, cg: float) -> float:
+def frame_bytes(sim: sh.Simulator, newton: float, cg: float, builds: float) -> float:
     """The bytes one batch frame moves at least: per CG iteration the matrix (values and columns) and
-    seven block vectors, per Newton iteration every term's arrays and the Hessian blocks twice (written,
-    then gathered)."""
+    seven block vectors; per Newton iteration every term's element arrays (its Hessian blocks aside);
+    per matrix build the Hessian blocks twice (written, then gathered) and the matrix values."""
     s = sim._solver
     matrix = s.nnz * (9 * 8 + 4)
     vectors = 7 * s.n_blocks * 3 * 8
-    terms = sum(device_bytes(t) for t in s.terms) + 2 * s.hess_values.capacity
-    return cg * (matrix + vectors) + newton * terms
+    terms = sum(device_bytes(t) - (t.hessian.capacity if t.hessian is not None else 0) for t in s.terms)
+    return cg * (matrix + vectors) + newton * terms + builds * (2 * s.hess_values.capacity + s.nnz * 9 * 8)
 
 
 def fist_scene(hand, worlds: int, device: str):
@@ -104,15 +105,16 @@ def run(sim, target, frames: int, warmup: int) -> dict:
     for f in range(warmup):
         sim.set_target(target(f))
         sim.step()
-    newton, cg = [], []
+    newton, cg, builds = [], [], []
     start = time.perf_counter()
     for f in range(warmup, warmup + frames):
         sim.set_target(target(f))
         sim.step()
         newton.append(np.max(sim.stats["newton_iterations"]))
         cg.append(np.max(sim.stats["linear_iterations"]))
+        builds.append(np.max(sim.stats["matrix_builds"]))
     seconds = time.perf_counter() - start
-    return {"seconds": seconds, "newton": float(np.mean(newton)), "cg": float(np.mean(cg))}
+    return {"seconds": seconds, "newton": float(np.mean(newton)), "cg": float(np.mean(cg)), "builds": float(np.mean(builds))}
 
 
 def separate(hand, scene: str, worlds: int, device: str, frames: int, warmup: int) -> float:
@@ -155,7 +157,7 @@ def main() -> None:
             sim, target = SCENES[scene](hand, worlds, args.device)
             r = run(sim, target, args.frames, args.warmup)
             rate = worlds * args.frames / r["seconds"]
-            moved = frame_bytes(sim, r["newton"], r["cg"])
+            moved = frame_bytes(sim, r["newton"], r["cg"], r["builds"])
             bandwidth = moved * args.frames / r["seconds"]
             share = f"{bandwidth / peak:.1%}" if peak and dev.is_cuda else "-"
             line = (
