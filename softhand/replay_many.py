@@ -1,7 +1,7 @@
 """Many recordings replayed in batches of worlds (``softhand replay-many``), in this process or as Ray tasks.
 
 Recordings are taken in sorted order, ``worlds`` at a time; each batch is one :class:`Simulator` with
-a world per recording (each its own retargeter and scale), stepped until its longest recording ends
+a world per recording (each its own scale, all retargeted in one launch a frame), stepped until its longest recording ends
 (a world whose recording has ended keeps its last target). Per recording it writes a USD (or, with
 ``states``, a compact ``.npz`` of bone transforms, fingertips and contact figures per frame), and a
 summary row: frames, held and re-placed frames, the deepest penetration, the most inverted tets, the
@@ -28,6 +28,7 @@ from softhand.hand.kinematics import tips_of_transforms
 from softhand.hand.model import Hand, load_hand
 from softhand.io.usd import UsdRecorder
 from softhand.replay import ReplayStart, prepare_replay
+from softhand.retarget.retargeter import Retargeter
 from softhand.sim.simulator import Simulator, WorldView
 from softhand.tracking.recordings import read_tracking
 
@@ -91,6 +92,9 @@ def _simulate(streams: list[_Stream], hand: Hand, out_dir: Path, states: bool, d
     q = np.stack([s.replay.start for s in streams])
     sim.reset(q)
     views = [WorldView(sim, k) for k in range(W)]
+    # One retargeter solves every world's frame in one launch, each at its recording's own scale.
+    retargeter = Retargeter(hand, strategy=streams[0].replay.retargeter.strategy, frame_dt=dt, device=device)
+    scales = [s.replay.retargeter.scale for s in streams]
     lengths = [len(s.replay.steps) for s in streams]
     held, replaced, depth, inverted = np.zeros(W, int), np.zeros(W, int), np.zeros(W), np.zeros(W, int)
     logs: list[dict[str, list]] = [{"bone_transforms": [], "fingertips": [], "contacts": []} for _ in streams]
@@ -98,10 +102,10 @@ def _simulate(streams: list[_Stream], hand: Hand, out_dir: Path, states: bool, d
         recorders = None if states else [stack.enter_context(UsdRecorder(out_dir / f"{s.path.stem}.usda", v)) for s, v in zip(streams, views)]
         for f in range(max(lengths)):
             going = [k for k in range(W) if f < lengths[k]]
-            for k in going:
-                rt = streams[k].replay.retargeter
-                q[k] = rt.retarget(streams[k].replay.steps[f])
-                held[k] += bool(rt.last_stats["held"])
+            # A world whose recording has ended repeats its last frame; its result is not used.
+            poses = retargeter.retarget_batch([s.replay.steps[min(f, n - 1)] for s, n in zip(streams, lengths)], scales)
+            q[going] = poses[going]
+            held[going] += retargeter.last_stats["held"][going]
             sim.set_target(q)
             sim.step()
             transforms = None if recorders is not None else sim.bone_transforms().reshape(W, -1, 4, 4)  # every world's in one read

@@ -262,6 +262,26 @@ def test_batch_matches_one_stream_at_a_time(hand, device):
         np.testing.assert_allclose(got[:, k], want, atol=1e-12 if device == "cpu" else 1e-9)
 
 
+@pytest.mark.parametrize("strategy", ["ours", "naive"])
+def test_batch_with_a_scale_per_stream_matches_each_user_calibrated_alone(hand, strategy):
+    """retarget_batch(..., scales): three users of other sizes, each calibrated by a retargeter of
+    its own; the batch at their scales gives each one's poses (bitwise on the CPU)."""
+    rng = np.random.default_rng(11)
+    streams = [smooth_sequence(SyntheticHand(L, varied_proportions(rng)), rng, frames=5) for L in (0.16, 0.21, 0.185)]
+    alone = [sh.Retargeter(hand, strategy) for _ in streams]
+    scales = [rt.calibrate(s[0]) for rt, s in zip(alone, streams)]
+    assert np.ptp(scales) > 0.1
+    batch = sh.Retargeter(hand, strategy)
+    got = np.array([batch.retarget_batch([s[t] for s in streams], scales) for t in range(5)])
+    for k, (rt, stream) in enumerate(zip(alone, streams)):
+        np.testing.assert_array_equal(got[:, k], np.array([rt.retarget(f) for f in stream]))
+    assert batch.scale == 1.0, "the batch's own scale is left alone"
+    with pytest.raises(ValueError, match="scales"):
+        batch.retarget_batch([s[0] for s in streams], scales[:2])
+    with pytest.raises(ValueError, match="scales"):
+        batch.retarget_batch([s[0] for s in streams], [1.0, -1.0, 1.0])
+
+
 def test_naive_recovers_its_own_poses_exactly(hand):
     rng = np.random.default_rng(12)
     rt = sh.Retargeter(hand, "naive")

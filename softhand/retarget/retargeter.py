@@ -190,19 +190,25 @@ class Retargeter:
         self.last_stats = stats
         return q
 
-    def retarget_batch(self, tracked: Sequence[TrackedHand]) -> np.ndarray:
+    def retarget_batch(self, tracked: Sequence[TrackedHand], scales: Sequence[float] | None = None) -> np.ndarray:
         """Target poses (n, n_dofs) for the next frame of each of n independent streams at once.
 
         Element k continues stream k (its warm start, temporal prior and glitch check are stream k's
         previous frame), so call it with the same n every frame; with ``strategy="ours"`` all n hands
-        are solved by one kernel launch, one thread per hand. ``last_stats`` holds the entries of
-        :meth:`retarget` as arrays (lists of names) over the hands; ``seconds`` is the total.
+        are solved by one kernel launch, one thread per hand. ``scales`` (n,) gives each stream its
+        own user's scale (each calibrated on its own, e.g. by a retargeter of its own); None: this
+        retargeter's :attr:`scale` for all. ``last_stats`` holds the entries of :meth:`retarget` as
+        arrays (lists of names) over the hands; ``seconds`` is the total.
         """
         if isinstance(tracked, TrackedHand) or not all(isinstance(t, TrackedHand) for t in tracked):
             raise ValueError("tracked must be a sequence of TrackedHand")
         if len(tracked) == 0:
             raise ValueError("tracked must hold at least one TrackedHand")
-        return self._run(list(tracked), stream_count=len(tracked))
+        if scales is not None:
+            scales = float_array("scales", scales, (len(tracked),))
+            if np.any(scales <= 0.0):
+                raise ValueError("scales must be positive (one per stream)")
+        return self._run(list(tracked), stream_count=len(tracked), scales=scales)
 
     def reset(self) -> None:
         """Forget the previous frames (warm starts, held poses, the glitch check); keep the scale."""
@@ -212,7 +218,7 @@ class Retargeter:
     def _same_side(self, tracked: TrackedHand) -> TrackedHand:
         return tracked if tracked.side == self.hand.side else tracked.mirrored()
 
-    def _run(self, tracked: list[TrackedHand], stream_count: int) -> np.ndarray:
+    def _run(self, tracked: list[TrackedHand], stream_count: int, scales: np.ndarray | None = None) -> np.ndarray:
         start_time = time.perf_counter()
         n = len(tracked)
         streams = self._streams.get(stream_count)
@@ -223,17 +229,17 @@ class Retargeter:
         valid = np.array([t.valid for t in hands])
         glitch = streams.glitches(joints, valid, [t.timestamp for t in hands], self.max_speed, self.frame_dt)
         valid &= ~glitch
-        if self._scale is None and valid.any():
+        if scales is None and self._scale is None and valid.any():
             first = hands[int(np.argmax(valid))]
             self._scale = self._rest.length / first.length
-        s = self.scale
+        s = np.full(n, self.scale) if scales is None else scales
         joints[~valid] = self._rest.joints  # keeps the arithmetic finite; those hands are not solved
         iterations = np.zeros(n, dtype=np.int64)
         errors = np.full((n, 5), np.nan)
         tracked_pose = np.full((n, self.hand.n_dofs), np.nan)
         if self._solver is None:
             for k in np.flatnonzero(valid):
-                scaled = hands[k].scaled(s)
+                scaled = hands[k].scaled(s[k])
                 q = naive_pose(self.hand, scaled)
                 streams.q[k] = q
                 errors[k] = np.linalg.norm(self.hand.fingertips(q) - scaled.fingertips, axis=1)
@@ -382,14 +388,14 @@ class _FitSolver:
     def solve(self, joints, scale, previous, mode) -> tuple[np.ndarray, ...]:
         """World poses, solver-frame poses, tracked poses (world), iterations and per-tip errors.
 
-        ``joints`` (n, 21, 3) tracked joints (world, of the simulated hand's side), scaled by
-        ``scale`` about the wrist; ``previous`` (n, n_dofs) the last solution in the solver frame;
+        ``joints`` (n, 21, 3) tracked joints (world, of the simulated hand's side), each hand's scaled
+        by its ``scale`` (n,) about the wrist; ``previous`` (n, n_dofs) the last solution in the solver frame;
         ``mode`` (n,) 0 skip, 1 cold, 2 warm (see the kernel).
         """
         n = len(joints)
         if n != self._n:
             self._allocate(n)
-        inputs = (joints, np.full(n, scale), previous, mode.astype(np.int32))
+        inputs = (joints, scale, previous, mode.astype(np.int32))
         if self.device.is_cpu:
             for view, src in zip(self._input_views, inputs):
                 view[...] = src  # CPU arrays share memory with their numpy views: no copy through Warp
