@@ -136,10 +136,12 @@ def is_first_row(worlds: RowWorlds, i: int) -> bool:
 @wp.func
 def uniform_world(worlds: RowWorlds, first: int, count: int, n: int) -> int:
     """The world of rows ``first .. first + count - 1`` (those below ``n``) if they are all one
-    world's, else -1: a thread block of one world sums its rows before one atomic add."""
+    world's, else -1: a thread block of one world sums its rows before one atomic add. World order
+    rises within the node rows and within the body rows but starts again where the body rows begin,
+    so a block across that boundary is never taken as one world's (its ends may share a world)."""
     last = wp.min(first + count, n) - 1
     w = row_world(worlds, first)
-    if last < first or row_world(worlds, last) != w:
+    if last < first or row_world(worlds, last) != w or (first < worlds.n_nodes and last >= worlds.n_nodes):
         return -1
     return w
 

@@ -115,6 +115,63 @@ def test_unrolled_passes_stop_where_the_tolerance_is_met(system):
     np.testing.assert_array_equal(x4, x1)
 
 
+def worlds_system(W: int, world_nodes: int, world_bodies: int):
+    """A batch's system: W SPD worlds of ``world_nodes`` node rows and ``2 world_bodies`` body rows,
+    laid out as a batch's (every world's nodes, then every world's body rows), as (A, diag, rows)."""
+    n_nodes = W * world_nodes
+    rows, cols, blocks = [], [], []
+    for w in range(W):
+        own = np.r_[w * world_nodes + np.arange(world_nodes), n_nodes + 2 * w * world_bodies + np.arange(2 * world_bodies)]
+        _, r, c, b = block_spd_system(len(own), seed=w)
+        rows.append(own[r]), cols.append(own[c]), blocks.append(b)
+    rows, cols, n = np.concatenate(rows).astype(np.int32), np.concatenate(cols).astype(np.int32), n_nodes + 2 * W * world_bodies
+    A = bsr(n, rows, cols, np.concatenate(blocks))
+    _, _, diag = linalg.refill_plan(rows, cols, A.offsets.numpy()[: n + 1], A.columns.numpy()[: A.nnz])
+    worlds = linalg.RowWorlds()
+    worlds.n_nodes, worlds.world_nodes, worlds.world_bodies = n_nodes, world_nodes, world_bodies
+    return A, wp.array(diag, dtype=int, device=DEV), worlds
+
+
+@pytest.mark.skipif(not hasattr(wp.config, "enable_cpu_blocks"), reason="this Warp runs a CPU thread block as one thread")
+@pytest.mark.parametrize("layout", [(2, 40, 1), (5, 12, 3), (4, 64, 16)])
+def test_the_cuda_kernels_on_cpu_thread_blocks_solve_each_world_as_the_plain_kernels(layout, monkeypatch):
+    """The CUDA path of BlockCG (tiled begin, update and mat-vec; a block of one world sums before one
+    atomic add, a block across worlds adds row by row, a stopped world's blocks return) run on the CPU
+    with real thread blocks (``wp.config.enable_cpu_blocks``), against the plain CPU kernels: the same
+    iterations per world and x to 1e-12. Worlds stop at other tolerances and budgets, one is inactive;
+    in (2, 40, 1) a 32-row block runs from world 0's nodes through world 1's to world 0's body rows."""
+    W, world_nodes, world_bodies = layout
+    A, diag, worlds = worlds_system(*layout)
+    n = A.nrow
+    rhs = wp.array(np.random.default_rng(4).normal(size=(n, 3)), dtype=wp.vec3d, device=DEV)
+    active = np.ones(W, dtype=np.int32)
+    active[-1] = W < 3  # the last of three or more worlds takes no part
+
+    def solve(cuda_path: bool):
+        monkeypatch.setattr(linalg, "is_cuda", lambda device: cuda_path)
+        monkeypatch.setattr(wp.config, "enable_cpu_blocks", cuda_path)
+        precond = wp.zeros(n, dtype=wp.mat33d, device=DEV)
+        wp.launch(linalg.invert_blocks, n, [A.values, diag, worlds, ones(W), precond], device=DEV, block_dim=1)
+        cg = linalg.BlockCG(n, 40, 1e-2, DEV, matvec_lanes=32, worlds=worlds, count=W)
+        scalars, counters = cg.scalars.numpy(), cg.counters.numpy()
+        scalars[linalg.TOL2] = 10.0 ** (-2.0 * (2 + np.arange(W) % 4))
+        counters[linalg.CG_MAX] = 6 + 5 * np.arange(W)[::-1]
+        cg.scalars.assign(scalars), cg.counters.assign(counters)
+        x = wp.array(np.full((n, 3), 7.0), dtype=wp.vec3d, device=DEV)
+        cg.launch(A, precond, rhs, x, wp.array(active, dtype=int, device=DEV))
+        assert cg.loop.numpy()[0] == 0, "every world left the loop"
+        return x.numpy(), cg.counters.numpy()[linalg.CG_ITER]
+
+    want_x, want_iterations = solve(False)
+    got_x, got_iterations = solve(True)
+    np.testing.assert_array_equal(got_iterations[active == 1], want_iterations[active == 1])
+    assert len(set(want_iterations[active == 1])) > 1, "the worlds stop at different iterations"
+    np.testing.assert_allclose(got_x, want_x, rtol=0, atol=1e-12 * np.abs(want_x).max())
+    if not active[-1]:
+        idle = np.r_[(W - 1) * world_nodes : W * world_nodes, worlds.n_nodes + 2 * (W - 1) * world_bodies : n]
+        assert np.all(got_x[idle] == 7.0), "the inactive world's x is left as it was"
+
+
 @pytest.mark.parametrize("kernel", ["gather_blocks", "gather_blocks_lanes"])
 def test_refill_gathers_every_source_block_into_its_place(kernel):
     dense, rows, cols, blocks = block_spd_system(25, seed=3)
