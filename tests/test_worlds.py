@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import warp as wp
 
 import softhand as sh
 from softhand.study.bench import GRASP_CENTRE_Z, GRASP_TASKS, fist_pose
@@ -77,6 +78,35 @@ def test_each_world_of_a_pinch_matches_its_scene_alone(hand):
         lifted = batch.object_transforms()[k, 0, 1, 3] - start[k]
         assert lifted == pytest.approx(result.final_height - start[k], abs=CPU_TOLERANCE)
         assert lifted > 0.02, f"world {k}: the cube rose {lifted * 1e3:.1f} mm"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not hasattr(wp.config, "enable_cpu_blocks"), reason="this Warp runs a CPU thread block as one thread")
+def test_the_cuda_path_of_a_batch_on_cpu_thread_blocks_steps_as_the_cpu_path(hand, monkeypatch):
+    """A batch's CUDA-only launches (tiled refill, mat-vec of several rows a block, tiled CG, the
+    element kernels' CUDA blocks) run on the CPU with real thread blocks (``wp.config.enable_cpu_blocks``,
+    every ``is_cuda`` answering True): two worlds, one hand at 90 %, four fist frames, against the plain
+    CPU path. The same Newton iterations; nodes within 1e-9 m (only the order of the sums differs)."""
+    from softhand.kernels import launch, linalg
+    from softhand.sim.terms import fused_energy
+
+    def run(cuda_path: bool) -> tuple[np.ndarray, list]:
+        for module in (launch, linalg, fused_energy):
+            monkeypatch.setattr(module, "is_cuda", lambda device: cuda_path)
+        monkeypatch.setattr(wp.config, "enable_cpu_blocks", cuda_path)
+        sim = sh.Simulator([hand, hand.scaled(0.9)])
+        iterations = []
+        for f in range(4):
+            sim.set_target(np.stack([fist_pose(hand, a * f / 4) for a in (1.0, 0.6)]))
+            sim.step()
+            iterations.append(list(sim.stats["newton_iterations"]))
+        return sim.vertices(), iterations
+
+    want_x, want_iterations = run(False)
+    got_x, got_iterations = run(True)
+    assert got_iterations == want_iterations
+    assert np.abs(got_x - want_x).max() <= CPU_TOLERANCE
+    assert np.abs(want_x[0] - hand.rest_vertices).max() > 1e-3, "the hands moved"
 
 
 def test_set_target_writes_each_worlds_bone_targets_by_its_own_skeleton(hand, device):
