@@ -10,7 +10,10 @@ axis of ``d r_j`` is the j-th column of the left Jacobian of SO(3) at ``r``, whi
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+import warp as wp
 
 from softhand.checks import float_array
 from softhand.hand.anthropometry import N_BONES
@@ -24,17 +27,9 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 def axis_angle_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
     """Rotation by ``angle`` radians about the unit ``axis`` (Rodrigues' formula)."""
-    return axis_angle_matrices(np.asarray(axis)[None], np.array([angle], dtype=np.float64))[0]
-
-
-def axis_angle_matrices(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """(n, 3, 3) rotations by ``angles`` (n,) radians about the unit ``axes`` (n, 3) or one axis (1, 3)."""
-    axes = np.broadcast_to(axes, (len(angles), 3))
-    k = np.zeros((len(angles), 3, 3))
-    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -axes[:, 2], axes[:, 1], -axes[:, 0]
-    k[:, 1, 0], k[:, 2, 0], k[:, 2, 1] = axes[:, 2], -axes[:, 1], axes[:, 0]
+    k = skew(axis)
     # 2 sin^2(angle/2) is 1 - cos(angle) without its cancellation at small angles.
-    return np.eye(3) + np.sin(angles)[:, None, None] * k + (2.0 * np.sin(0.5 * angles) ** 2)[:, None, None] * (k @ k)
+    return np.eye(3) + np.sin(angle) * k + 2.0 * np.sin(0.5 * angle) ** 2 * (k @ k)
 
 
 def exp_so3(r: np.ndarray) -> np.ndarray:
@@ -95,8 +90,26 @@ def check_pose(skeleton: Skeleton, q: np.ndarray, name: str = "q") -> np.ndarray
 
 def forward_kinematics(skeleton: Skeleton, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World rotations (16, 3, 3), bone origins (16, 3) and world joint-DOF axes (n_joint_dofs, 3)."""
-    rot, pos, axes_world = forward_kinematics_batch(skeleton, check_pose(skeleton, q)[None])
-    return rot[0], pos[0], axes_world[0]
+    q = check_pose(skeleton, q)
+    rot = np.empty((N_BONES, 3, 3))
+    pos = np.empty((N_BONES, 3))
+    axes_world = np.empty_like(skeleton.dof_axes)
+    rot[0] = exp_so3(q[3:6])
+    pos[0] = q[0:3]
+    joint_q = q[N_ROOT_DOFS:]
+    dof = 0
+    n_joint = len(skeleton.dof_bones)
+    rest = skeleton.joint_positions
+    for b in range(1, N_BONES):
+        p = PARENTS[b]
+        R = rot[p].copy()
+        while dof < n_joint and skeleton.dof_bones[dof] == b:
+            axes_world[dof] = R @ skeleton.dof_axes[dof]
+            R = R @ axis_angle_matrix(skeleton.dof_axes[dof], joint_q[dof])
+            dof += 1
+        rot[b] = R
+        pos[b] = pos[p] + rot[p] @ (rest[b] - rest[p])
+    return rot, pos, axes_world
 
 
 def check_poses(skeleton: Skeleton, q: np.ndarray, count: int, name: str = "q") -> np.ndarray:
@@ -107,53 +120,19 @@ def check_poses(skeleton: Skeleton, q: np.ndarray, count: int, name: str = "q") 
         return np.tile(check_pose(skeleton, q, name), (count, 1))
     q = float_array(name, q, (count, skeleton.n_dofs))
     bad = (np.linalg.norm(q[:, :3], axis=1) > MAX_ROOT_DISTANCE) | (np.abs(q[:, 3:]).max(axis=1) > MAX_ANGLE)
-    for k in np.flatnonzero(bad)[:1]:  # the first bad row's own message
+    if bad.any():  # the first bad row's own message
+        k = int(np.argmax(bad))
         check_pose(skeleton, q[k], f"{name}[{k}]")
     return q
 
 
-def forward_kinematics_batch(skeleton: Skeleton, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """For poses ``q`` (n, n_dofs), checked: world rotations (n, 16, 3, 3), bone origins (n, 16, 3)
-    and world joint-DOF axes (n, n_joint_dofs, 3)."""
-    n = len(q)
-    rot = np.empty((n, N_BONES, 3, 3))
-    pos = np.empty((n, N_BONES, 3))
-    axes_world = np.empty((n, *skeleton.dof_axes.shape))
-    r = q[:, 3:6]
-    theta = np.linalg.norm(r, axis=1)
-    small = theta < 1e-12
-    rot[:, 0] = axis_angle_matrices(r / np.where(small, 1.0, theta)[:, None], theta)
-    if small.any():
-        rot[small, 0] = np.eye(3) + np.array([skew(v) for v in r[small]])
-    pos[:, 0] = q[:, 0:3]
-    joint_q = q[:, N_ROOT_DOFS:]
-    dof = 0
-    n_joint = len(skeleton.dof_bones)
-    rest = skeleton.joint_positions
-    for b in range(1, N_BONES):
-        p = PARENTS[b]
-        R = rot[:, p].copy()
-        while dof < n_joint and skeleton.dof_bones[dof] == b:
-            axes_world[:, dof] = R @ skeleton.dof_axes[dof]
-            R = R @ axis_angle_matrices(skeleton.dof_axes[dof][None], joint_q[:, dof])
-            dof += 1
-        rot[:, b] = R
-        pos[:, b] = pos[:, p] + rot[:, p] @ (rest[b] - rest[p])
-    return rot, pos, axes_world
-
-
 def bone_transforms(skeleton: Skeleton, q: np.ndarray) -> np.ndarray:
     """(16, 4, 4) world transforms of the bone frames at pose ``q``."""
-    return bone_transforms_batch(skeleton, check_pose(skeleton, q)[None])[0]
-
-
-def bone_transforms_batch(skeleton: Skeleton, q: np.ndarray) -> np.ndarray:
-    """(n, 16, 4, 4) world transforms of the bone frames at poses ``q`` (n, n_dofs), checked."""
-    rot, pos, _ = forward_kinematics_batch(skeleton, q)
-    out = np.zeros((len(q), N_BONES, 4, 4))
-    out[:, :, :3, :3] = rot
-    out[:, :, :3, 3] = pos
-    out[:, :, 3, 3] = 1.0
+    rot, pos, _ = forward_kinematics(skeleton, q)
+    out = np.zeros((N_BONES, 4, 4))
+    out[:, :3, :3] = rot
+    out[:, :3, 3] = pos
+    out[:, 3, 3] = 1.0
     return out
 
 
@@ -228,3 +207,19 @@ def joint_angles(skeleton: Skeleton, transforms: np.ndarray) -> np.ndarray:
             q[N_ROOT_DOFS + dofs[0]] = np.arctan2(w @ c, w @ a2)
             q[N_ROOT_DOFS + dofs[1]] = np.arctan2(u @ c, u @ a1)
     return q
+
+
+def device_skeletons(skeletons: Sequence[Skeleton], device) -> list[wp.array]:
+    """The skeleton arrays of the device kinematics (``kernels.retarget_kernels.bone_frames``) on
+    ``device``: each bone's parent (the root its own), every skeleton's bone origins from their
+    parents' at rest (len(skeletons), N_BONES; m), each bone's first joint DOF (N_BONES + 1) and the
+    DOF axes. The skeletons share the first one's layout (joint axes and DOFs); lengths may differ."""
+    parents = np.maximum(PARENTS, 0)
+    rest = np.stack([sk.joint_positions for sk in skeletons])
+    first = skeletons[0]
+    return [
+        wp.array(parents, dtype=int, device=device),
+        wp.array(rest - rest[:, parents], dtype=wp.vec3d, device=device),
+        wp.array(np.searchsorted(first.dof_bones, np.arange(N_BONES + 1)).astype(np.int32), dtype=int, device=device),
+        wp.array(first.dof_axes, dtype=wp.vec3d, device=device),
+    ]

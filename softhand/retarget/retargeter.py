@@ -309,7 +309,6 @@ class _FitSolver:
         sk = hand.skeleton
         self.device = device
         n_dofs = sk.n_dofs
-        starts = np.searchsorted(sk.dof_bones, np.arange(17)).astype(np.int32)
         tip_of_bone = np.full(N_BONES, -1)
         bone_from, bone_to = np.zeros(N_BONES, dtype=np.int32), np.zeros(N_BONES, dtype=np.int32)
         for k, digit in enumerate(TIP_ORDER):
@@ -323,13 +322,9 @@ class _FitSolver:
         shape = np.array([name.endswith(SHAPE_DOFS) for name in hand.dof_names[N_ROOT_DOFS:]])
         pose_weight = np.r_[[root_translation] * 3, [root_rotation] * 3, np.where(shape, shape_prior, pose_prior)]
         temporal_weight = np.r_[np.zeros(N_ROOT_DOFS), np.full(n_dofs - N_ROOT_DOFS, temporal)]
-        rest = sk.joint_positions
         arr = lambda a, dtype: wp.array(np.ascontiguousarray(a), dtype=dtype, device=device)  # noqa: E731
         self.model = [
-            arr(np.maximum(PARENTS, 0), int),
-            arr((rest - rest[np.maximum(PARENTS, 0)])[None], wp.vec3d),  # one skeleton's bone offsets (1, bones)
-            arr(starts, int),
-            arr(sk.dof_axes, wp.vec3d),
+            *kinematics.device_skeletons([sk], device),  # parents, bone offsets (1, bones), DOF starts, axes
             arr(sk.dof_bones, int),
             arr(tip_of_bone[sk.dof_bones], int),
             arr(sk.dof_limits[:, 0], wp.float64),

@@ -9,15 +9,15 @@ import numpy as np
 import warp as wp
 
 from softhand.hand.anthropometry import N_BONES
+from softhand.hand.kinematics import device_skeletons
 from softhand.hand.model import Hand
-from softhand.hand.skeleton import PARENTS
 from softhand.kernels.pose_targets import bone_targets
 
 
 class Control:
     """The target pose as the tracking springs use it: each bone's target centre of mass and its target
     axes (the columns of its target rotation), on the device. A step reads it at its start
-    (:meth:`NewtonSolver.step <softhand.sim.solver.NewtonSolver.step>`); :meth:`set` writes it.
+    (:meth:`NewtonSolver.step <softhand.sim.solver.NewtonSolver.step>`); :class:`PoseTargets` writes it from poses.
 
     Args:
         device: where the arrays live.
@@ -29,13 +29,6 @@ class Control:
         """(worlds N_BONES,) m, the bones' target centres of mass."""
         self.bone_axes = wp.zeros(3 * worlds * N_BONES, dtype=wp.vec3d, device=device)
         """(3 worlds N_BONES,) their target axes, bone by bone."""
-
-    def set(self, com: np.ndarray, rotations: np.ndarray) -> None:
-        """Targets from each bone's centre of mass ``com`` (worlds N_BONES, 3), m, and rotation
-        ``rotations`` (worlds N_BONES, 3, 3)."""
-        axes = np.transpose(rotations, (0, 2, 1)).reshape(-1, 3)  # R e_k for k = 0, 1, 2 (columns of R)
-        self.bone_com.assign(np.ascontiguousarray(com, dtype=np.float64))
-        self.bone_axes.assign(np.ascontiguousarray(axes, dtype=np.float64))
 
     def arrays(self) -> dict[str, wp.array]:
         """Its arrays by the names a :class:`~softhand.sim.state.State` keeps them under."""
@@ -58,15 +51,10 @@ class PoseTargets:
         for k, h in enumerate(hands[1:], start=1):
             if not (np.array_equal(h.skeleton.dof_axes, sk.dof_axes) and np.array_equal(h.skeleton.dof_bones, sk.dof_bones)):
                 raise ValueError(f"hand: world {k}'s skeleton has other joint axes or DOFs than world 0's; a batch's hands share one layout")
-        W, parents = len(hands), np.maximum(PARENTS, 0)
-        rest = np.stack([h.skeleton.joint_positions for h in hands])
-        array = lambda a, dtype: wp.array(np.ascontiguousarray(a), dtype=dtype, device=device)  # noqa: E731
+        W = len(hands)
         self._inputs = [
-            array(parents, int),
-            array(rest - rest[:, parents], wp.vec3d),
-            array(np.searchsorted(sk.dof_bones, np.arange(N_BONES + 1)), int),
-            array(sk.dof_axes, wp.vec3d),
-            array(joint_minus_com, wp.vec3d),
+            *device_skeletons([h.skeleton for h in hands], device),
+            wp.array(np.ascontiguousarray(joint_minus_com), dtype=wp.vec3d, device=device),
             wp.zeros((W, N_BONES), dtype=wp.mat33d, device=device),
             wp.zeros((W, N_BONES), dtype=wp.vec3d, device=device),
             wp.zeros((W, len(sk.dof_bones)), dtype=wp.vec3d, device=device),
