@@ -11,7 +11,7 @@ import warp as wp
 
 from . import MODULE_OPTIONS
 from .object_contact import HAND_CONTACTS
-from .worlds import thread_world
+from .worlds import WorldLayout, thread_world
 
 wp.set_module_options(MODULE_OPTIONS)
 
@@ -88,9 +88,7 @@ def carried_step(
     # Model:
     dt: wp.float64,
     extrapolation: wp.float64,
-    n_nodes: int,
-    world_nodes: int,
-    world_bodies: int,
+    layout: WorldLayout,
     # Data in:
     v_in: wp.array(dtype=wp.vec3d),
     vel_in: wp.array(dtype=wp.vec3d),
@@ -108,7 +106,8 @@ def carried_step(
     contacts of the skin (its world's ``contact_stats_in[world, HAND_CONTACTS]``), and 0 (the velocity
     only) if it had."""
     i = wp.tid()
-    w = thread_world(i, n_nodes, world_nodes, world_bodies)
+    n_nodes = layout.n_nodes
+    w = thread_world(layout, i)
     c = wp.where(contact_stats_in[w, HAND_CONTACTS] == wp.float64(0.0), extrapolation, wp.float64(0.0))
     if i < n_nodes:
         step_out[i] = dt * (v_in[i] + c * (v_in[i] - v_last_in[i]))
@@ -144,9 +143,7 @@ def step_state(
 @wp.kernel
 def apply_step(
     # Model:
-    n_nodes: int,
-    world_nodes: int,
-    world_bodies: int,
+    layout: WorldLayout,
     # Data in:
     x_in: wp.array(dtype=wp.vec3d),
     com_in: wp.array(dtype=wp.vec3d),
@@ -161,7 +158,7 @@ def apply_step(
 ):
     """The state ``y + alpha[world] step`` (:func:`step_state`), a thread per node and per body."""
     i = wp.tid()
-    step_state(i, x_in, com_in, rot_in, step, alpha[thread_world(i, n_nodes, world_nodes, world_bodies)], n_nodes, x_out, com_out, rot_out)
+    step_state(i, x_in, com_in, rot_in, step, alpha[thread_world(layout, i)], layout.n_nodes, x_out, com_out, rot_out)
 
 
 @wp.kernel

@@ -29,7 +29,7 @@ import warp as wp
 
 from . import MODULE_OPTIONS
 from .launch import MATVEC_BLOCK, UPDATE_ROWS, is_cuda
-from .worlds import block_world, first_block
+from .worlds import WorldLayout, block_world, first_block, world_layout
 
 wp.set_module_options(MODULE_OPTIONS)
 
@@ -60,16 +60,14 @@ def gather_blocks(
     source_order: wp.array(dtype=int),
     source_values: wp.array(dtype=wp.mat33d),
     columns: wp.array(dtype=int),
-    n_nodes: int,
-    world_nodes: int,
-    world_bodies: int,
+    layout: WorldLayout,
     due_in: wp.array(dtype=int),
     values_out: wp.array(dtype=wp.mat33d),
 ):
     """Refill a BSR matrix of fixed pattern: block k is the sum of the sources listed for it, in the
     worlds ``due_in`` (a block's world is its column's, kernels/worlds.py)."""
     k = wp.tid()
-    if due_in[block_world(columns[k], n_nodes, world_nodes, world_bodies)] != 0:
+    if due_in[block_world(layout, columns[k])] != 0:
         values_out[k] = sum_of_sources(dest_offsets, source_order, source_values, k, 0, 1)
 
 
@@ -79,15 +77,13 @@ def gather_blocks_lanes(
     source_order: wp.array(dtype=int),
     source_values: wp.array(dtype=wp.mat33d),
     columns: wp.array(dtype=int),
-    n_nodes: int,
-    world_nodes: int,
-    world_bodies: int,
+    layout: WorldLayout,
     due_in: wp.array(dtype=int),
     values_out: wp.array(dtype=wp.mat33d),
 ):
     """:func:`gather_blocks` with a block of threads per matrix block (``wp.launch_tiled``)."""
     k, lane = wp.tid()
-    if due_in[block_world(columns[k], n_nodes, world_nodes, world_bodies)] == 0:
+    if due_in[block_world(layout, columns[k])] == 0:
         return  # the whole thread block: it is one matrix block's
     total = wp.tile_sum(wp.tile(sum_of_sources(dest_offsets, source_order, source_values, k, lane, wp.block_dim()), preserve_type=True))[0]
     if lane == 0:
@@ -112,36 +108,15 @@ def row_times(offsets: wp.array(dtype=int), columns: wp.array(dtype=int), values
     return acc
 
 
-@wp.struct
-class RowWorlds:
-    """How the rows of a batch's system split into worlds (kernels/worlds.py): ``n_nodes`` node rows
-    (``world_nodes`` a world), then two rows per body (``world_bodies`` a world)."""
-
-    n_nodes: int
-    world_nodes: int
-    world_bodies: int
-
-
 @wp.func
-def row_world(worlds: RowWorlds, i: int) -> int:
-    return block_world(i, worlds.n_nodes, worlds.world_nodes, worlds.world_bodies)
-
-
-@wp.func
-def is_first_row(worlds: RowWorlds, i: int) -> bool:
-    """Whether row ``i`` is its world's first: its thread does the world's bookkeeping."""
-    return first_block(i, worlds.n_nodes, worlds.world_nodes)
-
-
-@wp.func
-def uniform_world(worlds: RowWorlds, first: int, count: int, n: int) -> int:
+def uniform_world(layout: WorldLayout, first: int, count: int, n: int) -> int:
     """The world of rows ``first .. first + count - 1`` (those below ``n``) if they are all one
     world's, else -1: a thread block of one world sums its rows before one atomic add. World order
     rises within the node rows and within the body rows but starts again where the body rows begin,
     so a block across that boundary is never taken as one world's (its ends may share a world)."""
     last = wp.min(first + count, n) - 1
-    w = row_world(worlds, first)
-    if last < first or row_world(worlds, last) != w or (first < worlds.n_nodes and last >= worlds.n_nodes):
+    w = block_world(layout, first)
+    if last < first or block_world(layout, last) != w or (first < layout.n_nodes and last >= layout.n_nodes):
         return -1
     return w
 
@@ -174,7 +149,7 @@ def cg_matvec(
     columns: wp.array(dtype=int),
     values: wp.array(dtype=wp.mat33d),
     u: wp.array(dtype=wp.vec3d),
-    worlds: RowWorlds,
+    layout: WorldLayout,
     scalars: wp.array2d(dtype=wp.float64),
     counters: wp.array2d(dtype=int),
     loop: wp.array(dtype=int),
@@ -184,13 +159,13 @@ def cg_matvec(
     closes the world's iteration (:func:`close_iteration`); nothing in a world whose CG has stopped
     (``CG_ACTIVE``)."""
     i = wp.tid()
-    w = row_world(worlds, i)
+    w = block_world(layout, i)
     if counters[CG_ACTIVE, w] == 0:
         return
     row = row_times(offsets, columns, values, u, i, 0, 1)
     w_out[i] = row
     wp.atomic_add(scalars, slot(counters[CG_ITER_MATVEC, w] + 1) + DELTA, w, wp.dot(u[i], row))
-    if is_first_row(worlds, i):
+    if first_block(layout, i):
         close_iteration(scalars, counters, w, loop)
 
 
@@ -209,14 +184,14 @@ def matvec_rows_kernel(rows: int, lanes: int):
         columns: wp.array(dtype=int),
         values: wp.array(dtype=wp.mat33d),
         u: wp.array(dtype=wp.vec3d),
-        worlds: RowWorlds,
+        layout: WorldLayout,
         scalars: wp.array2d(dtype=wp.float64),
         counters: wp.array2d(dtype=int),
         loop: wp.array(dtype=int),
         w_out: wp.array(dtype=wp.vec3d),
     ):
         block, thread = wp.tid()
-        uniform = uniform_world(worlds, block * rows, rows, n)
+        uniform = uniform_world(layout, block * rows, rows, n)
         if uniform >= 0:
             if counters[CG_ACTIVE, uniform] == 0:
                 return  # the whole thread block: one world's, stopped
@@ -226,7 +201,7 @@ def matvec_rows_kernel(rows: int, lanes: int):
         w = int(-1)
         go = False
         if i < n:
-            w = row_world(worlds, i)
+            w = block_world(layout, i)
             go = counters[CG_ACTIVE, w] != 0
         part = wp.vec3d()
         if go:
@@ -243,7 +218,7 @@ def matvec_rows_kernel(rows: int, lanes: int):
         elif lane == 0 and go:
             wp.atomic_add(scalars, slot(counters[CG_ITER_MATVEC, w] + 1) + DELTA, w, uw)
         if lane == 0 and go:
-            if is_first_row(worlds, i):
+            if first_block(layout, i):
                 close_iteration(scalars, counters, w, loop)
 
     return cg_matvec_rows
@@ -253,14 +228,14 @@ def matvec_rows_kernel(rows: int, lanes: int):
 def invert_blocks(
     values: wp.array(dtype=wp.mat33d),
     diag_index: wp.array(dtype=int),
-    worlds: RowWorlds,
+    layout: WorldLayout,
     due_in: wp.array(dtype=int),
     inv_out: wp.array(dtype=wp.mat33d),
 ):
     """Block-Jacobi preconditioner: the inverse of each 3x3 diagonal block (identity if singular), in
     the worlds ``due_in``."""
     i = wp.tid()
-    if due_in[row_world(worlds, i)] == 0:
+    if due_in[block_world(layout, i)] == 0:
         return
     D = values[diag_index[i]]
     if wp.abs(wp.determinant(D)) > wp.float64(1e-300):
@@ -270,7 +245,7 @@ def invert_blocks(
 
 
 @wp.func
-def add_row_sums(worlds: RowWorlds, uniform: int, lane: int, go: bool, w: int, sums: wp.vec2d, scalars: wp.array2d(dtype=wp.float64), first: int):
+def add_row_sums(layout: WorldLayout, uniform: int, lane: int, go: bool, w: int, sums: wp.vec2d, scalars: wp.array2d(dtype=wp.float64), first: int):
     """Add a tiled launch's (r.u, r.r) into the sums at row ``first`` (GAMMA then RR): the block's
     total once (its thread 0, ``uniform`` >= 0 its one world) or, in a block across worlds, each row's own."""
     total = wp.tile_sum(wp.tile(sums, preserve_type=True))[0]
@@ -288,7 +263,7 @@ def cg_begin(
     n: int,
     grad: wp.array(dtype=wp.vec3d),
     precond: wp.array(dtype=wp.mat33d),
-    worlds: RowWorlds,
+    layout: WorldLayout,
     active_in: wp.array(dtype=int),
     scalars: wp.array2d(dtype=wp.float64),
     counters: wp.array2d(dtype=int),
@@ -305,12 +280,12 @@ def cg_begin(
     active, counts it in ``loop[0]`` (zero before). The mat-vec that follows gives w = A u and u.w."""
     block, lane = wp.tid()
     i = block * wp.block_dim() + lane
-    uniform = uniform_world(worlds, block * wp.block_dim(), wp.block_dim(), n)
+    uniform = uniform_world(layout, block * wp.block_dim(), wp.block_dim(), n)
     sums = wp.vec2d()
     w = int(-1)
     go = False
     if i < n:
-        w = row_world(worlds, i)
+        w = block_world(layout, i)
         go = active_in[w] != 0
     if go:
         r = -grad[i]
@@ -321,9 +296,9 @@ def cg_begin(
         p_out[i] = wp.vec3d()
         s_out[i] = wp.vec3d()
         sums = wp.vec2d(wp.dot(r, u), wp.dot(r, r))
-    add_row_sums(worlds, uniform, lane, go, w, sums, scalars, slot(0))
+    add_row_sums(layout, uniform, lane, go, w, sums, scalars, slot(0))
     if i < n:
-        if is_first_row(worlds, i):
+        if first_block(layout, i):
             counters[CG_ITER_MATVEC, w] = -1
             counters[CG_BREAKDOWN, w] = 0
             counters[CG_ACTIVE, w] = wp.where(go, 1, 0)
@@ -333,11 +308,11 @@ def cg_begin(
 
 
 @wp.func
-def update_active(worlds: RowWorlds, i: int, w: int, counters: wp.array2d(dtype=int)) -> bool:
+def update_active(layout: WorldLayout, i: int, w: int, counters: wp.array2d(dtype=int)) -> bool:
     """Whether world ``w``'s CG goes on (``CG_CONTINUE``, which its last mat-vec set); its first row
     passes it on to the mat-vec that follows in ``CG_ACTIVE``."""
     go = counters[CG_CONTINUE, w] != 0
-    if is_first_row(worlds, i):
+    if first_block(layout, i):
         counters[CG_ACTIVE, w] = wp.where(go, 1, 0)
     return go
 
@@ -402,7 +377,7 @@ def update_row(
 @wp.kernel
 def cg_update(
     precond: wp.array(dtype=wp.mat33d),
-    worlds: RowWorlds,
+    layout: WorldLayout,
     scalars: wp.array2d(dtype=wp.float64),
     counters: wp.array2d(dtype=int),
     w_vec: wp.array(dtype=wp.vec3d),
@@ -415,10 +390,10 @@ def cg_update(
     """One CG step (:func:`update_row`), a thread per row of the worlds whose CG goes on; the new r.u
     and r.r into the world's next iteration's sums."""
     i = wp.tid()
-    w = row_world(worlds, i)
-    if not update_active(worlds, i, w, counters):
+    w = block_world(layout, i)
+    if not update_active(layout, i, w, counters):
         return
-    sums = update_row(i, w, is_first_row(worlds, i), precond, scalars, counters, w_vec, x, r, u, p, s)
+    sums = update_row(i, w, first_block(layout, i), precond, scalars, counters, w_vec, x, r, u, p, s)
     nxt = slot(counters[CG_ITER, w] + 1)
     wp.atomic_add(scalars, nxt + GAMMA, w, sums[0])
     wp.atomic_add(scalars, nxt + RR, w, sums[1])
@@ -428,7 +403,7 @@ def cg_update(
 def cg_update_lanes(
     n: int,
     precond: wp.array(dtype=wp.mat33d),
-    worlds: RowWorlds,
+    layout: WorldLayout,
     scalars: wp.array2d(dtype=wp.float64),
     counters: wp.array2d(dtype=int),
     w_vec: wp.array(dtype=wp.vec3d),
@@ -442,32 +417,32 @@ def cg_update_lanes(
     one world (``wp.launch_tiled``)."""
     block, lane = wp.tid()
     i = block * wp.block_dim() + lane
-    uniform = uniform_world(worlds, block * wp.block_dim(), wp.block_dim(), n)
+    uniform = uniform_world(layout, block * wp.block_dim(), wp.block_dim(), n)
     if uniform >= 0:
         if counters[CG_CONTINUE, uniform] == 0:
-            if i < n and is_first_row(worlds, i):
+            if i < n and first_block(layout, i):
                 counters[CG_ACTIVE, uniform] = 0
             return  # the whole thread block: one world's, stopped
     w = int(-1)
     go = False
     if i < n:
-        w = row_world(worlds, i)
-        go = update_active(worlds, i, w, counters)
+        w = block_world(layout, i)
+        go = update_active(layout, i, w, counters)
     sums = wp.vec2d()
     if go:
-        sums = update_row(i, w, is_first_row(worlds, i), precond, scalars, counters, w_vec, x, r, u, p, s)
+        sums = update_row(i, w, first_block(layout, i), precond, scalars, counters, w_vec, x, r, u, p, s)
     first = 0
     if uniform >= 0:
         first = slot(counters[CG_ITER, uniform] + 1)
     elif go:
         first = slot(counters[CG_ITER, w] + 1)
-    add_row_sums(worlds, uniform, lane, go, w, sums, scalars, first)
+    add_row_sums(layout, uniform, lane, go, w, sums, scalars, first)
 
 
 class BlockCG:
     """The device buffers and launch sequence of one preconditioned CG solve, ``A x = -grad``, per
-    world of a batch (a row per scalar, a column per world; ``worlds`` splits the rows,
-    :class:`RowWorlds`; one world by default).
+    world of a batch (a row per scalar, a column per world; ``layout`` splits the rows into worlds,
+    one world by default).
 
     ``counters[CG_TOTAL]`` sums the iterations over solves until the caller zeroes it. All decisions
     are made on the device, so :meth:`launch` can be captured in a graph. ``matvec_lanes`` is the CUDA
@@ -476,15 +451,12 @@ class BlockCG:
 
     def __init__(
         self, n_blocks: int, max_iterations: int, tolerance: float, device, matvec_lanes: int = 32, unroll: int = 1,
-        worlds: "RowWorlds | None" = None, count: int = 1,
+        layout: "WorldLayout | None" = None, count: int = 1,
     ) -> None:  # fmt: skip
         self.device = device
         self.matvec_lanes = matvec_lanes
         self.unroll = unroll
-        if worlds is None:
-            worlds = RowWorlds()
-            worlds.n_nodes, worlds.world_nodes, worlds.world_bodies = n_blocks, n_blocks, 1
-        self.worlds = worlds
+        self.layout = world_layout(n_blocks, n_blocks, 1) if layout is None else layout
         self.r, self.u, self.w, self.p, self.s = (wp.zeros(n_blocks, dtype=wp.vec3d, device=device) for _ in range(5))
         scalars = np.zeros((N_CG_SCALARS, count))
         scalars[TOL2] = tolerance**2
@@ -497,7 +469,7 @@ class BlockCG:
         self.all_worlds = wp.ones(count, dtype=int, device=device)
 
     def _matvec(self, A) -> None:
-        inputs = [A.offsets, A.columns, A.values, self.u, self.worlds, self.scalars, self.counters, self.loop, self.w]
+        inputs = [A.offsets, A.columns, A.values, self.u, self.layout, self.scalars, self.counters, self.loop, self.w]
         if is_cuda(self.device):
             lanes = self.matvec_lanes
             rows = max(1, MATVEC_BLOCK // lanes)
@@ -508,7 +480,7 @@ class BlockCG:
 
     def _iteration(self, A, precond: wp.array, x: wp.array) -> None:
         n = A.nrow
-        vectors = [precond, self.worlds, self.scalars, self.counters, self.w, x, self.r, self.u, self.p, self.s]
+        vectors = [precond, self.layout, self.scalars, self.counters, self.w, x, self.r, self.u, self.p, self.s]
         # The CPU keeps the plain kernel: the tiled one runs a thread per block there, which is slower.
         if is_cuda(self.device):
             wp.launch_tiled(cg_update_lanes, dim=[(n + UPDATE_ROWS - 1) // UPDATE_ROWS], inputs=[n, *vectors], block_dim=UPDATE_ROWS, device=self.device)
@@ -527,7 +499,7 @@ class BlockCG:
         n = A.nrow
         rows = UPDATE_ROWS if is_cuda(self.device) else 1
         active = self.all_worlds if active is None else active
-        inputs = [n, grad, precond, self.worlds, active, self.scalars, self.counters, self.loop, x, self.r, self.u, self.p, self.s]
+        inputs = [n, grad, precond, self.layout, active, self.scalars, self.counters, self.loop, x, self.r, self.u, self.p, self.s]
         wp.launch_tiled(cg_begin, dim=[(n + rows - 1) // rows], inputs=inputs, block_dim=rows, device=self.device)
         self._matvec(A)
         wp.capture_while(self.loop, lambda: self._loop_body(A, precond, x))

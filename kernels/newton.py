@@ -18,7 +18,7 @@ import warp as wp
 from . import MODULE_OPTIONS
 from .integrator import step_state
 from .object_contact import HAND_CONTACTS
-from .worlds import N_BONES, thread_world
+from .worlds import N_BONES, WorldLayout, thread_world
 
 wp.set_module_options(MODULE_OPTIONS)
 
@@ -130,9 +130,7 @@ def trial_state(
     com: wp.array(dtype=wp.vec3d),
     rot: wp.array(dtype=wp.mat33d),
     step: wp.array(dtype=wp.vec3d),
-    n_nodes: int,
-    world_nodes: int,
-    world_bodies: int,
+    layout: WorldLayout,
     x_out: wp.array(dtype=wp.vec3d),
     com_out: wp.array(dtype=wp.vec3d),
     rot_out: wp.array(dtype=wp.mat33d),
@@ -141,7 +139,8 @@ def trial_state(
     per node and per body of the worlds still line-searching; on a world's first trial also the slope
     grad . step into its ``ls[SLOPE]``."""
     i = wp.tid()
-    w = thread_world(i, n_nodes, world_nodes, world_bodies)
+    n_nodes = layout.n_nodes
+    w = thread_world(layout, i)
     if nt[LS_CONTINUE, w] == 0:
         return
     step_state(i, x, com, rot, step, ls[ALPHA, w], n_nodes, x_out, com_out, rot_out)
@@ -155,13 +154,14 @@ def trial_state(
 
 
 @wp.func
-def scaled_length(step: wp.array(dtype=wp.vec3d), k: int, n_nodes: int, world_bodies: int) -> wp.float64:
+def scaled_length(step: wp.array(dtype=wp.vec3d), k: int, layout: WorldLayout) -> wp.float64:
     """|step[k]| in residual units (m): rotation blocks count ROTATION_SCALE m/rad, objects' OBJECT_SCALE times."""
     scale = wp.float64(1.0)
-    if k >= n_nodes:
-        if (k - n_nodes) % 2 == 1:
+    b = k - layout.n_nodes
+    if b >= 0:
+        if b % 2 == 1:
             scale = wp.float64(ROTATION_SCALE)
-        if ((k - n_nodes) // 2) % world_bodies >= N_BONES:
+        if (b // 2) % layout.world_bodies >= N_BONES:
             scale = scale * wp.float64(OBJECT_SCALE)
     return scale * wp.length(step[k])
 
@@ -171,9 +171,7 @@ def accept_trial(
     ls: wp.array2d(dtype=wp.float64),
     nt: wp.array2d(dtype=int),
     step: wp.array(dtype=wp.vec3d),
-    n_nodes: int,
-    world_nodes: int,
-    world_bodies: int,
+    layout: WorldLayout,
     x_trial: wp.array(dtype=wp.vec3d),
     com_trial: wp.array(dtype=wp.vec3d),
     rot_trial: wp.array(dtype=wp.mat33d),
@@ -187,17 +185,18 @@ def accept_trial(
     becomes the current one if it was accepted. Thread 0 zeroes ``loop[LOOP_MATRIX]`` for
     :func:`newton_decide`."""
     i = wp.tid()
+    n_nodes = layout.n_nodes
     if i == 0:
         loop[LOOP_MATRIX] = 0
-    w = thread_world(i, n_nodes, world_nodes, world_bodies)
+    w = thread_world(layout, i)
     if nt[N_CONTINUE, w] == 0:
         return
     alpha = ls[ALPHA, w]
     if i < n_nodes:
-        wp.atomic_max(ls, RESIDUAL, w, alpha * scaled_length(step, i, n_nodes, world_bodies))
+        wp.atomic_max(ls, RESIDUAL, w, alpha * scaled_length(step, i, layout))
     else:
         k = n_nodes + 2 * (i - n_nodes)
-        wp.atomic_max(ls, RESIDUAL, w, alpha * wp.max(scaled_length(step, k, n_nodes, world_bodies), scaled_length(step, k + 1, n_nodes, world_bodies)))
+        wp.atomic_max(ls, RESIDUAL, w, alpha * wp.max(scaled_length(step, k, layout), scaled_length(step, k + 1, layout)))
     if nt[ACCEPTED, w] == 0:
         return
     if i < n_nodes:
@@ -254,9 +253,7 @@ def newton_decide(
 @wp.kernel
 def keep_better_start(
     ls: wp.array2d(dtype=wp.float64),
-    n_nodes: int,
-    world_nodes: int,
-    world_bodies: int,
+    layout: WorldLayout,
     x_prev: wp.array(dtype=wp.vec3d),
     com_prev: wp.array(dtype=wp.vec3d),
     rot_prev: wp.array(dtype=wp.mat33d),
@@ -269,10 +266,11 @@ def keep_better_start(
     its energy (in E_TRIAL) is lower than the carried one's (in E0): after a violent frame the carried
     state can overshoot far. Thread 0 zeroes the ``loop`` counts for :func:`newton_begin`."""
     i = wp.tid()
+    n_nodes = layout.n_nodes
     if i == 0:
         for k in range(N_LOOP_COUNTS):
             loop[k] = 0
-    w = thread_world(i, n_nodes, world_nodes, world_bodies)
+    w = thread_world(layout, i)
     if ls[E_TRIAL, w] >= ls[E0, w]:
         return
     if i < n_nodes:

@@ -35,23 +35,40 @@ def object_index(body: int, world_bodies: int) -> int:
     return w * (world_bodies - N_BONES) + body - w * world_bodies - N_BONES
 
 
+@wp.struct
+class WorldLayout:
+    """How a batch's arrays of unknowns split into worlds: ``n_nodes`` skin nodes (``world_nodes`` a
+    world), then the bodies (``world_bodies`` a world), each two unknown blocks (translation, rotation)."""
+
+    n_nodes: int
+    world_nodes: int
+    world_bodies: int
+
+
+def world_layout(n_nodes: int, world_nodes: int, world_bodies: int) -> WorldLayout:
+    """A :class:`WorldLayout` with these sizes."""
+    layout = WorldLayout()
+    layout.n_nodes, layout.world_nodes, layout.world_bodies = n_nodes, world_nodes, world_bodies
+    return layout
+
+
 @wp.func
-def thread_world(i: int, n_nodes: int, world_nodes: int, world_bodies: int) -> int:
+def thread_world(layout: WorldLayout, i: int) -> int:
     """The world of thread ``i`` of a launch with a thread per node (``i < n_nodes``) then per body."""
-    if i < n_nodes:
-        return i // world_nodes
-    return (i - n_nodes) // world_bodies
+    if i < layout.n_nodes:
+        return i // layout.world_nodes
+    return (i - layout.n_nodes) // layout.world_bodies
 
 
 @wp.func
-def block_world(k: int, n_nodes: int, world_nodes: int, world_bodies: int) -> int:
+def block_world(layout: WorldLayout, k: int) -> int:
     """The world of unknown block ``k`` (a node's, or a body's translation or rotation)."""
-    if k < n_nodes:
-        return k // world_nodes
-    return (k - n_nodes) // (2 * world_bodies)
+    if k < layout.n_nodes:
+        return k // layout.world_nodes
+    return (k - layout.n_nodes) // (2 * layout.world_bodies)
 
 
 @wp.func
-def first_block(k: int, n_nodes: int, world_nodes: int) -> bool:
+def first_block(layout: WorldLayout, k: int) -> bool:
     """Whether block ``k`` is its world's first (its first node's), where the world's bookkeeping is done."""
-    return k < n_nodes and k % world_nodes == 0
+    return k < layout.n_nodes and k % layout.world_nodes == 0

@@ -5,7 +5,7 @@ import pytest
 import warp as wp
 import warp.sparse as wsp
 
-from softhand.kernels import launch, linalg
+from softhand.kernels import launch, linalg, worlds
 
 DEV = "cpu"
 
@@ -35,11 +35,9 @@ def bsr(n_blocks, rows, cols, blocks):
     return A
 
 
-def one_world(n_rows: int) -> linalg.RowWorlds:
+def one_world(n_rows: int) -> worlds.WorldLayout:
     """The rows of a one-world system: every row a node's, one world of them."""
-    worlds = linalg.RowWorlds()
-    worlds.n_nodes, worlds.world_nodes, worlds.world_bodies = n_rows, n_rows, 1
-    return worlds
+    return worlds.world_layout(n_rows, n_rows, 1)
 
 
 def ones(n: int = 1) -> wp.array:
@@ -127,21 +125,19 @@ def worlds_system(W: int, world_nodes: int, world_bodies: int):
     rows, cols, n = np.concatenate(rows).astype(np.int32), np.concatenate(cols).astype(np.int32), n_nodes + 2 * W * world_bodies
     A = bsr(n, rows, cols, np.concatenate(blocks))
     _, _, diag = linalg.refill_plan(rows, cols, A.offsets.numpy()[: n + 1], A.columns.numpy()[: A.nnz])
-    worlds = linalg.RowWorlds()
-    worlds.n_nodes, worlds.world_nodes, worlds.world_bodies = n_nodes, world_nodes, world_bodies
-    return A, wp.array(diag, dtype=int, device=DEV), worlds
+    return A, wp.array(diag, dtype=int, device=DEV), worlds.world_layout(n_nodes, world_nodes, world_bodies)
 
 
 @pytest.mark.skipif(not hasattr(wp.config, "enable_cpu_blocks"), reason="this Warp runs a CPU thread block as one thread")
-@pytest.mark.parametrize("layout", [(2, 40, 1), (5, 12, 3), (4, 64, 16)])
-def test_the_cuda_kernels_on_cpu_thread_blocks_solve_each_world_as_the_plain_kernels(layout, monkeypatch):
+@pytest.mark.parametrize("sizes", [(2, 40, 1), (5, 12, 3), (4, 64, 16)])
+def test_the_cuda_kernels_on_cpu_thread_blocks_solve_each_world_as_the_plain_kernels(sizes, monkeypatch):
     """The CUDA path of BlockCG (tiled begin, update and mat-vec; a block of one world sums before one
     atomic add, a block across worlds adds row by row, a stopped world's blocks return) run on the CPU
     with real thread blocks (``wp.config.enable_cpu_blocks``), against the plain CPU kernels: the same
     iterations per world and x to 1e-12. Worlds stop at other tolerances and budgets, one is inactive;
     in (2, 40, 1) a 32-row block runs from world 0's nodes through world 1's to world 0's body rows."""
-    W, world_nodes, world_bodies = layout
-    A, diag, worlds = worlds_system(*layout)
+    W, world_nodes, world_bodies = sizes
+    A, diag, layout = worlds_system(*sizes)
     n = A.nrow
     rhs = wp.array(np.random.default_rng(4).normal(size=(n, 3)), dtype=wp.vec3d, device=DEV)
     active = np.ones(W, dtype=np.int32)
@@ -151,8 +147,8 @@ def test_the_cuda_kernels_on_cpu_thread_blocks_solve_each_world_as_the_plain_ker
         monkeypatch.setattr(linalg, "is_cuda", lambda device: cuda_path)
         monkeypatch.setattr(wp.config, "enable_cpu_blocks", cuda_path)
         precond = wp.zeros(n, dtype=wp.mat33d, device=DEV)
-        wp.launch(linalg.invert_blocks, n, [A.values, diag, worlds, ones(W), precond], device=DEV, block_dim=1)
-        cg = linalg.BlockCG(n, 40, 1e-2, DEV, matvec_lanes=32, worlds=worlds, count=W)
+        wp.launch(linalg.invert_blocks, n, [A.values, diag, layout, ones(W), precond], device=DEV, block_dim=1)
+        cg = linalg.BlockCG(n, 40, 1e-2, DEV, matvec_lanes=32, layout=layout, count=W)
         scalars, counters = cg.scalars.numpy(), cg.counters.numpy()
         scalars[linalg.TOL2] = 10.0 ** (-2.0 * (2 + np.arange(W) % 4))
         counters[linalg.CG_MAX] = 6 + 5 * np.arange(W)[::-1]
@@ -168,7 +164,7 @@ def test_the_cuda_kernels_on_cpu_thread_blocks_solve_each_world_as_the_plain_ker
     assert len(set(want_iterations[active == 1])) > 1, "the worlds stop at different iterations"
     np.testing.assert_allclose(got_x, want_x, rtol=0, atol=1e-12 * np.abs(want_x).max())
     if not active[-1]:
-        idle = np.r_[(W - 1) * world_nodes : W * world_nodes, worlds.n_nodes + 2 * (W - 1) * world_bodies : n]
+        idle = np.r_[(W - 1) * world_nodes : W * world_nodes, layout.n_nodes + 2 * (W - 1) * world_bodies : n]
         assert np.all(got_x[idle] == 7.0), "the inactive world's x is left as it was"
 
 
@@ -187,7 +183,7 @@ def test_refill_gathers_every_source_block_into_its_place(kernel):
     dest, order, diag = linalg.refill_plan(src_rows, src_cols, A.offsets.numpy()[:26], A.columns.numpy()[:nnz])
     out = wp.zeros(nnz, dtype=wp.mat33d, device=DEV)
     inputs = [wp.array(dest, dtype=int, device=DEV), wp.array(order, dtype=int, device=DEV), wp.array(src_blocks, dtype=wp.mat33d, device=DEV)]
-    inputs += [A.columns, 25, 25, 1, ones(), out]  # one world of 25 node blocks
+    inputs += [A.columns, one_world(25), ones(), out]
     if kernel == "gather_blocks_lanes":  # on the CPU a tiled launch has one thread per block
         wp.launch_tiled(linalg.gather_blocks_lanes, dim=[nnz], inputs=inputs, block_dim=8, device=DEV)
     else:

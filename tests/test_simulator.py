@@ -6,7 +6,7 @@ import warp as wp
 
 import softhand as sh
 from softhand.hand.kinematics import joint_angles
-from softhand.kernels import integrator, newton
+from softhand.kernels import integrator, newton, worlds
 from softhand.study.bench import fist_pose
 
 
@@ -183,7 +183,7 @@ def test_newton_starts_at_the_last_frames_acceleration_without_skin_contacts():
         step = wp.zeros(n_nodes + 2 * n_bodies, dtype=wp.vec3d, device="cpu")
         arrays = [wp.array(a, dtype=wp.vec3d, device="cpu") for a in (v, vel, omega, v_last, vel_last, omega_last)]
         stats = wp.array([[0.0, contacts, 0.0, skin_contacts]], dtype=wp.float64, device="cpu")  # one world
-        wp.launch(integrator.carried_step, n_nodes + n_bodies, [h, 1.0, n_nodes, n_nodes, n_bodies, *arrays, stats, step], device="cpu")
+        wp.launch(integrator.carried_step, n_nodes + n_bodies, [h, 1.0, worlds.world_layout(n_nodes, n_nodes, n_bodies), *arrays, stats, step], device="cpu")
         want = np.concatenate([h * (v + c * (v - v_last)), h * (vel + c * (vel - vel_last)), h * (omega + c * (omega - omega_last))])
         np.testing.assert_allclose(step.numpy(), want, rtol=1e-14)
 

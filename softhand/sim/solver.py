@@ -18,7 +18,7 @@ import warp as wp
 import warp.sparse as wsp
 
 from softhand.checks import integer, number
-from softhand.kernels import integrator, launch, linalg, newton
+from softhand.kernels import integrator, launch, linalg, newton, worlds
 from softhand.sim.control import Control
 from softhand.sim.model import HandModel
 from softhand.sim.step_state import StepState
@@ -112,7 +112,7 @@ class NewtonSolver:
         n, nb = model.n_nodes, len(model.bodies.mass)
         self.n_nodes, self.n_bodies, self.n_blocks = n, nb, model.n_blocks
         self.worlds = model.worlds
-        self._world_layout = [n, model.world_nodes, model.world_bodies]
+        self.layout = worlds.world_layout(n, model.world_nodes, model.world_bodies)
         self.ctx = TermContext(model, d, launch.element_block(d), float(floor), float(friction_eps), float(contact_stiffness))
         self.terms: list[EnergyTerm] = build_terms(self.ctx)
         self._energy_terms = energy_terms(self.terms, d, model.worlds)
@@ -198,9 +198,7 @@ class NewtonSolver:
         # CUDA threads per row: the rows of objects in contact scenes are ten times the hand's longest.
         self.gather_lanes = launch.lanes_for(int(np.diff(dest_offsets).max()), 12, 8, 128)
         matvec_lanes = launch.lanes_for(int(np.diff(row_offsets).max()), 6, 32, 256)
-        self.row_worlds = linalg.RowWorlds()
-        self.row_worlds.n_nodes, self.row_worlds.world_nodes, self.row_worlds.world_bodies = self._world_layout
-        self.cg = linalg.BlockCG(self.n_blocks, settings.max_cg, settings.cg_tol, d, matvec_lanes, CG_UNROLL, self.row_worlds, self.worlds)
+        self.cg = linalg.BlockCG(self.n_blocks, settings.max_cg, settings.cg_tol, d, matvec_lanes, CG_UNROLL, self.layout, self.worlds)
 
     def _row(self, k: int) -> wp.array:
         """Row ``k`` of the Newton counters (kernels/newton.py): an int per world."""
@@ -223,11 +221,11 @@ class NewtonSolver:
         self.grad.zero_()
         for t in self.terms:
             t.add_gradient(s.x, s.com, s.rot, s.lagged, active, due, self.grad)
-        inputs = [self.dest_offsets, self.source_order, self.hess_values, A.columns, *self._world_layout, due, A.values]
+        inputs = [self.dest_offsets, self.source_order, self.hess_values, A.columns, self.layout, due, A.values]
         linalg.launch_rows(linalg.gather_blocks, linalg.gather_blocks_lanes, self.nnz, inputs, self.gather_lanes, d)
         for t in self.terms:
             t.add_to_matrix(s.x, s.com, s.rot, s.lagged, active, due, self.grad, A)
-        wp.launch(linalg.invert_blocks, self.n_blocks, [A.values, self.diag_index, self.row_worlds, due, self.precond], device=d)
+        wp.launch(linalg.invert_blocks, self.n_blocks, [A.values, self.diag_index, self.layout, due, self.precond], device=d)
 
     def _lagged_system(self) -> None:
         """Gradient at the current iterate; matrix and preconditioner kept from an earlier iteration."""
@@ -247,7 +245,7 @@ class NewtonSolver:
         wp.launch(
             newton.trial_state,
             self.n_nodes + self.n_bodies,
-            [self.ls, self.nt, self.grad, s.x, s.com, s.rot, self.direction, *self._world_layout, self.x_trial, self.com_trial, self.rot_trial],
+            [self.ls, self.nt, self.grad, s.x, s.com, s.rot, self.direction, self.layout, self.x_trial, self.com_trial, self.rot_trial],
             device=d,
         )
         self._energy(self.x_trial, self.com_trial, self.rot_trial, newton.E_TRIAL, self._row(newton.LS_CONTINUE))
@@ -265,7 +263,7 @@ class NewtonSolver:
         wp.launch(
             newton.accept_trial,
             self.n_nodes + self.n_bodies,
-            [self.ls, self.nt, self.direction, *self._world_layout, self.x_trial, self.com_trial, self.rot_trial, s.x, s.com, s.rot, self.loop],
+            [self.ls, self.nt, self.direction, self.layout, self.x_trial, self.com_trial, self.rot_trial, s.x, s.com, s.rot, self.loop],
             device=d,
         )
         # Whether the matrix is due depends on the contacts of the frame before (the state stepped from).
@@ -321,7 +319,7 @@ class NewtonSolver:
             integrator.carried_step,
             n + self.n_bodies,
             [
-                dt, float(self.settings.start_extrapolation), *self._world_layout, s0.v, s0.vel, s0.omega, s0.v_last,
+                dt, float(self.settings.start_extrapolation), self.layout, s0.v, s0.vel, s0.omega, s0.v_last,
                 s0.vel_last, s0.omega_last, s0.contact_stats, self.direction,
             ],  # fmt: skip
             device=d,
@@ -332,14 +330,14 @@ class NewtonSolver:
         wp.launch(
             integrator.apply_step,
             n + self.n_bodies,
-            [*self._world_layout, s0.x, s0.com, s0.rot, self.direction, self.ls[newton.ALPHA], s1.x, s1.com, s1.rot],
+            [self.layout, s0.x, s0.com, s0.rot, self.direction, self.ls[newton.ALPHA], s1.x, s1.com, s1.rot],
             device=d,
         )
         self.cg.counters[linalg.CG_TOTAL].zero_()
         self.ls[newton.E0 : newton.E_TRIAL + 1].zero_()
         self._energy(s1.x, s1.com, s1.rot, newton.E0, every)
         self._energy(s0.x, s0.com, s0.rot, newton.E_TRIAL, every)
-        inputs = [self.ls, *self._world_layout, s0.x, s0.com, s0.rot, s1.x, s1.com, s1.rot, self.loop]
+        inputs = [self.ls, self.layout, s0.x, s0.com, s0.rot, s1.x, s1.com, s1.rot, self.loop]
         wp.launch(newton.keep_better_start, n + self.n_bodies, inputs, device=d)
         wp.launch(newton.newton_begin, self.worlds, [self.ls, self.nt, self.energy_history, self.loop], device=d)
         wp.capture_while(self.loop[newton.LOOP_NEWTON : newton.LOOP_NEWTON + 1], self._newton_iteration)
