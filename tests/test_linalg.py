@@ -115,7 +115,7 @@ def test_unrolled_passes_stop_where_the_tolerance_is_met(system):
 
 def worlds_system(W: int, world_nodes: int, world_bodies: int):
     """A batch's system: W SPD worlds of ``world_nodes`` node rows and ``2 world_bodies`` body rows,
-    laid out as a batch's (every world's nodes, then every world's body rows), as (A, diag, rows)."""
+    laid out as a batch's (every world's nodes, then every world's body rows), as (A, diag, layout)."""
     n_nodes = W * world_nodes
     rows, cols, blocks = [], [], []
     for w in range(W):

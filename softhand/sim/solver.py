@@ -18,7 +18,8 @@ import warp as wp
 import warp.sparse as wsp
 
 from softhand.checks import integer, number
-from softhand.kernels import integrator, launch, linalg, newton, worlds
+from softhand.kernels import integrator, launch, linalg, newton
+from softhand.kernels.worlds import world_layout
 from softhand.sim.control import Control
 from softhand.sim.model import HandModel
 from softhand.sim.step_state import StepState
@@ -112,7 +113,7 @@ class NewtonSolver:
         n, nb = model.n_nodes, len(model.bodies.mass)
         self.n_nodes, self.n_bodies, self.n_blocks = n, nb, model.n_blocks
         self.worlds = model.worlds
-        self.layout = worlds.world_layout(n, model.world_nodes, model.world_bodies)
+        self.layout = world_layout(n, model.world_nodes, model.world_bodies)
         self.ctx = TermContext(model, d, launch.element_block(d), float(floor), float(friction_eps), float(contact_stiffness))
         self.terms: list[EnergyTerm] = build_terms(self.ctx)
         self._energy_terms = energy_terms(self.terms, d, model.worlds)
