@@ -26,7 +26,7 @@ import numpy as np
 import warp as wp
 
 import softhand as sh
-from softhand.study.bench import GRASP_CENTRE_Z, GRASP_TASKS, fist_pose
+from softhand.study.bench import GRASP_CENTRE_Z, GRASP_TASKS, fist_cycle_targets
 from softhand.study.pinch import plan_pinch_lift
 
 PEAK_BANDWIDTH = {"H100": 3.35e12, "H200": 4.8e12}
@@ -72,12 +72,7 @@ def frame_bytes(sim: sh.Simulator, newton: float, cg: float, builds: float) -> f
 
 def fist_scene(hand, worlds: int, device: str):
     sim = sh.Simulator(hand, worlds=worlds, device=device)
-    phase = (np.arange(worlds) % 4) * 22
-
-    def target(frame: int) -> np.ndarray:
-        return np.stack([fist_pose(hand, 0.5 - 0.5 * np.cos(2.0 * np.pi * (frame + p) / 90.0)) for p in phase[:4]])[np.arange(worlds) % 4]
-
-    return sim, target
+    return sim, lambda frame: fist_cycle_targets(hand, frame, worlds)
 
 
 def pinch_scene(hand, worlds: int, device: str):

@@ -1,7 +1,7 @@
 """Where a CUDA frame's time goes: each kernel's device time and launch count per frame, against the
 captured frame's wall-clock time.
 
-    python benchmarks/step_profile.py [--scene fist|pinch|grasp] [--resolution default] [--frames 90]
+    python benchmarks/step_profile.py [--scene fist|pinch|grasp] [--resolution default] [--frames 90] [--worlds 1]
 
 ``fist`` is the fist cycle of ``benchmarks/step.py``; ``pinch`` and ``grasp`` are the scripted tasks of
 ``benchmarks/pinch.py``, profiled while the fingers are on the cube. Frames alternate: even frames run
@@ -21,7 +21,7 @@ import numpy as np
 import warp as wp
 
 import softhand as sh
-from softhand.study.bench import fist_pose, grasp_task
+from softhand.study.bench import fist_cycle_targets, grasp_task
 
 
 def main() -> None:
@@ -31,6 +31,7 @@ def main() -> None:
     parser.add_argument("--scene", choices=["fist", "pinch", "grasp"], default="fist")
     parser.add_argument("--frames", type=int, default=90, help="profiled frames (as many again run the graph)")
     parser.add_argument("--top", type=int, default=20)
+    parser.add_argument("--worlds", type=int, default=1, help="fist only: a batch of worlds, each a quarter cycle after the last")
     args = parser.parse_args()
     if not wp.get_device(args.device).is_cuda:
         raise SystemExit("step_profile needs a CUDA device (Warp's activity timer is CUDA only)")
@@ -38,9 +39,9 @@ def main() -> None:
     hand = sh.load_hand(resolution=args.resolution)
     n = args.frames
     if args.scene == "fist":
-        sim = sh.Simulator(hand, device=args.device)
+        sim = sh.Simulator(hand, worlds=args.worlds, device=args.device)
         first = 5
-        targets = [fist_pose(hand, 0.5 - 0.5 * np.cos(2.0 * np.pi * f / n)) for f in range(first + 2 * n)]
+        targets = [fist_cycle_targets(hand, f, args.worlds, period=n) for f in range(first + 2 * n)]
     else:
         plan, sim = grasp_task(hand, args.scene, args.device)
         first = int(plan.close_at / sim.dt)
@@ -73,7 +74,7 @@ def main() -> None:
                 entry[1] += 1
     total = sum(e[0] for e in per_kernel.values()) / n
     launches = sum(e[1] for e in per_kernel.values()) / n
-    print(f"# step_profile: {args.scene}, {args.resolution} hand ({hand.n_tets} tets) on {wp.get_device(args.device).name}\n")
+    print(f"# step_profile: {args.scene}, {args.worlds} world(s), {args.resolution} hand ({hand.n_tets} tets) on {wp.get_device(args.device).name}\n")
     print(f"- captured graph: median {np.median(graph_ms):.2f} ms per frame")
     print(f"- launched one by one: median {np.median(launched_ms):.2f} ms per frame")
     print(f"- kernels' device time: {total:.2f} ms per frame in {launches:.0f} launches\n")

@@ -117,10 +117,15 @@ def test_ctrl_c_and_sigterm_close_the_recording(tmp_path, sig, status, word):
     assert end > 90.0 and end % 90 != 0  # the frames after the last flush were written on the way out
 
 
-def test_a_write_error_during_the_run_is_one_line_and_exit_status_2(tmp_path):
+def test_a_write_error_during_the_run_is_one_line_and_exit_status_2(tmp_path, tmp_path_factory):
     """A real failed write (files limited to 300 kB, as a full disk would stop them): the CLI says so in
     one line, exits 2 and leaves a stage that opens."""
     import resource
+
+    # Kernels compiled first, without the limit: Warp's own cache files (its precompiled header) would
+    # otherwise hit it too and print its compiler's complaints (seen on a fresh GPU machine).
+    warm = tmp_path_factory.mktemp("warm") / "warm.usda"
+    subprocess.run([sys.executable, "-m", "softhand.cli", "demo", "--frames", "2", "--out", str(warm)], capture_output=True, check=True, timeout=300)
 
     def limit_file_size():
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # the write fails with EFBIG instead of killing

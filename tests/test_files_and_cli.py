@@ -53,6 +53,23 @@ def test_bad_side_and_resolution_raise():
         sh.build_hand(0.19, resolution="ultra")
 
 
+def test_bad_arguments_are_named_before_the_build_extra_is_asked_for(monkeypatch):
+    """Without pytetwild (the build extra) a bad length is still the ValueError that names it; a good
+    one gets the ImportError that names the extra."""
+    import softhand.hand.model as model
+
+    def missing() -> None:
+        raise ImportError("building a hand needs pytetwild: pip install 'softhand[build]'", name="pytetwild")
+
+    monkeypatch.setattr(model, "_require_build_dependencies", missing)
+    with pytest.raises(ValueError, match="length"):
+        sh.build_hand(length=-0.19)
+    with pytest.raises(ValueError, match="side"):
+        sh.build_hand(0.19, side="middle")
+    with pytest.raises(ImportError, match="softhand\\[build\\]"):
+        sh.build_hand(0.19)
+
+
 def test_missing_file_raises_file_not_found(tmp_path):
     with pytest.raises(FileNotFoundError, match="path"):
         sh.load_hand(tmp_path / "nope.npz")

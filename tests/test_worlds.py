@@ -15,6 +15,18 @@ CUDA_TOLERANCE = 1e-6
 """m: the same on CUDA, where the order of the atomic sums differs between a batch and a scene alone
 (the issue's bound)."""
 
+BONE_REACH = 0.05
+"""m: how far from a bone's origin its skin reaches (a phalanx's length and more); a bone frame's
+rotation is compared by how far it moves a point this far out (measured on an H100: 3.9e-6 of
+rotation, 0.2 um at this reach, with the nodes within the 1e-6 m bound)."""
+
+
+def assert_bone_frames_close(actual: np.ndarray, expected: np.ndarray, tolerance: float) -> None:
+    """Bone transforms (..., 4, 4) alike: origins within ``tolerance`` m, rotations moving a point
+    :data:`BONE_REACH` out by at most ``tolerance``."""
+    np.testing.assert_allclose(actual[..., :3, 3], expected[..., :3, 3], rtol=0, atol=tolerance)
+    np.testing.assert_allclose(actual[..., :3, :3], expected[..., :3, :3], rtol=0, atol=tolerance / BONE_REACH)
+
 
 def test_each_world_of_a_fist_cycle_matches_its_scene_alone(hand, device):
     """Three worlds, one closing to a 60 % fist and one with the hand scaled to 90 %: every node of every
@@ -42,7 +54,7 @@ def test_each_world_of_a_fist_cycle_matches_its_scene_alone(hand, device):
     assert x.shape == (3, hand.n_vertices, 3)
     for k, sim in enumerate(alone):
         assert np.abs(x[k] - sim.vertices()).max() <= tolerance
-        np.testing.assert_allclose(batch.bone_transforms()[k], sim.bone_transforms(), rtol=0, atol=tolerance)
+        assert_bone_frames_close(batch.bone_transforms()[k], sim.bone_transforms(), tolerance)
     assert apart > 5e-3, "the 60 % fist is another motion"
     extent = np.ptp(x, axis=1).max(axis=1)
     assert extent[2] == pytest.approx(0.9 * extent[0], rel=0.02), "world 2's hand is the smaller one"

@@ -356,10 +356,10 @@ def build_hand(
     from softhand.hand.skin import skin_field
     from softhand.hand.tetmesh import boundary_faces, tetrahedralize
 
-    _require_build_dependencies()
     length = _check_length(length)
     _check_choice("side", side, SIDES)
     _check_choice("resolution", resolution, tuple(RESOLUTIONS))
+    _require_build_dependencies()
     settings = RESOLUTIONS[resolution]
     stage = progress or (lambda name: None)
     start = time.perf_counter()

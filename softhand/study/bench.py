@@ -37,6 +37,15 @@ def fist_pose(hand: Hand, s: float) -> np.ndarray:
     return q
 
 
+def fist_cycle_targets(hand: Hand, frame: int, worlds: int, period: int = 90) -> np.ndarray:
+    """The fist cycle's targets at ``frame`` for a batch, (worlds, n_dofs): world k runs the cycle of
+    ``period`` frames a quarter period (22 frames at 90) after world k - 1, four phases in turn, so that
+    neighbouring worlds' targets differ."""
+    phases = np.arange(min(worlds, 4)) * (period // 4)
+    poses = np.stack([fist_pose(hand, 0.5 - 0.5 * np.cos(2.0 * np.pi * (frame + p) / period)) for p in phases])
+    return poses[np.arange(worlds) % len(phases)]
+
+
 def summarise(stats: list[dict]) -> dict:
     """Median, p95 and mean ms per frame, mean Newton iterations, matrix builds and CG iterations,
     median residual, frames at the iteration budget. (Where frames take one or two Newton iterations

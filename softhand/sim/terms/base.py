@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 import warp as wp
@@ -49,11 +48,6 @@ class TermContext:
     def world_sizes(self) -> list[int]:
         """``[world_nodes, world_bodies]``: how the kernels tell an element's world (kernels/worlds.py)."""
         return [self.model.world_nodes, self.model.world_bodies]
-
-    @cached_property
-    def no_world(self) -> wp.array:
-        """A per-world flag that is 0 in every world (no matrix blocks rebuilt)."""
-        return wp.zeros(self.model.worlds, dtype=int, device=self.device)
 
     def vec3(self, values) -> wp.array:
         """``values`` (..., 3) as a ``wp.vec3d`` array on the device."""

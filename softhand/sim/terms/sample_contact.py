@@ -36,6 +36,9 @@ class SampleContact(EnergyTerm):
         self.node_face_offsets = wp.array(np.concatenate([[0], np.cumsum(counts)]), dtype=int, device=d)
         self.node_faces = wp.array((order // 3).astype(np.int32), dtype=int, device=d)
         self.faces = wp.array(faces, dtype=wp.vec3i, device=d)
+        # A per-world flag that is 0 in every world (no blocks rebuilt), made here: CUDA refuses an
+        # allocation inside the captured frame's conditional bodies, where add_to_matrix runs.
+        self.no_world = wp.zeros(m.worlds, dtype=int, device=d)
 
     def new_lag(self) -> SampleLag:
         d, n = self.ctx.device, self.count
@@ -53,7 +56,7 @@ class SampleContact(EnergyTerm):
         self.ctx.launch(sample_contact.sample_energy, self.count, inputs)
 
     def add_to_matrix(self, x, com, rot, lagged, active, hessian_due, grad_out, matrix) -> None:
-        due = self.ctx.no_world if hessian_due is None else hessian_due
+        due = self.no_world if hessian_due is None else hessian_due
         inputs = [
             *self._model(), self.ctx.n_nodes, self.ctx.model.world_bodies, *lagged[self.name], x, com, rot, active, due,
             matrix.offsets, matrix.columns, grad_out, matrix.values,
