@@ -5,8 +5,16 @@
 import warp as wp
 
 ELEMENT_BLOCK = 32
-"""Threads per CUDA block of the per-element kernels (tets, springs, axes, contacts): they are few
-(thousands) and long, so small blocks spread them over more of the GPU than Warp's default of 256."""
+"""Threads per CUDA block of the per-element kernels (tets, springs, axes, contacts) of one hand: they
+are few (thousands) and long, so small blocks spread them over more of the GPU than Warp's default of 256."""
+BATCH_ELEMENT_BLOCK = 128
+"""Threads per CUDA block of the per-element kernels where the elements alone fill the GPU
+(:data:`SATURATING_THREADS`): a batch of worlds, where 32-thread blocks would cap each multiprocessor
+at half its threads."""
+SATURATING_THREADS = 1 << 21
+"""Threads that keep an H100 or H200 busy, several times the ~270,000 it holds at once: a launch of
+this many rows needs no more threads per row (:func:`batch_lanes`), one of this many elements no
+small blocks."""
 CPU_BLOCK = 256
 """Warp's default block size, for the CPU (where it means nothing)."""
 ENERGY_BLOCK = 64
@@ -17,6 +25,13 @@ r.r are summed in the block before one atomic add instead of one per row."""
 MATVEC_BLOCK = 128
 """Threads per CUDA block of linalg's mat-vec (:func:`matvec_rows_kernel`): 4 rows of 32 threads for the
 hand alone, the rows' u.w summed in the block."""
+MATVEC_FEWEST_LANES = 4
+"""Threads per row the mat-vec of a large batch keeps (:func:`batch_lanes`): a hand's rows average 11
+blocks, and neighbouring threads read neighbouring blocks."""
+LONG_ROW = 192
+"""Blocks: a mat-vec row longer than this (an object's, coupled to every skin node) gets a launch of
+its own with a thread block per row, so that the short rows (the hand's, 68 blocks at most) keep
+their few threads each (:meth:`kernels.linalg.BlockCG`)."""
 
 
 def is_cuda(device) -> bool:
@@ -24,9 +39,11 @@ def is_cuda(device) -> bool:
     return wp.get_device(device).is_cuda
 
 
-def element_block(device) -> int:
-    """Threads per block of the per-element kernels on ``device``."""
-    return ELEMENT_BLOCK if is_cuda(device) else CPU_BLOCK
+def element_block(device, elements: int = 0) -> int:
+    """Threads per block of the per-element kernels on ``device`` for launches of about ``elements``."""
+    if not is_cuda(device):
+        return CPU_BLOCK
+    return BATCH_ELEMENT_BLOCK if elements >= SATURATING_THREADS else ELEMENT_BLOCK
 
 
 def lanes_for(longest: int, per_lane: int, fewest: int, most: int) -> int:
@@ -36,4 +53,12 @@ def lanes_for(longest: int, per_lane: int, fewest: int, most: int) -> int:
     lanes = fewest
     while lanes < most and lanes * per_lane < longest:
         lanes *= 2
+    return lanes
+
+
+def batch_lanes(lanes: int, rows: int, fewest: int) -> int:
+    """``lanes`` threads per row, halved while ``rows`` rows of them pass :data:`SATURATING_THREADS`
+    (a batch of many worlds fills the GPU with its rows alone), but not below ``fewest``."""
+    while lanes > fewest and rows * lanes > SATURATING_THREADS:
+        lanes //= 2
     return lanes

@@ -23,12 +23,13 @@ condition) besides the body's.
 """
 
 import functools
+from typing import Any
 
 import numpy as np
 import warp as wp
 
 from . import MODULE_OPTIONS
-from .launch import MATVEC_BLOCK, UPDATE_ROWS, is_cuda
+from .launch import LONG_ROW, MATVEC_BLOCK, MATVEC_FEWEST_LANES, UPDATE_ROWS, batch_lanes, is_cuda, lanes_for
 from .worlds import WorldLayout, block_world, first_block, world_layout
 
 wp.set_module_options(MODULE_OPTIONS)
@@ -91,21 +92,38 @@ def gather_blocks_lanes(
 
 
 def launch_rows(kernel, kernel_lanes, rows: int, inputs: list, lanes: int, device) -> None:
-    """Launch ``kernel`` with a thread per row on the CPU, or ``kernel_lanes`` with ``lanes`` threads
-    per row on CUDA (on the CPU a tiled launch has one thread per block, which is slower)."""
-    if is_cuda(device):
+    """Launch ``kernel`` with a thread per row on the CPU or where ``lanes`` is 1, else
+    ``kernel_lanes`` with ``lanes`` threads per row (on the CPU a tiled launch has one thread per
+    block, which is slower)."""
+    if is_cuda(device) and lanes > 1:
         wp.launch_tiled(kernel_lanes, dim=[rows], inputs=inputs, block_dim=lanes, device=device)
     else:
         wp.launch(kernel, rows, inputs, device=device)
 
 
 @wp.func
-def row_times(offsets: wp.array(dtype=int), columns: wp.array(dtype=int), values: wp.array(dtype=wp.mat33d), p: wp.array(dtype=wp.vec3d), i: int, first: int, stride: int):
-    """Blocks ``first, first + stride, ...`` of row ``i`` of a BSR matrix times ``p``, summed."""
+def row_times(offsets: wp.array(dtype=int), columns: wp.array(dtype=int), values: wp.array(dtype=Any), p: wp.array(dtype=wp.vec3d), i: int, first: int, stride: int):
+    """Blocks ``first, first + stride, ...`` of row ``i`` of a BSR matrix (float64 blocks, or their
+    float32 copy) times ``p``, summed in float64."""
     acc = wp.vec3d()
     for k in range(offsets[i] + first, offsets[i + 1], stride):
-        acc += values[k] * p[columns[k]]
+        acc += wp.mat33d(values[k]) * p[columns[k]]
     return acc
+
+
+@wp.kernel
+def float32_copy(
+    values: wp.array(dtype=wp.mat33d),
+    columns: wp.array(dtype=int),
+    layout: WorldLayout,
+    due_in: wp.array(dtype=int),
+    values_out: wp.array(dtype=wp.mat33f),
+):
+    """The float32 copy of a BSR matrix's blocks that CUDA's mat-vecs read (half the bytes), in the
+    worlds ``due_in`` (a block's world is its column's)."""
+    k = wp.tid()
+    if due_in[block_world(layout, columns[k])] != 0:
+        values_out[k] = wp.mat33f(values[k])
 
 
 @wp.func
@@ -170,19 +188,21 @@ def cg_matvec(
 
 
 @functools.cache
-def matvec_rows_kernel(rows: int, lanes: int):
+def matvec_rows_kernel(rows: int, lanes: int, value_type=wp.mat33d):
     """:func:`cg_matvec` with ``lanes`` threads per row and ``rows`` rows per block
     (``wp.launch_tiled`` with ``block_dim = rows * lanes`` over ``ceil(n / rows)`` blocks): each row's
     threads sum their part of the row in a tile, and a block of one world adds its rows' u.w in one
-    atomic add (a block across two worlds, a row at a time). On the CPU (a thread per block) only
-    ``rows = lanes = 1`` compiles."""
+    atomic add (a block across two worlds, a row at a time). Rows of more than ``short_limit`` blocks
+    are left to :func:`matvec_long_rows_kernel`. ``value_type``: the blocks' type (``wp.mat33f`` for
+    the float32 copy). On the CPU (a thread per block) only ``rows = lanes = 1`` compiles."""
 
     @wp.kernel(module="unique", module_options=MODULE_OPTIONS)
     def cg_matvec_rows(
         n: int,
+        short_limit: int,
         offsets: wp.array(dtype=int),
         columns: wp.array(dtype=int),
-        values: wp.array(dtype=wp.mat33d),
+        values: wp.array(dtype=value_type),
         u: wp.array(dtype=wp.vec3d),
         layout: WorldLayout,
         scalars: wp.array2d(dtype=wp.float64),
@@ -202,7 +222,7 @@ def matvec_rows_kernel(rows: int, lanes: int):
         go = False
         if i < n:
             w = block_world(layout, i)
-            go = counters[CG_ACTIVE, w] != 0
+            go = counters[CG_ACTIVE, w] != 0 and offsets[i + 1] - offsets[i] <= short_limit
         part = wp.vec3d()
         if go:
             part = row_times(offsets, columns, values, u, i, lane, lanes)
@@ -222,6 +242,47 @@ def matvec_rows_kernel(rows: int, lanes: int):
                 close_iteration(scalars, counters, w, loop)
 
     return cg_matvec_rows
+
+
+@functools.cache
+def matvec_long_rows_kernel(lanes: int, value_type=wp.mat33d):
+    """The rows :func:`matvec_rows_kernel` leaves (an object's, coupled to every skin node): a block of
+    ``lanes`` threads per listed row (``wp.launch_tiled`` over the list), its u.w added to its world's
+    sum. A world's first row is never a long one, so its iteration is closed by the other launch."""
+
+    @wp.kernel(module="unique", module_options=MODULE_OPTIONS)
+    def cg_matvec_long_rows(
+        long_rows: wp.array(dtype=int),
+        offsets: wp.array(dtype=int),
+        columns: wp.array(dtype=int),
+        values: wp.array(dtype=value_type),
+        u: wp.array(dtype=wp.vec3d),
+        layout: WorldLayout,
+        scalars: wp.array2d(dtype=wp.float64),
+        counters: wp.array2d(dtype=int),
+        w_out: wp.array(dtype=wp.vec3d),
+    ):
+        block, lane = wp.tid()
+        i = long_rows[block]
+        w = block_world(layout, i)
+        if counters[CG_ACTIVE, w] == 0:
+            return  # the whole thread block: its row's world has stopped
+        row = wp.tile_sum(wp.tile(row_times(offsets, columns, values, u, i, lane, lanes), preserve_type=True))[0]
+        if lane == 0:
+            w_out[i] = row
+            wp.atomic_add(scalars, slot(counters[CG_ITER_MATVEC, w] + 1) + DELTA, w, wp.dot(u[i], row))
+
+    return cg_matvec_long_rows
+
+
+def matvec_split(row_offsets: np.ndarray) -> tuple[int, np.ndarray, int]:
+    """How the CUDA mat-vec takes the rows of a BSR pattern (``row_offsets``, n + 1): threads per short
+    row (enough for the longest, fewer where the rows alone fill the GPU, :func:`batch_lanes`), the
+    rows longer than :data:`LONG_ROW` blocks (their own launch), and threads per long row."""
+    lengths = np.diff(row_offsets)
+    long = lengths > LONG_ROW
+    short_lanes = batch_lanes(lanes_for(int(lengths[~long].max(initial=1)), 6, 32, 256), int((~long).sum()), MATVEC_FEWEST_LANES)
+    return short_lanes, np.flatnonzero(long).astype(np.int32), lanes_for(int(lengths.max(initial=1)), 6, 32, 256)
 
 
 @wp.kernel
@@ -446,17 +507,26 @@ class BlockCG:
 
     ``counters[CG_TOTAL]`` sums the iterations over solves until the caller zeroes it. All decisions
     are made on the device, so :meth:`launch` can be captured in a graph. ``matvec_lanes`` is the CUDA
-    mat-vec's threads per row (:func:`lanes_for`), ``unroll`` the iterations per loop pass.
+    mat-vec's threads per row (:func:`lanes_for`), ``unroll`` the iterations per loop pass;
+    ``long_rows`` (row indices, none of them a world's first) are multiplied on CUDA by a launch of
+    their own with ``long_lanes`` threads each, the others skipping every row longer than
+    :data:`LONG_ROW` (:func:`matvec_split` gives all three).
     """
 
     def __init__(
         self, n_blocks: int, max_iterations: int, tolerance: float, device, matvec_lanes: int = 32, unroll: int = 1,
-        layout: "WorldLayout | None" = None, count: int = 1,
+        layout: "WorldLayout | None" = None, count: int = 1, long_rows: np.ndarray | None = None, long_lanes: int = 256,
     ) -> None:  # fmt: skip
         self.device = device
         self.matvec_lanes = matvec_lanes
         self.unroll = unroll
         self.layout = world_layout(n_blocks, n_blocks, 1) if layout is None else layout
+        self.long_rows = None
+        if long_rows is not None and len(long_rows):
+            if np.any((long_rows < self.layout.n_nodes) & (long_rows % self.layout.world_nodes == 0)):
+                raise ValueError("long_rows: a world's first row closes its iteration and must be a short one")
+            self.long_rows = wp.array(long_rows, dtype=int, device=device)
+        self.long_lanes = long_lanes
         self.r, self.u, self.w, self.p, self.s = (wp.zeros(n_blocks, dtype=wp.vec3d, device=device) for _ in range(5))
         scalars = np.zeros((N_CG_SCALARS, count))
         scalars[TOL2] = tolerance**2
@@ -468,17 +538,23 @@ class BlockCG:
         """The worlds whose CG goes on: the device-side loop's condition."""
         self.all_worlds = wp.ones(count, dtype=int, device=device)
 
-    def _matvec(self, A) -> None:
-        inputs = [A.offsets, A.columns, A.values, self.u, self.layout, self.scalars, self.counters, self.loop, self.w]
+    def _matvec(self, A, values: wp.array) -> None:
+        inputs = [A.offsets, A.columns, values, self.u, self.layout, self.scalars, self.counters, self.loop, self.w]
         if is_cuda(self.device):
             lanes = self.matvec_lanes
             rows = max(1, MATVEC_BLOCK // lanes)
-            kernel = matvec_rows_kernel(rows, lanes)
-            wp.launch_tiled(kernel, dim=[(A.nrow + rows - 1) // rows], inputs=[A.nrow, *inputs], block_dim=rows * lanes, device=self.device)
+            kernel = matvec_rows_kernel(rows, lanes, values.dtype)
+            short_limit = LONG_ROW if self.long_rows is not None else A.ncol
+            dim = [(A.nrow + rows - 1) // rows]
+            wp.launch_tiled(kernel, dim=dim, inputs=[A.nrow, short_limit, *inputs], block_dim=rows * lanes, device=self.device)
+            if self.long_rows is not None:
+                long_inputs = [self.long_rows, A.offsets, A.columns, values, self.u, self.layout, self.scalars, self.counters, self.w]
+                kernel = matvec_long_rows_kernel(self.long_lanes, values.dtype)
+                wp.launch_tiled(kernel, dim=[len(self.long_rows)], inputs=long_inputs, block_dim=self.long_lanes, device=self.device)
         else:
             wp.launch(cg_matvec, A.nrow, inputs, device=self.device)
 
-    def _iteration(self, A, precond: wp.array, x: wp.array) -> None:
+    def _iteration(self, A, values: wp.array, precond: wp.array, x: wp.array) -> None:
         n = A.nrow
         vectors = [precond, self.layout, self.scalars, self.counters, self.w, x, self.r, self.u, self.p, self.s]
         # The CPU keeps the plain kernel: the tiled one runs a thread per block there, which is slower.
@@ -486,23 +562,28 @@ class BlockCG:
             wp.launch_tiled(cg_update_lanes, dim=[(n + UPDATE_ROWS - 1) // UPDATE_ROWS], inputs=[n, *vectors], block_dim=UPDATE_ROWS, device=self.device)
         else:
             wp.launch(cg_update, n, vectors, device=self.device)
-        self._matvec(A)
+        self._matvec(A, values)
 
-    def _loop_body(self, A, precond: wp.array, x: wp.array) -> None:
+    def _loop_body(self, A, values: wp.array, precond: wp.array, x: wp.array) -> None:
         for _ in range(self.unroll):
-            self._iteration(A, precond, x)
+            self._iteration(A, values, precond, x)
 
-    def launch(self, A, precond: wp.array, grad: wp.array, x: wp.array, active: wp.array | None = None) -> None:
+    def launch(
+        self, A, precond: wp.array, grad: wp.array, x: wp.array, active: wp.array | None = None, values: wp.array | None = None
+    ) -> None:  # fmt: skip
         """Launch the solve for ``x`` with block-Jacobi preconditioner ``precond`` (inverse diagonal
-        blocks) in the worlds ``active`` (all if None); ``x`` keeps its values in the others."""
+        blocks) in the worlds ``active`` (all if None); ``x`` keeps its values in the others. The
+        mat-vecs read ``values`` (A's blocks, or a copy of them such as :func:`float32_copy`'s) if given,
+        else ``A.values``."""
+        values = A.values if values is None else values
         self.scalars[0:TOL2].zero_()
         n = A.nrow
         rows = UPDATE_ROWS if is_cuda(self.device) else 1
         active = self.all_worlds if active is None else active
         inputs = [n, grad, precond, self.layout, active, self.scalars, self.counters, self.loop, x, self.r, self.u, self.p, self.s]
         wp.launch_tiled(cg_begin, dim=[(n + rows - 1) // rows], inputs=inputs, block_dim=rows, device=self.device)
-        self._matvec(A)
-        wp.capture_while(self.loop, lambda: self._loop_body(A, precond, x))
+        self._matvec(A, values)
+        wp.capture_while(self.loop, lambda: self._loop_body(A, values, precond, x))
 
 
 def refill_plan(rows: np.ndarray, cols: np.ndarray, bsr_offsets: np.ndarray, bsr_columns: np.ndarray):

@@ -129,16 +129,23 @@ def worlds_system(W: int, world_nodes: int, world_bodies: int):
 
 
 @pytest.mark.skipif(not hasattr(wp.config, "enable_cpu_blocks"), reason="this Warp runs a CPU thread block as one thread")
-@pytest.mark.parametrize("sizes", [(2, 40, 1), (5, 12, 3), (4, 64, 16)])
-def test_the_cuda_kernels_on_cpu_thread_blocks_solve_each_world_as_the_plain_kernels(sizes, monkeypatch):
+@pytest.mark.parametrize("sizes, split", [((2, 40, 1), False), ((5, 12, 3), False), ((4, 64, 16), False), ((5, 12, 3), True), ((4, 64, 16), True)])
+def test_the_cuda_kernels_on_cpu_thread_blocks_solve_each_world_as_the_plain_kernels(sizes, split, monkeypatch):
     """The CUDA path of BlockCG (tiled begin, update and mat-vec; a block of one world sums before one
     atomic add, a block across worlds adds row by row, a stopped world's blocks return) run on the CPU
     with real thread blocks (``wp.config.enable_cpu_blocks``), against the plain CPU kernels: the same
     iterations per world and x to 1e-12. Worlds stop at other tolerances and budgets, one is inactive;
-    in (2, 40, 1) a 32-row block runs from world 0's nodes through world 1's to world 0's body rows."""
+    in (2, 40, 1) a 32-row block runs from world 0's nodes through world 1's to world 0's body rows.
+    With ``split`` the rows longer than the worlds' first rows are taken by the long-row launch."""
     W, world_nodes, world_bodies = sizes
     A, diag, layout = worlds_system(*sizes)
     n = A.nrow
+    lengths = np.diff(A.offsets.numpy()[: n + 1])
+    long_rows = None
+    if split:
+        monkeypatch.setattr(linalg, "LONG_ROW", int(lengths[np.arange(W) * world_nodes].max()))
+        long_rows = np.flatnonzero(lengths > linalg.LONG_ROW)
+        assert 0 < len(long_rows) < n
     rhs = wp.array(np.random.default_rng(4).normal(size=(n, 3)), dtype=wp.vec3d, device=DEV)
     active = np.ones(W, dtype=np.int32)
     active[-1] = W < 3  # the last of three or more worlds takes no part
@@ -148,7 +155,7 @@ def test_the_cuda_kernels_on_cpu_thread_blocks_solve_each_world_as_the_plain_ker
         monkeypatch.setattr(wp.config, "enable_cpu_blocks", cuda_path)
         precond = wp.zeros(n, dtype=wp.mat33d, device=DEV)
         wp.launch(linalg.invert_blocks, n, [A.values, diag, layout, ones(W), precond], device=DEV, block_dim=1)
-        cg = linalg.BlockCG(n, 40, 1e-2, DEV, matvec_lanes=32, layout=layout, count=W)
+        cg = linalg.BlockCG(n, 40, 1e-2, DEV, matvec_lanes=32, layout=layout, count=W, long_rows=long_rows, long_lanes=16)
         scalars, counters = cg.scalars.numpy(), cg.counters.numpy()
         scalars[linalg.TOL2] = 10.0 ** (-2.0 * (2 + np.arange(W) % 4))
         counters[linalg.CG_MAX] = 6 + 5 * np.arange(W)[::-1]
@@ -166,6 +173,40 @@ def test_the_cuda_kernels_on_cpu_thread_blocks_solve_each_world_as_the_plain_ker
     if not active[-1]:
         idle = np.r_[(W - 1) * world_nodes : W * world_nodes, layout.n_nodes + 2 * (W - 1) * world_bodies : n]
         assert np.all(got_x[idle] == 7.0), "the inactive world's x is left as it was"
+
+
+@pytest.mark.skipif(not hasattr(wp.config, "enable_cpu_blocks"), reason="this Warp runs a CPU thread block as one thread")
+def test_a_float32_copy_of_the_matrix_leaves_the_solve_within_its_tolerance(monkeypatch):
+    """CUDA's mat-vecs on the float32 copy of the matrix (float32_copy, in the worlds due only), run on
+    CPU thread blocks: the float64 solve's iterations, and its x to 1e-5 of x's size."""
+    W, world_nodes, world_bodies = 3, 40, 2
+    A, diag, layout = worlds_system(W, world_nodes, world_bodies)
+    n, nnz = A.nrow, A.nnz
+    due = wp.array([1, 0, 1], dtype=int, device=DEV)
+    copy = wp.array(np.full((nnz, 3, 3), 5.0), dtype=wp.mat33f, device=DEV)
+    wp.launch(linalg.float32_copy, nnz, [A.values, A.columns, layout, due, copy], device=DEV)
+    world_of_block = np.array([w for w in range(W) for _ in range(world_nodes)] + [w for w in range(W) for _ in range(2 * world_bodies)])
+    in_world_1 = world_of_block[A.columns.numpy()[:nnz]] == 1
+    np.testing.assert_array_equal(copy.numpy()[in_world_1], 5.0)
+    np.testing.assert_allclose(copy.numpy()[~in_world_1], A.values.numpy()[:nnz][~in_world_1], rtol=1e-7)
+    wp.launch(linalg.float32_copy, nnz, [A.values, A.columns, layout, ones(W), copy], device=DEV)
+    monkeypatch.setattr(linalg, "is_cuda", lambda device: True)
+    monkeypatch.setattr(wp.config, "enable_cpu_blocks", True)
+    rhs = wp.array(np.random.default_rng(5).normal(size=(n, 3)), dtype=wp.vec3d, device=DEV)
+    precond = wp.zeros(n, dtype=wp.mat33d, device=DEV)
+    wp.launch(linalg.invert_blocks, n, [A.values, diag, layout, ones(W), precond], device=DEV, block_dim=1)
+
+    def solve(values):
+        cg = linalg.BlockCG(n, 60, 1e-6, DEV, matvec_lanes=32, layout=layout, count=W)
+        x = wp.zeros(n, dtype=wp.vec3d, device=DEV)
+        cg.launch(A, precond, rhs, x, values=values)
+        return x.numpy(), cg.counters.numpy()[linalg.CG_ITER]
+
+    want_x, want_iterations = solve(None)
+    got_x, got_iterations = solve(copy)
+    np.testing.assert_array_equal(got_iterations, want_iterations)
+    assert np.abs(got_x - want_x).max() <= 1e-5 * np.abs(want_x).max()
+    assert np.abs(got_x - want_x).max() > 0, "the copy is float32"
 
 
 @pytest.mark.parametrize("kernel", ["gather_blocks", "gather_blocks_lanes"])
@@ -213,7 +254,7 @@ def test_matvec_kernels_multiply_gather_the_dot_and_close_the_iteration(system, 
     loop = wp.ones(1, dtype=int, device=DEV)  # the one world's CG goes on
     inputs = [A.offsets, A.columns, A.values, u, one_world(A.nrow), scalars, counters, loop, w]
     if kernel == "cg_matvec_rows":  # on the CPU a tiled launch has one thread per block
-        wp.launch_tiled(linalg.matvec_rows_kernel(1, 1), dim=[A.nrow], inputs=[A.nrow, *inputs], block_dim=1, device=DEV)
+        wp.launch_tiled(linalg.matvec_rows_kernel(1, 1), dim=[A.nrow], inputs=[A.nrow, A.nrow, *inputs], block_dim=1, device=DEV)
     else:
         wp.launch(linalg.cg_matvec, A.nrow, inputs, device=DEV)
     np.testing.assert_allclose(w.numpy().ravel(), dense @ u_np, rtol=1e-12, atol=1e-12)
@@ -285,7 +326,7 @@ def test_iteration_kernels_do_nothing_once_cg_has_stopped(system, kernel):
     else:
         inputs = [A.offsets, A.columns, A.values, v["u"], one_world(n), scalars, counters, loop, v["w"]]
         if kernel == "cg_matvec_rows":
-            wp.launch_tiled(linalg.matvec_rows_kernel(1, 1), dim=[n], inputs=[n, *inputs], block_dim=1, device=DEV)
+            wp.launch_tiled(linalg.matvec_rows_kernel(1, 1), dim=[n], inputs=[n, n, *inputs], block_dim=1, device=DEV)
         else:
             wp.launch(linalg.cg_matvec, n, inputs, device=DEV)
     for name, vec in vectors.items():
@@ -301,3 +342,21 @@ def test_lanes_leave_each_thread_a_few_entries_of_the_longest_row():
     assert launch.lanes_for(700, 6, 32, 256) == 128  # a scene with an object
     assert launch.lanes_for(94, 12, 8, 128) == 8
     assert launch.lanes_for(10**6, 6, 32, 256) == 256
+
+
+def test_a_batch_whose_rows_fill_the_gpu_gives_each_row_fewer_threads():
+    one_hand, batch = 1185, 1024 * 1185  # the default hand's block rows, alone and in 1,024 worlds
+    assert launch.batch_lanes(32, one_hand, 4) == 32
+    lanes = launch.batch_lanes(32, batch, 4)
+    assert lanes == 4 and batch * lanes > launch.SATURATING_THREADS, "never below the floor"
+    assert launch.batch_lanes(32, 16 * 1185, 4) * 16 * 1185 <= launch.SATURATING_THREADS
+
+
+def test_the_mat_vec_split_gives_an_objects_long_rows_their_own_launch():
+    lengths = np.r_[np.full(100, 11), 68, 1500, 1500, np.full(50, 11)]  # hand rows, a cube's two rows
+    offsets = np.r_[0, np.cumsum(lengths)]
+    lanes, long_rows, long_lanes = linalg.matvec_split(offsets)
+    assert lanes == 32 and long_lanes == 256
+    np.testing.assert_array_equal(long_rows, [101, 102])
+    lanes, long_rows, _ = linalg.matvec_split(offsets[:101])
+    assert lanes == 32 and len(long_rows) == 0

@@ -51,7 +51,7 @@ def test_solver_kinematics_match_softhand_kinematics(hand):
     wp.launch(
         rk.fingertips_and_jacobian,
         dim=n,
-        inputs=[*m[:6], m[8], m[9], wp.array(qs, dtype=wp.float64), z((n, 16), wp.mat33d), z((n, 16), wp.vec3d),
+        inputs=[*m[:6], m[8], m[9], wp.array(qs, dtype=wp.float64, device="cpu"), z((n, 16), wp.mat33d), z((n, 16), wp.vec3d),
                 z((n, 21), wp.vec3d)],  # fmt: skip
         outputs=[tips, jac],
         device="cpu",

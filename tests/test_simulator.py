@@ -159,6 +159,8 @@ def test_bad_settings_raise():
     for bad in (-0.1, 1.5, float("nan"), True):
         with pytest.raises(ValueError, match="start_extrapolation"):
             sh.SolverSettings(start_extrapolation=bad)
+    with pytest.raises(ValueError, match="float32_matvec"):
+        sh.SolverSettings(float32_matvec="yes")
 
 
 def test_reset_places_the_hand_at_a_root_pose(hand):

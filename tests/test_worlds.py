@@ -98,15 +98,17 @@ def test_the_cuda_path_of_a_batch_on_cpu_thread_blocks_steps_as_the_cpu_path(han
     """A batch's CUDA-only launches (tiled refill, mat-vec of several rows a block, tiled CG, the
     element kernels' CUDA blocks) run on the CPU with real thread blocks (``wp.config.enable_cpu_blocks``,
     every ``is_cuda`` answering True): two worlds, one hand at 90 %, four fist frames, against the plain
-    CPU path. The same Newton iterations; nodes within 1e-9 m (only the order of the sums differs)."""
+    CPU path. The same Newton iterations; nodes within 1e-9 m (only the order of the sums differs);
+    with CUDA's float32 copy of the matrix for the mat-vecs, within the CUDA bound."""
     from softhand.kernels import launch, linalg
     from softhand.sim.terms import fused_energy
 
-    def run(cuda_path: bool) -> tuple[np.ndarray, list]:
+    def run(cuda_path: bool, float32: bool = False) -> tuple[np.ndarray, list]:
         for module in (launch, linalg, fused_energy):
             monkeypatch.setattr(module, "is_cuda", lambda device: cuda_path)
         monkeypatch.setattr(wp.config, "enable_cpu_blocks", cuda_path)
-        sim = sh.Simulator([hand, hand.scaled(0.9)])
+        sim = sh.Simulator([hand, hand.scaled(0.9)], settings=sh.SolverSettings(float32_matvec=float32))
+        assert (sim._solver.matvec_values is not None) == float32
         iterations = []
         for f in range(4):
             sim.set_target(np.stack([fist_pose(hand, a * f / 4) for a in (1.0, 0.6)]))
@@ -118,6 +120,8 @@ def test_the_cuda_path_of_a_batch_on_cpu_thread_blocks_steps_as_the_cpu_path(han
     got_x, got_iterations = run(True)
     assert got_iterations == want_iterations
     assert np.abs(got_x - want_x).max() <= CPU_TOLERANCE
+    float32_x, _ = run(True, float32=True)
+    assert np.abs(float32_x - want_x).max() <= CUDA_TOLERANCE
     assert np.abs(want_x[0] - hand.rest_vertices).max() > 1e-3, "the hands moved"
 
 

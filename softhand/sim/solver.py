@@ -53,6 +53,10 @@ class SolverSettings:
             (``kernels.integrator.carried_step``): 1 keeps the last frame's acceleration, 0 only its
             velocity; after a frame with contacts it is 0 whatever this says. Smooth motion then often
             converges in one Newton iteration.
+        float32_matvec: on CUDA, CG's mat-vecs read a float32 copy of the matrix, made at each build
+            and summed in float64 (``kernels.linalg.float32_copy``): the matrix is most of the bytes a
+            solve moves, and a batch of worlds is bound by them. Everything else stays float64, and
+            the CPU (where it saved no time) always reads the float64 matrix.
     """
 
     max_newton: int = 16
@@ -62,6 +66,7 @@ class SolverSettings:
     max_line_search: int = 10
     hessian_period: int = 8
     start_extrapolation: float = 1.0
+    float32_matvec: bool = True
 
     def __post_init__(self) -> None:
         for name in ("max_newton", "max_cg", "max_line_search", "hessian_period"):
@@ -70,6 +75,8 @@ class SolverSettings:
             number(name, getattr(self, name), positive=True)
         if not 0.0 <= number("start_extrapolation", self.start_extrapolation) <= 1.0:
             raise ValueError(f"start_extrapolation must be a number in [0, 1], got {self.start_extrapolation!r}")
+        if not isinstance(self.float32_matvec, bool):
+            raise ValueError(f"float32_matvec must be True or False, got {self.float32_matvec!r}")
 
 
 class NewtonSolver:
@@ -114,7 +121,7 @@ class NewtonSolver:
         self.n_nodes, self.n_bodies, self.n_blocks = n, nb, model.n_blocks
         self.worlds = model.worlds
         self.layout = world_layout(n, model.world_nodes, model.world_bodies)
-        self.ctx = TermContext(model, d, launch.element_block(d), float(floor), float(friction_eps), float(contact_stiffness))
+        self.ctx = TermContext(model, d, launch.element_block(d, len(model.tets)), float(floor), float(friction_eps), float(contact_stiffness))
         self.terms: list[EnergyTerm] = build_terms(self.ctx)
         self._energy_terms = energy_terms(self.terms, d, model.worlds)
         self.tets, self.springs = self.term("tets"), self.term("springs")
@@ -196,10 +203,15 @@ class NewtonSolver:
         self.grad = wp.zeros(self.n_blocks, dtype=wp.vec3d, device=d)
         self.direction = wp.zeros_like(self.grad)
         self.precond = wp.zeros(self.n_blocks, dtype=wp.mat33d, device=d)
-        # CUDA threads per row: the rows of objects in contact scenes are ten times the hand's longest.
-        self.gather_lanes = launch.lanes_for(int(np.diff(dest_offsets).max()), 12, 8, 128)
-        matvec_lanes = launch.lanes_for(int(np.diff(row_offsets).max()), 6, 32, 256)
-        self.cg = linalg.BlockCG(self.n_blocks, settings.max_cg, settings.cg_tol, d, matvec_lanes, CG_UNROLL, self.layout, self.worlds)
+        self.matvec_values = wp.zeros(nnz, dtype=wp.mat33f, device=d) if settings.float32_matvec and launch.is_cuda(d) else None
+        # CUDA threads per block of the refill: enough for the longest block's sources, fewer in a batch
+        # whose blocks alone fill the GPU, and a plain thread per block where even 8 would.
+        lanes = launch.batch_lanes(launch.lanes_for(int(np.diff(dest_offsets).max()), 12, 8, 128), nnz, 8)
+        self.gather_lanes = lanes if nnz * lanes <= launch.SATURATING_THREADS else 1
+        matvec_lanes, long_rows, long_lanes = linalg.matvec_split(row_offsets)
+        self.cg = linalg.BlockCG(
+            self.n_blocks, settings.max_cg, settings.cg_tol, d, matvec_lanes, CG_UNROLL, self.layout, self.worlds, long_rows, long_lanes
+        )  # fmt: skip
 
     def _row(self, k: int) -> wp.array:
         """Row ``k`` of the Newton counters (kernels/newton.py): an int per world."""
@@ -227,6 +239,8 @@ class NewtonSolver:
         for t in self.terms:
             t.add_to_matrix(s.x, s.com, s.rot, s.lagged, active, due, self.grad, A)
         wp.launch(linalg.invert_blocks, self.n_blocks, [A.values, self.diag_index, self.layout, due, self.precond], device=d)
+        if self.matvec_values is not None:
+            wp.launch(linalg.float32_copy, self.nnz, [A.values, A.columns, self.layout, due, self.matvec_values], device=d)
 
     def _lagged_system(self) -> None:
         """Gradient at the current iterate; matrix and preconditioner kept from an earlier iteration."""
@@ -256,7 +270,7 @@ class NewtonSolver:
         d, s = self.device, self._out
         self._linear_system()
         active = self._row(newton.N_CONTINUE)
-        self.cg.launch(self.matrix, self.precond, self.grad, self.direction, active)
+        self.cg.launch(self.matrix, self.precond, self.grad, self.direction, active, self.matvec_values)
         self._bound_step(s.x, s.com, s.rot, active)
         # The first trial is taken outside the loop: on CUDA each loop pass costs a launch of its own.
         self._line_search_trial()
