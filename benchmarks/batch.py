@@ -1,7 +1,7 @@
 """Throughput of a batch of worlds (``Simulator(worlds=N)``): hand-frames per second against N.
 
     python benchmarks/batch.py [--device cpu|cuda] [--worlds 1 16 64 256 1024 4096] [--frames 45]
-                               [--scenes fist pinch] [--separate]
+                               [--scenes fist pinch] [--separate] [--float32-matvec]
 
 Two scenes in every world: the fist cycle (the default hand closing to a fist and opening, a cycle of
 90 frames, each world a quarter-cycle apart so that their targets differ) and the 1 cm cube pinch
@@ -71,17 +71,17 @@ def frame_bytes(sim: sh.Simulator, newton: float, cg: float, builds: float) -> f
     return cg * (matrix + vectors) + newton * terms + builds * (2 * s.hess_values.capacity + s.nnz * 9 * 8)
 
 
-def fist_scene(hand, worlds: int, device: str):
-    sim = sh.Simulator(hand, worlds=worlds, device=device)
+def fist_scene(hand, worlds: int, device: str, settings: sh.SolverSettings):
+    sim = sh.Simulator(hand, worlds=worlds, device=device, settings=settings)
     return sim, lambda frame: fist_cycle_targets(hand, frame, worlds)
 
 
-def pinch_scene(hand, worlds: int, device: str):
+def pinch_scene(hand, worlds: int, device: str, settings: sh.SolverSettings):
     half, mass, fingers, squeeze = GRASP_TASKS["pinch"]
     centre = np.array([0.0, half, GRASP_CENTRE_Z])
     plan = plan_pinch_lift(hand, centre, half, squeeze=squeeze, fingers=fingers)
     cube = sh.Box(half_extents=(half,) * 3, mass=mass, position=centre, rotation=(0.0, plan.box_yaw, 0.0), friction=0.8)
-    sim = sh.Simulator(hand, objects=[cube], worlds=worlds, device=device)
+    sim = sh.Simulator(hand, objects=[cube], worlds=worlds, device=device, settings=settings)
     sim.reset(plan.target(0.0))
     start = int(round(plan.close_at / sim.dt))
 
@@ -113,9 +113,9 @@ def run(sim, target, frames: int, warmup: int) -> dict:
     return {"seconds": seconds, "newton": float(np.mean(newton)), "cg": float(np.mean(cg)), "builds": float(np.mean(builds))}
 
 
-def separate(hand, scene: str, worlds: int, device: str, frames: int, warmup: int) -> float:
+def separate(hand, scene: str, worlds: int, device: str, settings: sh.SolverSettings, frames: int, warmup: int) -> float:
     """Hand-frames per second of ``worlds`` one-world simulators stepped one after another."""
-    sims = [SCENES[scene](hand, 1, device) for _ in range(worlds)]
+    sims = [SCENES[scene](hand, 1, device, settings) for _ in range(worlds)]
     for sim, target in sims:
         for f in range(warmup):
             sim.set_target(target(f))
@@ -136,13 +136,16 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=45)
     parser.add_argument("--warmup", type=int, default=3)
     parser.add_argument("--separate", action="store_true", help="also time N separate one-world simulators")
+    parser.add_argument("--float32-matvec", action="store_true", help="CG's mat-vecs on a float32 copy of the matrix (CUDA)")
     args = parser.parse_args()
     wp.config.log_level = wp.LOG_WARNING
     dev = wp.get_device(args.device)
     name = dev.name if dev.is_cuda else f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
     peak = next((b for card, b in PEAK_BANDWIDTH.items() if card in name), None)
     hand = sh.load_hand()
-    print(f"# batch: device {args.device} ({name}), {args.frames} frames after {args.warmup} warm-up, default hand\n")
+    settings = sh.SolverSettings(float32_matvec=args.float32_matvec)
+    matrix = "float32 mat-vec copy" if args.float32_matvec and dev.is_cuda else "float64 matrix"
+    print(f"# batch: device {args.device} ({name}), {args.frames} frames after {args.warmup} warm-up, default hand, {matrix}\n")
     columns = "| scene | worlds | hand-frames/s | ms / batch frame | Newton its (worst world) | CG its (worst) | MB / world | GB/frame (min) | GB/s | of peak |"
     if args.separate:
         columns += " separate sims, hand-frames/s |"
@@ -150,7 +153,7 @@ def main() -> None:
     print("|" + "---|" * (columns.count("|") - 1))
     for scene in args.scenes:
         for worlds in args.worlds:
-            sim, target = SCENES[scene](hand, worlds, args.device)
+            sim, target = SCENES[scene](hand, worlds, args.device, settings)
             r = run(sim, target, args.frames, args.warmup)
             rate = worlds * args.frames / r["seconds"]
             moved = frame_bytes(sim, r["newton"], r["cg"], r["builds"])
@@ -161,7 +164,7 @@ def main() -> None:
                 f"{device_bytes(sim) / worlds / 1e6:.2f} | {moved / 1e9:.3f} | {bandwidth / 1e9:.1f} | {share} |"
             )
             if args.separate:
-                line += f" {separate(hand, scene, worlds, args.device, args.frames, args.warmup):,.0f} |"
+                line += f" {separate(hand, scene, worlds, args.device, settings, args.frames, args.warmup):,.0f} |"
             print(line, flush=True)
             del sim
 

@@ -5,16 +5,11 @@
 import warp as wp
 
 ELEMENT_BLOCK = 32
-"""Threads per CUDA block of the per-element kernels (tets, springs, axes, contacts) of one hand: they
-are few (thousands) and long, so small blocks spread them over more of the GPU than Warp's default of 256."""
-BATCH_ELEMENT_BLOCK = 128
-"""Threads per CUDA block of the per-element kernels where the elements alone fill the GPU
-(:data:`SATURATING_THREADS`): a batch of worlds, where 32-thread blocks would cap each multiprocessor
-at half its threads."""
+"""Threads per CUDA block of the per-element kernels (tets, springs, axes, contacts): they are few
+(thousands) and long, so small blocks spread them over more of the GPU than Warp's default of 256."""
 SATURATING_THREADS = 1 << 21
 """Threads that keep an H100 or H200 busy, several times the ~270,000 it holds at once: a launch of
-this many rows needs no more threads per row (:func:`batch_lanes`), one of this many elements no
-small blocks."""
+this many rows needs no more threads per row (:func:`batch_lanes`)."""
 CPU_BLOCK = 256
 """Warp's default block size, for the CPU (where it means nothing)."""
 ENERGY_BLOCK = 64
@@ -39,11 +34,9 @@ def is_cuda(device) -> bool:
     return wp.get_device(device).is_cuda
 
 
-def element_block(device, elements: int = 0) -> int:
-    """Threads per block of the per-element kernels on ``device`` for launches of about ``elements``."""
-    if not is_cuda(device):
-        return CPU_BLOCK
-    return BATCH_ELEMENT_BLOCK if elements >= SATURATING_THREADS else ELEMENT_BLOCK
+def element_block(device) -> int:
+    """Threads per block of the per-element kernels on ``device``."""
+    return ELEMENT_BLOCK if is_cuda(device) else CPU_BLOCK
 
 
 def lanes_for(longest: int, per_lane: int, fewest: int, most: int) -> int:

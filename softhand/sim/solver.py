@@ -54,9 +54,11 @@ class SolverSettings:
             velocity; after a frame with contacts it is 0 whatever this says. Smooth motion then often
             converges in one Newton iteration.
         float32_matvec: on CUDA, CG's mat-vecs read a float32 copy of the matrix, made at each build
-            and summed in float64 (``kernels.linalg.float32_copy``): the matrix is most of the bytes a
-            solve moves, and a batch of worlds is bound by them. Everything else stays float64, and
-            the CPU (where it saved no time) always reads the float64 matrix.
+            and summed in float64 (``kernels.linalg.float32_copy``): half the bytes of a batch's main
+            cost (H100, 1,024 fist worlds: 19,900 against 18,300 hand-frames/s), but a world of a
+            batch then ends the 90-frame fist up to 1.2e-6 m from its scene alone (measured; float64
+            keeps it within 1e-6 m). Off by default; the CPU (where it saved no time) always reads
+            the float64 matrix.
     """
 
     max_newton: int = 16
@@ -66,7 +68,7 @@ class SolverSettings:
     max_line_search: int = 10
     hessian_period: int = 8
     start_extrapolation: float = 1.0
-    float32_matvec: bool = True
+    float32_matvec: bool = False
 
     def __post_init__(self) -> None:
         for name in ("max_newton", "max_cg", "max_line_search", "hessian_period"):
@@ -121,7 +123,7 @@ class NewtonSolver:
         self.n_nodes, self.n_bodies, self.n_blocks = n, nb, model.n_blocks
         self.worlds = model.worlds
         self.layout = world_layout(n, model.world_nodes, model.world_bodies)
-        self.ctx = TermContext(model, d, launch.element_block(d, len(model.tets)), float(floor), float(friction_eps), float(contact_stiffness))
+        self.ctx = TermContext(model, d, launch.element_block(d), float(floor), float(friction_eps), float(contact_stiffness))
         self.terms: list[EnergyTerm] = build_terms(self.ctx)
         self._energy_terms = energy_terms(self.terms, d, model.worlds)
         self.tets, self.springs = self.term("tets"), self.term("springs")
