@@ -3,10 +3,18 @@
 Energy density (Smith, de Goes & Kim, "Stable Neo-Hookean Flesh Simulation", ACM TOG 2018, in the form
 of Kim & Eberle's "Dynamic Deformables" course notes, 2022):
 
-    Psi(F) = mu/2 (|F|^2 - 3) - mu (J - 1) + lam/2 (J - 1)^2,      J = det F,
+    Psi(F) = mu/2 (|F|^2 - 3) - mu (J - 1) + Phi(J),      J = det F,
+    Phi(J) = lam/2 (J - 1)^2 + k b(J),     b(J) = -(J - J_hat)^2 ln(J / J_hat) for J < J_hat, else 0,
 
 which is zero with zero stress at rest, defined for inverted elements (J <= 0) and linearises to Lamé
-parameters (mu, lam - mu): pass ``lam = lambda_lame + mu`` (see :func:`snh_lame`).
+parameters (mu, lam - mu): pass ``lam = lambda_lame + mu`` (see :func:`snh_lame`). SNH alone resists a
+tet's collapse with a pressure of about lam, which the bones overcome where a tet's nodes ride on two
+bones across a flexed joint (the DIP and MCP creases of a fist at its limits inverted). ``b`` is IPC's
+barrier (Li et al., "Incremental Potential Contact", ACM TOG 2020) applied to the volume ratio: it is
+zero, flat and of zero curvature at ``J_hat`` (so tets above it feel only SNH) and its pressure grows
+without bound toward J = 0. Below ``J_floor`` it continues as its second-order Taylor expansion there,
+so that an inverted state (a reset into a crease, a violent contact) keeps a finite energy and a
+gradient back out. ``k = BARRIER_STIFFNESS lam``.
 
 The Hessian is built from its analytic eigensystem. With the rotation-variant SVD ``F = U S V^T`` (U, V
 rotations, the last singular value carrying det's sign) the nine eigenmatrices are three twists and three
@@ -27,6 +35,15 @@ from .worlds import node_world
 
 wp.set_module_options(MODULE_OPTIONS)
 
+BARRIER_VOLUME = 0.2
+"""J_hat: the volume ratio below which the barrier acts (the 90-frame fist cycle's tets stay above 0.07,
+a tight fist's went to -0.17 without it)."""
+BARRIER_FLOOR = 0.002
+"""J_floor: below it the barrier continues as its Taylor expansion (its pressure there is 21 lam)."""
+BARRIER_STIFFNESS = 1.0
+"""k / lam: at 1 a fist pressed 0.8 rad past every flexion limit keeps every tet above J = 0.045 with
+the default skin (50 kPa, nu 0.45), for the same Newton and CG iterations as without it."""
+
 TET_HESSIAN_BLOCKS = 16
 """3x3 Hessian blocks written per tet, (a, b) at ``tet * 16 + 4 a + b``."""
 
@@ -44,17 +61,43 @@ def cofactor(F: wp.mat33d):
 
 
 @wp.func
+def _barrier(J: wp.float64):
+    """b(J) = -(J - J_hat)^2 ln(J / J_hat) below J_hat and its two derivatives; below J_floor its
+    second-order Taylor expansion there (finite, so that an inverted state still has an energy)."""
+    zero = wp.float64(0.0)
+    j_hat = wp.float64(BARRIER_VOLUME)
+    if J >= j_hat:
+        return wp.vec3d(zero, zero, zero)
+    j = wp.max(J, wp.float64(BARRIER_FLOOR))
+    d = j - j_hat
+    log_ratio = wp.log(j / j_hat)
+    b = -d * d * log_ratio
+    db = -wp.float64(2.0) * d * log_ratio - d * d / j
+    d2b = -wp.float64(2.0) * log_ratio - wp.float64(4.0) * d / j + d * d / (j * j)
+    s = J - j  # < 0 below the floor
+    return wp.vec3d(b + s * (db + wp.float64(0.5) * s * d2b), db + s * d2b, d2b)
+
+
+@wp.func
+def volume_terms(J: wp.float64, lam: wp.float64):
+    """Phi(J) = lam/2 (J - 1)^2 + BARRIER_STIFFNESS lam b(J), the volume part of the energy density,
+    and its first two derivatives (Pa)."""
+    b = _barrier(J)
+    k = wp.float64(BARRIER_STIFFNESS) * lam
+    d = J - wp.float64(1.0)
+    return wp.vec3d(wp.float64(0.5) * lam * d * d + k * b[0], lam * d + k * b[1], lam + k * b[2])
+
+
+@wp.func
 def snh_energy_density(F: wp.mat33d, mu: wp.float64, lam: wp.float64):
     J = wp.determinant(F)
-    one = wp.float64(1.0)
-    return wp.float64(0.5) * mu * (wp.ddot(F, F) - wp.float64(3.0)) - mu * (J - one) + wp.float64(0.5) * lam * (J - one) * (J - one)
+    return wp.float64(0.5) * mu * (wp.ddot(F, F) - wp.float64(3.0)) - mu * (J - wp.float64(1.0)) + volume_terms(J, lam)[0]
 
 
 @wp.func
 def snh_stress(F: wp.mat33d, mu: wp.float64, lam: wp.float64):
     """First Piola–Kirchhoff stress dPsi/dF (Pa)."""
-    J = wp.determinant(F)
-    return mu * F + (lam * (J - wp.float64(1.0)) - mu) * cofactor(F)
+    return mu * F + (volume_terms(wp.determinant(F), lam)[1] - mu) * cofactor(F)
 
 
 @wp.func
@@ -240,11 +283,12 @@ def tet_gradient_hessian(
     # Analytic eigensystem of d2Psi/dF2 (module docstring).
     U, S, V = _rotation_variant_svd(F, project_spd)
     J = S[0] * S[1] * S[2]
-    c = lam * (J - wp.float64(1.0)) - mu
+    phi = volume_terms(J, lam)
+    c = phi[1] - mu
     zero = wp.float64(0.0)
 
     dJ = wp.vec3d(S[1] * S[2], S[0] * S[2], S[0] * S[1])
-    A = mu * wp.identity(3, dtype=wp.float64) + lam * wp.outer(dJ, dJ)
+    A = mu * wp.identity(3, dtype=wp.float64) + phi[2] * wp.outer(dJ, dJ)
     A = A + c * wp.mat33d(zero, S[2], S[1], S[2], zero, S[0], S[1], S[0], zero)
     Qs, ls = symmetric_eigen3(A)
 

@@ -45,15 +45,18 @@ def two_tets():
     return rest, tets
 
 
-@pytest.mark.parametrize("case", ["stretched", "compressed", "inverted"])
+@pytest.mark.parametrize("case", ["stretched", "compressed", "near inversion", "inverted"])
 def test_gradient_and_hessian_match_finite_differences(case):
     rest, tets = two_tets()
-    rng = np.random.default_rng({"stretched": 0, "compressed": 1, "inverted": 2}[case])
+    rng = np.random.default_rng({"stretched": 0, "compressed": 1, "near inversion": 4, "inverted": 2}[case])
     x = rest + rng.normal(scale=0.002, size=rest.shape)
     if case == "compressed":
         x = rest * 0.8 + rng.normal(scale=0.001, size=rest.shape)
+    if case == "near inversion":
+        x = rest + rng.normal(scale=2e-4, size=rest.shape)
+        x[3, 2] = 0.001  # the first tet's apex pressed to a tenth of its height: inside the barrier
     if case == "inverted":
-        x[3, 2] = -0.004  # push the apex of the first tet through its base
+        x[3, 2] = -0.004  # push the apex of the first tet through its base (below the barrier's floor)
     energy, grad, H = tet_terms(x, rest, tets)
     h = 1e-7
     dirs = np.eye(x.size)
@@ -120,3 +123,35 @@ def test_inverted_element_is_pushed_back():
     e, g, _ = tet_terms(x, rest, tets[:1])
     assert np.isfinite(e) and e > 0.0
     assert g[3, 2] < 0.0, "the energy decreases as the apex moves back up (+z): gradient along -z"
+
+
+@wp.kernel
+def _volume_terms(J: wp.array(dtype=wp.float64), lam: wp.float64, out: wp.array(dtype=wp.vec3d)):
+    i = wp.tid()
+    out[i] = elasticity.volume_terms(J[i], lam)
+
+
+def volume_terms(J: np.ndarray) -> np.ndarray:
+    """(len(J), 3): Phi, Phi' and Phi'' of the volume energy density at each J (Pa)."""
+    out = wp.zeros(len(J), dtype=wp.vec3d, device="cpu")
+    wp.launch(_volume_terms, len(J), [wp.array(J, dtype=wp.float64, device="cpu"), LAM, out], device="cpu")
+    return out.numpy()
+
+
+def test_volume_barrier_is_twice_differentiable_and_only_acts_near_inversion():
+    """Above BARRIER_VOLUME the volume term is SNH's lam/2 (J - 1)^2 exactly; below, the barrier's value,
+    slope and curvature join it and its floor's Taylor expansion without jumps (checked by central
+    differences on both sides of each join), and the pressure resisting a tet's collapse is many times SNH's."""
+    j_hat, j_floor = elasticity.BARRIER_VOLUME, elasticity.BARRIER_FLOOR
+    above = np.linspace(j_hat, 1.5, 7)
+    np.testing.assert_allclose(volume_terms(above)[:, 0], 0.5 * LAM * (above - 1.0) ** 2, rtol=1e-14)
+    h = 1e-7
+    for join in (j_hat, j_floor):
+        for J in (join - 1e-5, join + 1e-5):
+            f = volume_terms(np.array([J - h, J, J + h]))
+            assert f[1, 1] == pytest.approx((f[2, 0] - f[0, 0]) / (2 * h), rel=1e-6, abs=1e-6 * LAM)
+            assert f[1, 2] == pytest.approx((f[2, 1] - f[0, 1]) / (2 * h), rel=1e-5, abs=1e-5 * LAM)
+        below, at = volume_terms(np.array([join - 1e-9, join + 1e-9]))
+        np.testing.assert_allclose(below, at, rtol=1e-6, atol=1e-6 * LAM)
+    assert volume_terms(np.array([j_floor]))[0, 1] < -10.0 * LAM  # SNH alone: lam (J - 1), about -lam
+    assert np.all(np.diff(volume_terms(np.linspace(-0.5, j_hat, 50))[:, 0]) < 0.0), "the energy falls as J grows to the barrier"

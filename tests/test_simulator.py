@@ -57,6 +57,24 @@ def test_fist_is_tracked_within_2mm_without_inverted_tets(hand, device):
     np.testing.assert_allclose(q_sim[6:], fist[6:], atol=np.radians(5.0))
 
 
+@pytest.mark.parametrize("past", [0.0, 0.8])
+def test_tight_fist_stays_at_the_limits_without_inverted_tets(hand, past):
+    """Every flexion DOF at its upper limit, then ``past`` rad beyond it (a tight fist as trackers report
+    it): the joints end within 5 degrees of their limits and no tet inverts, not even those of the DIP
+    and MCP creases whose nodes ride on two bones (without the volume barrier three did, J down to -0.17)."""
+    sim = sh.Simulator(hand)
+    lo, hi = hand.dof_limits[6:].T
+    flexion = np.array(["flexion" in name for name in hand.dof_names[6:]])
+    fist = hand.zero_pose()
+    fist[6:][flexion] = hi[flexion] + past
+    stats = run(sim, 60, lambda f: fist * min(1.0, (f + 1) / 20.0))
+    q_sim = joint_angles(hand.skeleton, sim.bone_transforms())[6:]
+    off = np.degrees(np.abs(q_sim - hi))[flexion]
+    assert off.max() < 5.0, dict(zip(np.array(hand.dof_names[6:])[flexion], np.round(off, 1)))
+    assert max(s["inverted_tets"] for s in stats) == 0
+    assert all(s["converged"] for s in stats)
+
+
 def test_target_past_the_limits_stays_near_the_limits(hand):
     sim = sh.Simulator(hand)
     lo, hi = hand.dof_limits[6:].T
