@@ -1,10 +1,11 @@
 """Grip force against squeeze: how hard the hand holds a cube as its target pads press deeper into it.
 
     python benchmarks/grip.py [--size 0.03] [--mass 0.3] [--squeezes 0.002 0.004 ...] [--device cpu]
+                              [--grasp-fingers index middle]
 
 A user squeezes harder when a thing is heavy: the squeeze is how far inside the cube each pad's
 target lies (softhand.study.pinch.plan_pinch_lift), and the tracking springs turn it into grip. For a thumb
-and index pinch and a whole-hand grasp (thumb against index, middle and ring) of one cube, each
+and index pinch and a grasp (thumb against index and middle, :data:`GRIPS`) of one cube, each
 squeeze runs the scripted approach, close, 5 cm lift, 1 s hold and release, and prints the mean
 normal force in the hold, the lift, the slip in the hold and the deepest contact. Default hand.
 """
@@ -20,7 +21,10 @@ import softhand as sh
 from softhand.study.bench import GRASP_CENTRE_Z, grasp_summary
 from softhand.study.pinch import plan_pinch_lift, run_pinch_lift
 
-GRIPS = {"pinch": ("index",), "grasp": ("index", "middle", "ring")}
+GRIPS = {"pinch": ("index",), "grasp": ("index", "middle")}
+"""The fingers against the thumb. Three fingers' pads (about 18 mm apart) do not fit on a 3 cm face:
+planned, the index's and ring's pads lie 3-5 mm past its edges and the cube is not gripped below a
+10 mm squeeze, so the grasp here is thumb against index and middle (``--grasp-fingers`` for others)."""
 
 
 def main() -> None:
@@ -29,7 +33,9 @@ def main() -> None:
     parser.add_argument("--mass", type=float, default=0.3, help="kg")
     parser.add_argument("--squeezes", type=float, nargs="+", default=[0.002, 0.004, 0.006, 0.008, 0.01], help="m")
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--grasp-fingers", nargs="+", default=list(GRIPS["grasp"]), help="the grasp's fingers against the thumb")
     args = parser.parse_args()
+    grips = {**GRIPS, "grasp": tuple(args.grasp_fingers)}
     wp.config.log_level = wp.LOG_WARNING
     hand = sh.load_hand()
     half = 0.5 * args.size
@@ -37,7 +43,7 @@ def main() -> None:
     print(f"{args.size * 1e3:.0f} mm, {args.mass * 1e3:.0f} g cube, default hand, {args.device}\n")
     print("| grip | squeeze mm | grip force N | lift mm | slip in the hold mm | deepest contact held mm | frames at the Newton budget |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
-    for name, fingers in GRIPS.items():
+    for name, fingers in grips.items():
         for squeeze in args.squeezes:
             plan = plan_pinch_lift(hand, centre, half, squeeze=squeeze, fingers=fingers)
             cube = sh.Box(half_extents=(half,) * 3, mass=args.mass, position=centre, rotation=(0.0, plan.box_yaw, 0.0))

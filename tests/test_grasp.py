@@ -5,7 +5,7 @@ import pytest
 
 import softhand as sh
 from softhand.hand.tetmesh import winding_numbers
-from softhand.study.pinch import curled_start, pads, pinch_pose, plan_pinch_lift, plan_tip_pinch_lift, run_pinch_lift
+from softhand.study.pinch import FACE_MARGIN, curled_start, pads, pinch_pose, plan_pinch_lift, plan_tip_pinch_lift, run_pinch_lift
 
 CUBE_HALF = 0.005
 CUBE_CENTRE = np.array([0.0, CUBE_HALF, -0.12])
@@ -82,6 +82,38 @@ def test_a_6cm_cube_is_grasped_by_the_whole_hand_and_lifted(hand):
     assert max(s["max_penetration"] for s in result.frame_stats) <= 1e-3  # measured 0.38 mm (1.5 mm before the sliding anchors)
     assert all(s["inverted_tets"] == 0 for s in result.frame_stats)
     assert sum(not s["converged"] for s in result.frame_stats) <= 0.01 * len(result.frame_stats)  # measured 0
+
+
+def test_two_fingers_pads_stay_on_a_3cm_cubes_face(hand):
+    """Index and middle against the thumb on a 3 cm cube: the free fit spread their pads 20 mm either
+    side of the centre, past the face's 15 mm edges; they are kept within FACE_MARGIN of them (measured
+    12.7 mm at most against 12.5)."""
+    half = 0.015
+    centre = np.array([0.0, half, -0.12])
+    for squeeze in (0.004, 0.008):
+        plan = plan_pinch_lift(hand, centre, half, squeeze=squeeze, fingers=("index", "middle"))
+        p, _ = pads(hand, plan.pinched, ("thumb", "index", "middle"))
+        up = np.array([0.0, 1.0, 0.0])
+        along = np.stack([np.cross(plan.axis, up), up], axis=1)
+        on_face = (p - centre) @ along
+        assert np.abs(on_face[1:]).max() < half - FACE_MARGIN + 5e-4, on_face * 1e3
+
+
+@pytest.mark.slow
+def test_a_3cm_300g_cube_is_lifted_by_thumb_index_and_middle(hand):
+    """The grip benchmark's grasp at a 6 mm squeeze (measured: 12.1 N, lift 40.6 mm, slip in the hold
+    0.28 mm; with the ring on the face too the cube was not gripped below a 10 mm squeeze)."""
+    half = 0.015
+    centre = np.array([0.0, half, -0.12])
+    plan = plan_pinch_lift(hand, centre, half, squeeze=0.006, fingers=("index", "middle"))
+    cube = sh.Box(half_extents=(half,) * 3, mass=0.3, position=centre, rotation=(0.0, plan.box_yaw, 0.0))
+    sim = sh.Simulator(hand, objects=[cube])
+    result = run_pinch_lift(sim, plan)
+    assert result.lift > 0.035
+    assert result.hold_slip < 1e-3
+    held = [s for t, s in zip(result.times, result.frame_stats) if plan.hold_at + 0.1 <= t <= plan.open_at]
+    assert min(s["normal_force"] for s in held) > 2.0 * 0.3 * 9.81 / sim.friction  # a real grip, twice what holds it
+    assert all(s["inverted_tets"] == 0 for s in result.frame_stats)
 
 
 def test_a_tip_pinch_lifts_a_1cm_cube_holds_it_and_releases_it(hand):

@@ -27,6 +27,11 @@ NORMAL_WEIGHT = 0.01
 thumb cannot fully oppose the index within its limits, so the pads stay ~25 degrees off facing)."""
 REGULARISATION = 1e-3
 """m per rad of pull toward the starting pose, which keeps the other DOFs where they were."""
+FACE_MARGIN = 0.0025
+"""m: with a box given, :func:`pinch_pose` keeps each of several fingers' pads this far inside its face's
+edges."""
+FACE_WEIGHT = 10.0
+"""Weight of a pad's distance past its face's edge against the fit's other residuals (m)."""
 BONE_SAMPLES = 6
 """Points per bone axis kept out of the box by :func:`pinch_pose`."""
 FD_STEP = 1e-7
@@ -161,40 +166,61 @@ def pinch_pose(
         depth = round_box_sdf(local, np.zeros(3), box_half_extents, 0.0) - sample_radii
         return np.minimum(depth, 0.0)
 
-    def residual(q: np.ndarray) -> np.ndarray:
+    def on_faces(p: np.ndarray, axis: np.ndarray) -> np.ndarray:
+        """How far each pad lies beyond its face's edges less FACE_MARGIN, along the face (m)."""
+        level, turn = _levelling(axis)
+        up = np.array([0.0, 1.0, 0.0])
+        along = turn.T @ np.stack([np.cross(level, up), up], axis=1)  # the faces' two directions, pose frame
+        local = (p - 0.5 * (p[0] + p[1:].mean(axis=0))) @ along
+        return FACE_WEIGHT * np.maximum(np.abs(local) - (box_half_extents[[2, 1]] - FACE_MARGIN), 0.0).ravel()
+
+    def pads_and_axis(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p, n = pads(hand, q, digits)
+        return p, grip_axis(n)
+
+    def residual(q: np.ndarray, keep_on_faces: bool) -> np.ndarray:
         p, n = pads(hand, q, digits)
         axis = grip_axis(n)
         across = (p[1:] - p[0]) @ axis - gap
         offset = p[1:].mean(axis=0) - p[0]
         sideways = offset - (offset @ axis) * axis  # the thumb sits opposite the fingers' middle
         facing = NORMAL_WEIGHT * (n[1:] + n[0]).ravel()
-        return np.concatenate([across, sideways, facing, clearance(q, p, axis), REGULARISATION * (q - start)[free]])
+        faces = on_faces(p, axis) if keep_on_faces else np.zeros(0)
+        return np.concatenate([across, sideways, facing, clearance(q, p, axis), faces, REGULARISATION * (q - start)[free]])
 
-    def cost(q: np.ndarray) -> float:
-        return float(np.sum(residual(q) ** 2))
-
-    q = start.copy()
-    damping = 1e-6
-    for _ in range(iterations):
-        r = residual(q)
-        J = np.empty((len(r), free.sum()))
-        for col, dof in enumerate(np.flatnonzero(free)):
-            dq = q.copy()
-            dq[dof] += FD_STEP
-            J[:, col] = (residual(dq) - r) / FD_STEP
-        JTJ, JTr = J.T @ J, J.T @ r
-        while damping < 1.0:  # Levenberg–Marquardt: raise the damping until the cost falls
-            trial = q.copy()
-            trial[free] = np.clip(q[free] - np.linalg.solve(JTJ + damping * np.eye(len(JTr)), JTr), lo[free], hi[free])
-            if cost(trial) < r @ r:
+    def fit(q: np.ndarray, keep_on_faces: bool) -> np.ndarray:
+        """Levenberg–Marquardt on :func:`residual` from ``q``."""
+        q = q.copy()
+        damping = 1e-6
+        for _ in range(iterations):
+            r = residual(q, keep_on_faces)
+            J = np.empty((len(r), free.sum()))
+            for col, dof in enumerate(np.flatnonzero(free)):
+                dq = q.copy()
+                dq[dof] += FD_STEP
+                J[:, col] = (residual(dq, keep_on_faces) - r) / FD_STEP
+            JTJ, JTr = J.T @ J, J.T @ r
+            while damping < 1.0:  # raise the damping until the cost falls
+                trial = q.copy()
+                trial[free] = np.clip(q[free] - np.linalg.solve(JTJ + damping * np.eye(len(JTr)), JTr), lo[free], hi[free])
+                if np.sum(residual(trial, keep_on_faces) ** 2) < r @ r:
+                    break
+                damping *= 10.0
+            else:
                 break
-            damping *= 10.0
-        else:
-            break
-        converged = np.abs(trial - q).max() < 1e-9
-        q, damping = trial, max(damping / 10.0, 1e-9)
-        if converged:
-            break
+            converged = np.abs(trial - q).max() < 1e-9
+            q, damping = trial, max(damping / 10.0, 1e-9)
+            if converged:
+                break
+        return q
+
+    # Several fingers' pads must also stay on the far face, where the free fit spreads them past its
+    # edges (on a 3 cm box, index and middle 20 mm either side of the centre). That joins the fit
+    # only then, from the free fit's end: from the start, its kinks led the fit of three fingers on
+    # a 6 cm box off to a worse pose.
+    q = fit(start, False)
+    if box_half_extents is not None and len(fingers) > 1 and on_faces(*pads_and_axis(q)).max() > 0.0:
+        q = fit(q, True)
     p, n = pads(hand, q, digits)
     level, turn = _levelling(grip_axis(n))
     q[3:6] = log_so3(turn @ exp_so3(q[3:6]))
