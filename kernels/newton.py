@@ -7,7 +7,8 @@ state, ``E_TRIAL`` energy of the trial state, ``SLOPE`` = grad . step, ``ALPHA``
 radian), ``TOL`` its convergence threshold. Counters (``nt``, int, rows likewise): ``N_ITER``,
 ``N_CONTINUE``, ``N_MAX``, ``LS_TRIES``, ``LS_CONTINUE``, ``LS_MAX``, ``ACCEPTED``, ``CONVERGED``,
 ``HESSIAN_DUE`` (1 when this iteration rebuilds the world's matrix blocks), ``MATRIX_BUILDS`` (in this
-frame), ``ALWAYS`` (1: every world, the mask of the frame's start). ``loop`` counts the worlds still
+frame), ``ALWAYS`` (1: every world, the mask of the frame's start), ``ELASTIC_DUE`` (1 when the
+rebuild also recomputes the skin's elastic blocks, see :func:`elastic_due`). ``loop`` counts the worlds still
 in the Newton loop (``LOOP_NEWTON``), still line-searching (``LOOP_LINE_SEARCH``) and rebuilding their
 matrix this iteration (``LOOP_MATRIX``): the device-side loops go on while a count is not zero, and a
 world that is done takes no more work.
@@ -24,8 +25,8 @@ wp.set_module_options(MODULE_OPTIONS)
 
 E0, E_TRIAL, SLOPE, ALPHA, RESIDUAL, TOL = 0, 1, 2, 3, 4, 5
 N_ITER, N_CONTINUE, N_MAX, LS_TRIES, LS_CONTINUE, LS_MAX, ACCEPTED, CONVERGED = 0, 1, 2, 3, 4, 5, 6, 7
-HESSIAN_DUE, MATRIX_BUILDS, ALWAYS = 8, 9, 10
-N_LS_SCALARS, N_NEWTON_INTS = 8, 11
+HESSIAN_DUE, MATRIX_BUILDS, ALWAYS, ELASTIC_DUE = 8, 9, 10, 11
+N_LS_SCALARS, N_NEWTON_INTS = 8, 12
 LOOP_NEWTON, LOOP_LINE_SEARCH, LOOP_MATRIX = 0, 1, 2
 N_LOOP_COUNTS = 3
 
@@ -68,6 +69,7 @@ def newton_begin(ls: wp.array2d(dtype=wp.float64), nt: wp.array2d(dtype=int), hi
     go = wp.where(nt[N_MAX, w] > 0, 1, 0)
     nt[N_CONTINUE, w] = go
     nt[HESSIAN_DUE, w] = go
+    nt[ELASTIC_DUE, w] = go
     nt[MATRIX_BUILDS, w] = go
     nt[CONVERGED, w] = 0
     reset_line_search(ls, nt, w)
@@ -93,6 +95,16 @@ def hessian_due(ls: wp.array2d(dtype=wp.float64), contact_stats: wp.array2d(dtyp
     near = ls[ALPHA, w] == wp.float64(1.0) and ls[RESIDUAL, w] < wp.float64(LAGGED_HESSIAN_RESIDUAL) * ls[TOL, w]
     near = near and contact_stats[w, HAND_CONTACTS] == wp.float64(0.0)
     return wp.where(it % period == 0 or not near, 1, 0)
+
+
+@wp.func
+def elastic_due(contact_stats: wp.array2d(dtype=wp.float64), period: int, it: int, w: int) -> int:
+    """1 if a rebuild of world ``w``'s matrix at iteration ``it`` also recomputes the skin's elastic
+    blocks: always, but in a frame whose last frame had skin contacts (every iteration rebuilds there,
+    :func:`hessian_due`) only every ``period``-th iteration. Within a frame the skin's elastic
+    Hessian changes little, the contacts' much; it is the costliest part of a rebuild (CPU: 5.7 ms
+    for the default hand's 3621 tets, against 0.15 ms for their gradient)."""
+    return wp.where(it % period == 0 or contact_stats[w, HAND_CONTACTS] == wp.float64(0.0), 1, 0)
 
 
 @wp.kernel
@@ -240,6 +252,7 @@ def newton_decide(
     if go:
         due = hessian_due(ls, contact_stats, hessian_period, it, w)
         nt[HESSIAN_DUE, w] = due
+        nt[ELASTIC_DUE, w] = due * elastic_due(contact_stats, hessian_period, it, w)
         nt[MATRIX_BUILDS, w] = nt[MATRIX_BUILDS, w] + due
         reset_line_search(ls, nt, w)
         wp.atomic_add(loop, LOOP_LINE_SEARCH, 1)
@@ -247,6 +260,7 @@ def newton_decide(
             wp.atomic_add(loop, LOOP_MATRIX, 1)
     else:
         nt[HESSIAN_DUE, w] = 0
+        nt[ELASTIC_DUE, w] = 0
         wp.atomic_sub(loop, LOOP_NEWTON, 1)
 
 

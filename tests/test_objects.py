@@ -154,6 +154,30 @@ def test_only_skin_contacts_make_every_newton_iteration_rebuild_the_matrix(hand)
         assert loop.numpy()[newton.LOOP_MATRIX] == due, "a world that rebuilds its matrix is counted"
 
 
+@pytest.mark.parametrize(
+    "iteration, residual, skin_contacts, matrix, elastic",
+    [(0, 2e-4, 0.0, 0, 0), (0, 5e-3, 0.0, 1, 1), (0, 2e-4, 3.0, 1, 0), (0, 5e-3, 3.0, 1, 0), (7, 5e-3, 3.0, 1, 1)],
+)
+def test_a_rebuild_forced_by_skin_contacts_keeps_the_elastic_blocks(iteration, residual, skin_contacts, matrix, elastic):
+    """The iteration after ``iteration`` (of a period of 8): without contacts the skin's elastic blocks
+    are rebuilt with the matrix (far from convergence) or kept with it (near); with the skin on an
+    object every iteration rebuilds the matrix, but the elastic blocks only every 8th
+    (``kernels.newton.elastic_due``)."""
+    from softhand.kernels import newton
+
+    ls = np.zeros((newton.N_LS_SCALARS, 1))  # one world
+    ls[newton.ALPHA], ls[newton.RESIDUAL], ls[newton.TOL] = 1.0, residual, 1e-4
+    nt = np.zeros((newton.N_NEWTON_INTS, 1), dtype=np.int32)
+    nt[newton.ACCEPTED], nt[newton.N_MAX], nt[newton.N_CONTINUE], nt[newton.N_ITER] = 1, 16, 1, iteration
+    ls, nt = wp.array(ls, dtype=wp.float64, device="cpu"), wp.array(nt, dtype=int, device="cpu")
+    contact_stats = wp.array([[0.0, 25.0, 0.1, skin_contacts]], dtype=wp.float64, device="cpu")
+    loop = wp.array([1, 0, 0], dtype=int, device="cpu")  # the world is in the Newton loop
+    wp.launch(newton.newton_decide, 1, [ls, nt, wp.zeros((17, 1), dtype=wp.float64, device="cpu"), contact_stats, 8, loop], device="cpu")
+    out = nt.numpy()[:, 0]
+    assert out[newton.N_CONTINUE] == 1
+    assert (out[newton.HESSIAN_DUE], out[newton.ELASTIC_DUE]) == (matrix, elastic)
+
+
 @pytest.mark.parametrize("degrees, slides", [(20.0, False), (25.0, False), (40.0, True)])
 def test_tilted_gravity_sticks_or_slides_as_coulomb_says(hand, degrees, slides):
     """mu = 0.5 holds up to 26.6 deg. Sticking, the friction anchors hold the box in place for good

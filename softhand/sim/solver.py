@@ -230,12 +230,13 @@ class NewtonSolver:
     # --- linear solve -------------------------------------------------------------------------
     def _fresh_system(self) -> None:
         """Gradient at the current iterate; matrix and block-Jacobi preconditioner there too in the
-        worlds whose matrix is due (``HESSIAN_DUE``), kept from an earlier iteration in the others."""
+        worlds whose matrix is due (``HESSIAN_DUE``), kept from an earlier iteration in the others; the
+        skin's elastic blocks only where ``ELASTIC_DUE`` (else those of an earlier rebuild)."""
         d, A, s = self.device, self.matrix, self._out
-        active, due = self._row(newton.N_CONTINUE), self._row(newton.HESSIAN_DUE)
+        active, due, elastic_due = self._row(newton.N_CONTINUE), self._row(newton.HESSIAN_DUE), self._row(newton.ELASTIC_DUE)
         self.grad.zero_()
         for t in self.terms:
-            t.add_gradient(s.x, s.com, s.rot, s.lagged, active, due, self.grad)
+            t.add_gradient(s.x, s.com, s.rot, s.lagged, active, elastic_due if t.elastic else due, self.grad)
         inputs = [self.dest_offsets, self.source_order, self.hess_values, A.columns, self.layout, due, A.values]
         linalg.launch_rows(linalg.gather_blocks, linalg.gather_blocks_lanes, self.nnz, inputs, self.gather_lanes, d)
         for t in self.terms:

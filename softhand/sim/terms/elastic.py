@@ -13,6 +13,7 @@ class ElasticTets(EnergyTerm):
     """Every tet's elastic energy; its 4x4 Hessian blocks (the costliest of all) only when asked."""
 
     name = "tets"
+    elastic = True
 
     def __init__(self, ctx: TermContext) -> None:
         m = ctx.model
