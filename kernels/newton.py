@@ -18,7 +18,8 @@ import warp as wp
 
 from . import MODULE_OPTIONS
 from .integrator import step_state
-from .object_contact import HAND_CONTACTS
+from .linalg import CG_TOTAL
+from .object_contact import HAND_CONTACTS, N_CONTACT_STATS
 from .worlds import N_BONES, WorldLayout, thread_world
 
 wp.set_module_options(MODULE_OPTIONS)
@@ -29,6 +30,9 @@ HESSIAN_DUE, MATRIX_BUILDS, ALWAYS, ELASTIC_DUE = 8, 9, 10, 11
 N_LS_SCALARS, N_NEWTON_INTS = 8, 12
 LOOP_NEWTON, LOOP_LINE_SEARCH, LOOP_MATRIX = 0, 1, 2
 N_LOOP_COUNTS = 3
+STAT_ITERATIONS, STAT_BUILDS, STAT_CONVERGED, STAT_RESIDUAL, STAT_ENERGY, STAT_CG, STAT_INVERTED, STAT_CONTACTS = 0, 1, 2, 3, 4, 5, 6, 7
+"""Rows of :func:`frame_stats`' table; the contact figures start at ``STAT_CONTACTS``, the energy
+history after them (``STAT_CONTACTS + N_CONTACT_STATS``)."""
 
 ARMIJO = 1e-4
 ROTATION_SCALE = 0.01
@@ -293,3 +297,29 @@ def keep_better_start(
         b = i - n_nodes
         com[b] = com_prev[b]
         rot[b] = rot_prev[b]
+
+
+@wp.kernel
+def frame_stats(
+    nt: wp.array2d(dtype=int),
+    ls: wp.array2d(dtype=wp.float64),
+    cg_counters: wp.array2d(dtype=int),
+    inverted: wp.array(dtype=int),
+    contact_stats: wp.array2d(dtype=wp.float64),
+    history: wp.array2d(dtype=wp.float64),
+    stats_out: wp.array2d(dtype=wp.float64),
+):
+    """A thread per world: the frame's figures into one table (rows ``STAT_*``, a column per world),
+    so that the host reads them with one copy instead of one per array."""
+    w = wp.tid()
+    stats_out[STAT_ITERATIONS, w] = wp.float64(nt[N_ITER, w])
+    stats_out[STAT_BUILDS, w] = wp.float64(nt[MATRIX_BUILDS, w])
+    stats_out[STAT_CONVERGED, w] = wp.float64(nt[CONVERGED, w])
+    stats_out[STAT_RESIDUAL, w] = ls[RESIDUAL, w]
+    stats_out[STAT_ENERGY, w] = ls[E0, w]
+    stats_out[STAT_CG, w] = wp.float64(cg_counters[CG_TOTAL, w])
+    stats_out[STAT_INVERTED, w] = wp.float64(inverted[w])
+    for k in range(N_CONTACT_STATS):
+        stats_out[STAT_CONTACTS + k, w] = contact_stats[w, k]
+    for k in range(history.shape[0]):
+        stats_out[STAT_CONTACTS + N_CONTACT_STATS + k, w] = history[k, w]

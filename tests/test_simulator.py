@@ -6,7 +6,7 @@ import warp as wp
 
 import softhand as sh
 from softhand.hand.kinematics import joint_angles
-from softhand.kernels import integrator, newton, worlds
+from softhand.kernels import integrator, linalg, newton, worlds
 from softhand.study.bench import fist_pose
 
 
@@ -280,3 +280,21 @@ def test_each_term_gets_the_hessian_blocks_its_kernel_writes(hand):
     assert sum(expected.values()) + solver.springs.n_blocks == len(solver.hess_values)
     with pytest.raises(KeyError, match="no energy term 'gravity'"):
         solver.term("gravity")
+
+
+def test_stats_are_the_frames_figures(hand, device):
+    """``stats`` comes from one table the frame's graph fills (one copy to the host); its values are
+    those of the solver's own arrays after the frame."""
+    box = sh.Box(half_extents=(0.01,) * 3, mass=0.01, position=(0.3, 0.01, 0.3))  # on the floor, clear of the hand
+    sim = sh.Simulator(hand, objects=[box], device=device)
+    run(sim, 3, fist_pose(hand, 0.3))
+    solver, state = sim._solver, sim._states[sim._current]
+    nt, ls, contact = solver.nt.numpy()[:, 0], solver.ls.numpy()[:, 0], state.contact_stats.numpy()[0]
+    s = sim.stats
+    assert (s["newton_iterations"], s["matrix_builds"], s["converged"]) == (nt[newton.N_ITER], nt[newton.MATRIX_BUILDS], bool(nt[newton.CONVERGED]))
+    assert (s["residual"], s["energy"]) == (ls[newton.RESIDUAL], ls[newton.E0])
+    assert s["linear_iterations"] == solver.cg.counters.numpy()[linalg.CG_TOTAL, 0] > 0
+    assert (s["max_penetration"], s["contacts"], s["normal_force"]) == (contact[0], int(contact[1]), contact[2])
+    assert s["contacts"] > 0, "the box rests on the floor"
+    assert s["inverted_tets"] == solver.inverted.numpy()[0]
+    np.testing.assert_array_equal(s["energy_history"], solver.energy_history.numpy()[: nt[newton.N_ITER] + 1, 0])

@@ -18,7 +18,7 @@ from softhand.checks import integer, number, vector3, warp_device
 from softhand.hand.anthropometry import N_BONES
 from softhand.hand.kinematics import bone_transforms, check_poses, exp_so3
 from softhand.hand.model import Hand
-from softhand.kernels import linalg, newton
+from softhand.kernels import newton
 from softhand.kernels.object_contact import N_CONTACT_STATS
 from softhand.sim.batch import stack_models
 from softhand.sim.control import Control, PoseTargets
@@ -245,27 +245,24 @@ class Simulator:
                     solver.step(state_in, state_out, self.control)
                 self._graphs[k] = capture.graph
             wp.capture_launch(self._graphs[k])
-            nt = solver.nt.numpy()
-            ls = solver.ls.numpy()
-            cg_int = solver.cg.counters.numpy()
-            inverted = solver.inverted.numpy()
-            contact = state_out.contact_stats.numpy()
-            history = solver.energy_history.numpy()
+            wp.synchronize_device(self.device)
+            table = solver.frame_stats_host.numpy().copy()
         self._current = 1 - k
         self.frame += 1
-        iterations = nt[newton.N_ITER].astype(int)
+        iterations = table[newton.STAT_ITERATIONS].astype(int)
+        contact, history = table[newton.STAT_CONTACTS :][:N_CONTACT_STATS].T, table[newton.STAT_CONTACTS + N_CONTACT_STATS :]
         stats = {
             "newton_iterations": iterations,
-            "matrix_builds": nt[newton.MATRIX_BUILDS].astype(int),
-            "linear_iterations": cg_int[linalg.CG_TOTAL].astype(int),
-            "residual": ls[newton.RESIDUAL].copy(),
-            "converged": nt[newton.CONVERGED] != 0,
-            "energy": ls[newton.E0].copy(),
+            "matrix_builds": table[newton.STAT_BUILDS].astype(int),
+            "linear_iterations": table[newton.STAT_CG].astype(int),
+            "residual": table[newton.STAT_RESIDUAL],
+            "converged": table[newton.STAT_CONVERGED] != 0,
+            "energy": table[newton.STAT_ENERGY],
             "energy_history": [history[: it + 1, w].copy() for w, it in enumerate(iterations)],
             "max_penetration": contact[:, 0].copy(),
             "contacts": contact[:, 1].astype(int),
             "normal_force": contact[:, 2].copy(),
-            "inverted_tets": inverted.astype(int),
+            "inverted_tets": table[newton.STAT_INVERTED].astype(int),
             "replaced": replaced,
         }
         if self.worlds == 1:  # one scene: plain numbers

@@ -19,6 +19,7 @@ import warp.sparse as wsp
 
 from softhand.checks import integer, number
 from softhand.kernels import integrator, launch, linalg, newton
+from softhand.kernels.object_contact import N_CONTACT_STATS
 from softhand.kernels.worlds import world_layout
 from softhand.sim.control import Control
 from softhand.sim.model import HandModel
@@ -151,6 +152,11 @@ class NewtonSolver:
         """How many worlds are still in the Newton loop, the line search, and rebuilding their matrix."""
         self.energy_history = wp.zeros((settings.max_newton + 1, W), dtype=wp.float64, device=d)
         self.inverted = wp.zeros(W, dtype=int, device=d)
+        rows = newton.STAT_CONTACTS + N_CONTACT_STATS + settings.max_newton + 1
+        self.frame_stats = wp.zeros((rows, W), dtype=wp.float64, device=d)
+        self.frame_stats_host = wp.zeros((rows, W), dtype=wp.float64, device="cpu", pinned=True) if launch.is_cuda(d) else self.frame_stats
+        """The frame's figures (``kernels.newton.frame_stats``) where the host reads them: on CUDA a
+        pinned copy that the frame's graph writes, so a frame needs no copy after it but the wait."""
 
     def new_state(self) -> StepState:
         """A state of this scene at its start: the hand at rest in its rest pose, the objects where and
@@ -369,6 +375,10 @@ class NewtonSolver:
         self.inverted.zero_()
         self.tets.count_inverted(s1.x, self.inverted)
         self.measure_contacts(s1, s1.contact_stats, with_lagged=True)
+        inputs = [self.nt, self.ls, self.cg.counters, self.inverted, s1.contact_stats, self.energy_history, self.frame_stats]
+        wp.launch(newton.frame_stats, self.worlds, inputs, device=d)
+        if self.frame_stats_host is not self.frame_stats:
+            wp.copy(self.frame_stats_host, self.frame_stats)
 
     def measure_contacts(self, state: StepState, stats_out: wp.array, with_lagged: bool) -> None:
         """The contact figures of ``state`` (``kernels.object_contact.N_CONTACT_STATS``) into
