@@ -154,7 +154,8 @@ class NewtonSolver:
         self.inverted = wp.zeros(W, dtype=int, device=d)
         rows = newton.STAT_CONTACTS + N_CONTACT_STATS + settings.max_newton + 1
         self.frame_stats = wp.zeros((rows, W), dtype=wp.float64, device=d)
-        self.frame_stats_host = wp.zeros((rows, W), dtype=wp.float64, device="cpu", pinned=True) if launch.is_cuda(d) else self.frame_stats
+        on_gpu = wp.get_device(d).is_cuda  # the memory's device, not launch.is_cuda's launch choices
+        self.frame_stats_host = wp.zeros((rows, W), dtype=wp.float64, device="cpu", pinned=True) if on_gpu else self.frame_stats
         """The frame's figures (``kernels.newton.frame_stats``) where the host reads them: on CUDA a
         pinned copy that the frame's graph writes, so a frame needs no copy after it but the wait."""
 
