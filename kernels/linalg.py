@@ -275,14 +275,21 @@ def matvec_long_rows_kernel(lanes: int, value_type=wp.mat33d):
     return cg_matvec_long_rows
 
 
-def matvec_split(row_offsets: np.ndarray) -> tuple[int, np.ndarray, int]:
-    """How the CUDA mat-vec takes the rows of a BSR pattern (``row_offsets``, n + 1): threads per short
-    row (enough for the longest, fewer where the rows alone fill the GPU, :func:`batch_lanes`), the
-    rows longer than :data:`LONG_ROW` blocks (their own launch), and threads per long row."""
+def long_rows(row_offsets: np.ndarray) -> np.ndarray:
+    """The rows of a BSR pattern (``row_offsets``, n + 1) longer than :data:`LONG_ROW` blocks, which
+    the CUDA mat-vec takes in a launch of their own (the other launch skips exactly these)."""
+    return np.flatnonzero(np.diff(row_offsets) > LONG_ROW).astype(np.int32)
+
+
+def matvec_lanes(row_offsets: np.ndarray) -> tuple[int, int]:
+    """Threads per row of the CUDA mat-vec of a BSR pattern (``row_offsets``, n + 1): per short row
+    (enough for the longest, fewer where the rows alone fill the GPU, :func:`batch_lanes`) and per
+    long row (:func:`long_rows`)."""
     lengths = np.diff(row_offsets)
-    long = lengths > LONG_ROW
-    short_lanes = batch_lanes(lanes_for(int(lengths[~long].max(initial=1)), 6, 32, 256), int((~long).sum()), MATVEC_FEWEST_LANES)
-    return short_lanes, np.flatnonzero(long).astype(np.int32), lanes_for(int(lengths.max(initial=1)), 6, 32, 256)
+    short = np.ones(len(lengths), dtype=bool)
+    short[long_rows(row_offsets)] = False
+    short_lanes = batch_lanes(lanes_for(int(lengths[short].max(initial=1)), 6, 32, 256), int(short.sum()), MATVEC_FEWEST_LANES)
+    return short_lanes, lanes_for(int(lengths.max(initial=1)), 6, 32, 256)
 
 
 @wp.kernel
@@ -507,25 +514,26 @@ class BlockCG:
 
     ``counters[CG_TOTAL]`` sums the iterations over solves until the caller zeroes it. All decisions
     are made on the device, so :meth:`launch` can be captured in a graph. ``matvec_lanes`` is the CUDA
-    mat-vec's threads per row (:func:`lanes_for`), ``unroll`` the iterations per loop pass;
-    ``long_rows`` (row indices, none of them a world's first) are multiplied on CUDA by a launch of
-    their own with ``long_lanes`` threads each, the others skipping every row longer than
-    :data:`LONG_ROW` (:func:`matvec_split` gives all three).
+    mat-vec's threads per row (:func:`lanes_for`), ``unroll`` the iterations per loop pass. Given the
+    matrix pattern's ``row_offsets``, its :func:`long_rows` (none of them a world's first) are
+    multiplied on CUDA by a launch of their own with ``long_lanes`` threads each, the other launch
+    skipping them (:func:`matvec_lanes` gives both thread counts).
     """
 
     def __init__(
         self, n_blocks: int, max_iterations: int, tolerance: float, device, matvec_lanes: int = 32, unroll: int = 1,
-        layout: "WorldLayout | None" = None, count: int = 1, long_rows: np.ndarray | None = None, long_lanes: int = 256,
+        layout: "WorldLayout | None" = None, count: int = 1, row_offsets: np.ndarray | None = None, long_lanes: int = 256,
     ) -> None:  # fmt: skip
         self.device = device
         self.matvec_lanes = matvec_lanes
         self.unroll = unroll
         self.layout = world_layout(n_blocks, n_blocks, 1) if layout is None else layout
         self.long_rows = None
-        if long_rows is not None and len(long_rows):
-            if np.any((long_rows < self.layout.n_nodes) & (long_rows % self.layout.world_nodes == 0)):
-                raise ValueError("long_rows: a world's first row closes its iteration and must be a short one")
-            self.long_rows = wp.array(long_rows, dtype=int, device=device)
+        rows = long_rows(row_offsets) if row_offsets is not None else np.zeros(0, dtype=np.int32)
+        if len(rows):
+            if np.any((rows < self.layout.n_nodes) & (rows % self.layout.world_nodes == 0)):
+                raise ValueError("row_offsets: a world's first row closes its iteration and must be a short one")
+            self.long_rows = wp.array(rows, dtype=int, device=device)
         self.long_lanes = long_lanes
         self.r, self.u, self.w, self.p, self.s = (wp.zeros(n_blocks, dtype=wp.vec3d, device=device) for _ in range(5))
         scalars = np.zeros((N_CG_SCALARS, count))

@@ -140,12 +140,13 @@ def test_the_cuda_kernels_on_cpu_thread_blocks_solve_each_world_as_the_plain_ker
     W, world_nodes, world_bodies = sizes
     A, diag, layout = worlds_system(*sizes)
     n = A.nrow
-    lengths = np.diff(A.offsets.numpy()[: n + 1])
-    long_rows = None
+    offsets = A.offsets.numpy()[: n + 1]
+    lengths = np.diff(offsets)
+    row_offsets = None
     if split:
         monkeypatch.setattr(linalg, "LONG_ROW", int(lengths[np.arange(W) * world_nodes].max()))
-        long_rows = np.flatnonzero(lengths > linalg.LONG_ROW)
-        assert 0 < len(long_rows) < n
+        row_offsets = offsets
+        assert 0 < len(linalg.long_rows(offsets)) < n
     rhs = wp.array(np.random.default_rng(4).normal(size=(n, 3)), dtype=wp.vec3d, device=DEV)
     active = np.ones(W, dtype=np.int32)
     active[-1] = W < 3  # the last of three or more worlds takes no part
@@ -155,7 +156,7 @@ def test_the_cuda_kernels_on_cpu_thread_blocks_solve_each_world_as_the_plain_ker
         monkeypatch.setattr(wp.config, "enable_cpu_blocks", cuda_path)
         precond = wp.zeros(n, dtype=wp.mat33d, device=DEV)
         wp.launch(linalg.invert_blocks, n, [A.values, diag, layout, ones(W), precond], device=DEV, block_dim=1)
-        cg = linalg.BlockCG(n, 40, 1e-2, DEV, matvec_lanes=32, layout=layout, count=W, long_rows=long_rows, long_lanes=16)
+        cg = linalg.BlockCG(n, 40, 1e-2, DEV, matvec_lanes=32, layout=layout, count=W, row_offsets=row_offsets, long_lanes=16)
         scalars, counters = cg.scalars.numpy(), cg.counters.numpy()
         scalars[linalg.TOL2] = 10.0 ** (-2.0 * (2 + np.arange(W) % 4))
         counters[linalg.CG_MAX] = 6 + 5 * np.arange(W)[::-1]
@@ -355,8 +356,8 @@ def test_a_batch_whose_rows_fill_the_gpu_gives_each_row_fewer_threads():
 def test_the_mat_vec_split_gives_an_objects_long_rows_their_own_launch():
     lengths = np.r_[np.full(100, 11), 68, 1500, 1500, np.full(50, 11)]  # hand rows, a cube's two rows
     offsets = np.r_[0, np.cumsum(lengths)]
-    lanes, long_rows, long_lanes = linalg.matvec_split(offsets)
+    lanes, long_lanes = linalg.matvec_lanes(offsets)
     assert lanes == 32 and long_lanes == 256
-    np.testing.assert_array_equal(long_rows, [101, 102])
-    lanes, long_rows, _ = linalg.matvec_split(offsets[:101])
-    assert lanes == 32 and len(long_rows) == 0
+    np.testing.assert_array_equal(linalg.long_rows(offsets), [101, 102])
+    lanes, _ = linalg.matvec_lanes(offsets[:101])
+    assert lanes == 32 and len(linalg.long_rows(offsets[:101])) == 0

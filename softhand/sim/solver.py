@@ -217,9 +217,9 @@ class NewtonSolver:
         # whose blocks alone fill the GPU, and a plain thread per block where even 8 would.
         lanes = launch.batch_lanes(launch.lanes_for(int(np.diff(dest_offsets).max()), 12, 8, 128), nnz, 8)
         self.gather_lanes = lanes if nnz * lanes <= launch.SATURATING_THREADS else 1
-        matvec_lanes, long_rows, long_lanes = linalg.matvec_split(row_offsets)
+        matvec_lanes, long_lanes = linalg.matvec_lanes(row_offsets)
         self.cg = linalg.BlockCG(
-            self.n_blocks, settings.max_cg, settings.cg_tol, d, matvec_lanes, CG_UNROLL, self.layout, self.worlds, long_rows, long_lanes
+            self.n_blocks, settings.max_cg, settings.cg_tol, d, matvec_lanes, CG_UNROLL, self.layout, self.worlds, row_offsets, long_lanes
         )  # fmt: skip
 
     def _row(self, k: int) -> wp.array:
