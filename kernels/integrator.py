@@ -10,7 +10,7 @@ flesh and bones are damped, rigid objects are not). State arrays are float64, SI
 import warp as wp
 
 from . import MODULE_OPTIONS
-from .object_contact import HAND_CONTACTS
+from .object_contact import skin_touched
 from .worlds import WorldLayout, thread_world
 
 wp.set_module_options(MODULE_OPTIONS)
@@ -108,7 +108,7 @@ def carried_step(
     i = wp.tid()
     n_nodes = layout.n_nodes
     w = thread_world(layout, i)
-    c = wp.where(contact_stats_in[w, HAND_CONTACTS] == wp.float64(0.0), extrapolation, wp.float64(0.0))
+    c = wp.where(skin_touched(contact_stats_in, w), wp.float64(0.0), extrapolation)
     if i < n_nodes:
         step_out[i] = dt * (v_in[i] + c * (v_in[i] - v_last_in[i]))
     else:

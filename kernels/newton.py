@@ -19,7 +19,7 @@ import warp as wp
 from . import MODULE_OPTIONS
 from .integrator import step_state
 from .linalg import CG_TOTAL
-from .object_contact import HAND_CONTACTS, N_CONTACT_STATS
+from .object_contact import N_CONTACT_STATS, skin_touched
 from .worlds import N_BONES, WorldLayout, thread_world
 
 wp.set_module_options(MODULE_OPTIONS)
@@ -97,7 +97,7 @@ def hessian_due(ls: wp.array2d(dtype=wp.float64), contact_stats: wp.array2d(dtyp
     off change the Hessian too much to reuse it (measured: more frames at the iteration budget in the
     pinch and grasp). Objects resting on the floor or on each other do not count."""
     near = ls[ALPHA, w] == wp.float64(1.0) and ls[RESIDUAL, w] < wp.float64(LAGGED_HESSIAN_RESIDUAL) * ls[TOL, w]
-    near = near and contact_stats[w, HAND_CONTACTS] == wp.float64(0.0)
+    near = near and not skin_touched(contact_stats, w)
     return wp.where(it % period == 0 or not near, 1, 0)
 
 
@@ -108,7 +108,7 @@ def elastic_due(contact_stats: wp.array2d(dtype=wp.float64), period: int, it: in
     :func:`hessian_due`) only every ``period``-th iteration. Within a frame the skin's elastic
     Hessian changes little, the contacts' much; it is the costliest part of a rebuild (CPU: 5.7 ms
     for the default hand's 3621 tets, against 0.15 ms for their gradient)."""
-    return wp.where(it % period == 0 or contact_stats[w, HAND_CONTACTS] == wp.float64(0.0), 1, 0)
+    return wp.where(it % period == 0 or not skin_touched(contact_stats, w), 1, 0)
 
 
 @wp.kernel

@@ -41,6 +41,12 @@ contacts, their normal force (N), and at ``HAND_CONTACTS`` the contacts of the h
 
 
 @wp.func
+def skin_touched(contact_stats: wp.array2d(dtype=wp.float64), w: int) -> bool:
+    """Whether world ``w``'s skin touched an object in the state ``contact_stats`` measured."""
+    return contact_stats[w, HAND_CONTACTS] != wp.float64(0.0)
+
+
+@wp.func
 def _mesh_offset(mesh: wp.uint64, p: wp.vec3d):
     """(p minus its closest point on the mesh, -1 inside / +1 outside, face); face -1 when far."""
     q = wp.mesh_query_point_sign_normal(mesh, wp.vec3f(p), MESH_QUERY_DISTANCE)
