@@ -154,29 +154,26 @@ def pinch_pose(
         box_half_extents = np.asarray(box_half_extents, dtype=np.float64).reshape(3)
         sample_bones, sample_points, sample_radii = _bone_samples(hand, set(pad_frames(hand, digits)[0]))
 
-    def clearance(q: np.ndarray, p: np.ndarray, axis: np.ndarray) -> np.ndarray:
-        if box_half_extents is None:
-            return np.zeros(0)
+    def box_local(points: np.ndarray, p: np.ndarray, axis: np.ndarray) -> np.ndarray:
+        """``points`` (pose frame) in the frame of the box between the pads ``p``: x along the level
+        grip axis, y up, z across."""
         level, turn = _levelling(axis)
         up = np.array([0.0, 1.0, 0.0])
         box_axes = turn.T @ np.stack([level, up, np.cross(level, up)], axis=1)  # columns, pose frame
+        return (points - 0.5 * (p[0] + p[1:].mean(axis=0))) @ box_axes
+
+    def clearance(q: np.ndarray, p: np.ndarray, axis: np.ndarray) -> np.ndarray:
+        if box_half_extents is None:
+            return np.zeros(0)
         T = hand.bone_transforms(q)[sample_bones]
         points = T[:, :3, 3] + np.einsum("kij,kj->ki", T[:, :3, :3], sample_points)
-        local = (points - 0.5 * (p[0] + p[1:].mean(axis=0))) @ box_axes
-        depth = round_box_sdf(local, np.zeros(3), box_half_extents, 0.0) - sample_radii
+        depth = round_box_sdf(box_local(points, p, axis), np.zeros(3), box_half_extents, 0.0) - sample_radii
         return np.minimum(depth, 0.0)
 
     def on_faces(p: np.ndarray, axis: np.ndarray) -> np.ndarray:
         """How far each pad lies beyond its face's edges less FACE_MARGIN, along the face (m)."""
-        level, turn = _levelling(axis)
-        up = np.array([0.0, 1.0, 0.0])
-        along = turn.T @ np.stack([np.cross(level, up), up], axis=1)  # the faces' two directions, pose frame
-        local = (p - 0.5 * (p[0] + p[1:].mean(axis=0))) @ along
-        return FACE_WEIGHT * np.maximum(np.abs(local) - (box_half_extents[[2, 1]] - FACE_MARGIN), 0.0).ravel()
-
-    def pads_and_axis(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        p, n = pads(hand, q, digits)
-        return p, grip_axis(n)
+        along = np.abs(box_local(p, p, axis)[:, [2, 1]])
+        return FACE_WEIGHT * np.maximum(along - (box_half_extents[[2, 1]] - FACE_MARGIN), 0.0).ravel()
 
     def residual(q: np.ndarray, keep_on_faces: bool) -> np.ndarray:
         p, n = pads(hand, q, digits)
@@ -219,9 +216,10 @@ def pinch_pose(
     # only then, from the free fit's end: from the start, its kinks led the fit of three fingers on
     # a 6 cm box off to a worse pose.
     q = fit(start, False)
-    if box_half_extents is not None and len(fingers) > 1 and on_faces(*pads_and_axis(q)).max() > 0.0:
-        q = fit(q, True)
     p, n = pads(hand, q, digits)
+    if box_half_extents is not None and len(fingers) > 1 and on_faces(p, grip_axis(n)).max() > 0.0:
+        q = fit(q, True)
+        p, n = pads(hand, q, digits)
     level, turn = _levelling(grip_axis(n))
     q[3:6] = log_so3(turn @ exp_so3(q[3:6]))
     q[0:3] = turn @ (q[0:3] - 0.5 * (p[0] + p[1:].mean(axis=0))) + centre
