@@ -11,6 +11,11 @@ CUBE_HALF = 0.005
 CUBE_CENTRE = np.array([0.0, CUBE_HALF, -0.12])
 
 
+def held_frames(plan, result) -> list[dict]:
+    """The stats of the frames of the hold, from 0.1 s after the lift stops until the fingers open."""
+    return [s for t, s in zip(result.times, result.frame_stats) if plan.hold_at + 0.1 <= t <= plan.open_at]
+
+
 def test_pinch_pose_puts_the_pads_across_the_centre(hand):
     centre = np.array([0.02, 0.05, -0.1])
     q, axis = pinch_pose(hand, curled_start(hand), centre, 0.012)
@@ -57,7 +62,7 @@ def test_a_pinched_1cm_object_is_lifted_held_without_slip_and_dropped(hand, pinc
     result = run_pinch_lift(sim, plan)
     assert result.lift > 0.048
     assert result.hold_slip < 1e-3
-    held = [s for t, s in zip(result.times, result.frame_stats) if plan.hold_at + 0.1 <= t <= plan.open_at]
+    held = held_frames(plan, result)
     assert max(s["max_penetration"] for s in held) <= 5e-4
     assert min(s["normal_force"] for s in held) > 2.0 * 0.005 * 9.81 / sim.friction  # a real grip, not luck
     assert abs(result.final_height - rest_height) < 5e-4  # back on the floor once the fingers open
@@ -77,7 +82,7 @@ def test_a_6cm_cube_is_grasped_by_the_whole_hand_and_lifted(hand):
     assert result.lift > 0.045
     assert result.hold_slip < 1e-3
     assert abs(result.final_height - half) < 5e-4
-    held = [s for t, s in zip(result.times, result.frame_stats) if plan.hold_at + 0.1 <= t <= plan.open_at]
+    held = held_frames(plan, result)
     assert max(s["max_penetration"] for s in held) <= 5e-4  # measured 0.38 mm
     assert max(s["max_penetration"] for s in result.frame_stats) <= 1e-3  # measured 0.38 mm (1.5 mm before the sliding anchors)
     assert all(s["inverted_tets"] == 0 for s in result.frame_stats)
@@ -111,7 +116,7 @@ def test_a_3cm_300g_cube_is_lifted_by_thumb_index_and_middle(hand):
     result = run_pinch_lift(sim, plan)
     assert result.lift > 0.035
     assert result.hold_slip < 1e-3
-    held = [s for t, s in zip(result.times, result.frame_stats) if plan.hold_at + 0.1 <= t <= plan.open_at]
+    held = held_frames(plan, result)
     assert min(s["normal_force"] for s in held) > 2.0 * 0.3 * 9.81 / sim.friction  # a real grip, twice what holds it
     assert all(s["inverted_tets"] == 0 for s in result.frame_stats)
 
@@ -128,13 +133,36 @@ def test_a_tip_pinch_lifts_a_1cm_cube_holds_it_and_releases_it(hand):
     result = run_pinch_lift(sh.Simulator(hand, objects=[cube]), plan)
     assert result.lift > 0.048
     assert result.hold_slip < 1e-3
-    held = [s for t, s in zip(result.times, result.frame_stats) if plan.hold_at + 0.1 <= t <= plan.open_at]
+    held = held_frames(plan, result)
     assert max(s["max_penetration"] for s in held) <= 5e-4
     assert max(s["max_penetration"] for s in result.frame_stats) <= 1e-3
     assert abs(result.final_height - CUBE_HALF) < 5e-4
     assert sum(not s["converged"] for s in result.frame_stats) <= 0.01 * len(result.frame_stats)
     with pytest.raises(ValueError, match="squeeze"):
         plan_tip_pinch_lift(hand, CUBE_CENTRE, CUBE_HALF, squeeze=CUBE_HALF)
+
+
+def test_a_tip_pinch_lifts_a_12mm_ball_holds_it_and_releases_it(hand):
+    """The finger ends pressed 2 mm into a 12 mm, 5 g ball across its centre. Measured: lift 47.1 mm
+    (the ball settles 4.6 mm below the finger ends' line as they close, so it rises less than the
+    hand's 50 mm), slip 0.0003 mm, 3.4 N, 0.21 mm deep in the hold and 0.48 mm at worst, back on the
+    floor 0.09 mm below its start; 3 of 297 frames at the Newton budget, as the ball leaves the floor
+    and as it is set down (the same in every run of benchmarks/robustness.py --scenes tip-sphere)."""
+    radius = CUBE_HALF + 0.001
+    centre = np.array([0.0, radius, CUBE_CENTRE[2]])
+    plan = plan_tip_pinch_lift(hand, centre, radius, squeeze=0.002)
+    ball = sh.Sphere(radius=radius, mass=0.005, position=centre)
+    sim = sh.Simulator(hand, objects=[ball])
+    result = run_pinch_lift(sim, plan)
+    assert result.lift > 0.045
+    assert result.hold_slip < 1e-3
+    held = held_frames(plan, result)
+    assert max(s["max_penetration"] for s in held) <= 5e-4
+    assert min(s["normal_force"] for s in held) > 2.0 * 0.005 * 9.81 / sim.friction
+    assert max(s["max_penetration"] for s in result.frame_stats) <= 1e-3
+    assert abs(result.final_height - radius) < 5e-4
+    assert all(s["inverted_tets"] == 0 for s in result.frame_stats)
+    assert sum(not s["converged"] for s in result.frame_stats) <= 0.02 * len(result.frame_stats)
 
 
 def test_the_step_bound_stops_a_fast_node_at_the_allowance():

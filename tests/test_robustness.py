@@ -9,7 +9,7 @@ def test_a_pinched_mesh_cube_ends_alike_when_moved_by_100nm_or_listed_after_a_de
     """The scene that ended otherwise on another CPU (the mesh cube kept in the hand after release):
     moved by 1e-7 m, or with a decoy ball listed first (every summation order changes), it is held,
     lifted alike within 1 mm and released, with every frame converged."""
-    outcomes = run_scene(hand, grasp_scene("pinch", mesh=True), [Variant(offset=1e-7), Variant(decoy="first")])
+    outcomes = run_scene(hand, grasp_scene("pinch", shape="mesh"), [Variant(offset=1e-7), Variant(decoy="first")])
     assert agree(outcomes), outcomes
     for o in outcomes:
         assert o.result == "held+released", o

@@ -93,25 +93,37 @@ def _frame_figures(stats: list[dict]) -> tuple[int, int, float]:
     return (sum(not s["converged"] for s in stats), len(stats), max(s["max_penetration"] for s in stats) * 1e3)
 
 
-def grasp_scene(task: str, mesh: bool = False, tip: bool = False) -> Callable[[Hand, Variant], Outcome]:
+SHAPES = ("box", "mesh", "sphere")
+"""What :func:`grasp_scene` grips: the task's cube, the cube given as a triangle mesh, or a ball 2 mm
+wider than the cube (the 1 cm pinch's ball is 12 mm across), resting on the floor."""
+
+
+def grasp_scene(task: str, shape: str = "box", tip: bool = False) -> Callable[[Hand, Variant], Outcome]:
     """A scene of one of :data:`softhand.study.bench.GRASP_TASKS` (approach, close, lift 5 cm, hold 1 s,
-    open); ``mesh``: the cube given as a triangle mesh; ``tip``: a tip pinch (finger ends 2 mm into
-    the faces, :func:`softhand.study.pinch.plan_tip_pinch_lift`) instead of the pads. Its verdict joins
-    ``held`` (lifted at least 4.5 cm, slip under 1 mm in the hold) or ``dropped``, and ``released``
-    (back on the floor within 0.5 mm) or ``kept``."""
+    open) with the object ``shape`` (:data:`SHAPES`); ``tip``: a tip pinch (finger ends 2 mm into
+    the object, :func:`softhand.study.pinch.plan_tip_pinch_lift`) instead of the pads. The grip is
+    planned for the object's own centre and half width. Its verdict joins ``held`` (lifted at least
+    4.5 cm, slip under 1 mm in the hold) or ``dropped``, and ``released`` (back on the floor within
+    0.5 mm) or ``kept``."""
+    if shape not in SHAPES:
+        raise ValueError(f"shape must be one of {', '.join(SHAPES)}, got {shape!r}")
 
     def run(hand: Hand, variant: Variant) -> Outcome:
         half, mass, fingers, squeeze = GRASP_TASKS[task]
+        if shape == "sphere":
+            half += 0.001
         centre = np.array([0.0, half, GRASP_CENTRE_Z])
         if tip:
             plan = plan_tip_pinch_lift(hand, centre, half)
         else:
             plan = plan_pinch_lift(hand, centre, half, squeeze=squeeze, fingers=fingers)
         where, turn = _moved(centre, variant), (0.0, plan.box_yaw, 0.0)
-        if mesh:
+        if shape == "mesh":
             import trimesh
 
             body = MeshObject(mesh=trimesh.creation.box(extents=(2.0 * half,) * 3), mass=mass, position=where, rotation=turn)
+        elif shape == "sphere":
+            body = Sphere(radius=half, mass=mass, position=where)
         else:
             body = Box(half_extents=(half,) * 3, mass=mass, position=where, rotation=turn)
         objects = _objects(body, variant)
@@ -121,7 +133,7 @@ def grasp_scene(task: str, mesh: bool = False, tip: bool = False) -> Callable[[H
         held = result.lift > 0.045 and result.hold_slip < 1e-3
         released = abs(result.final_height - where[1]) < 5e-4
         verdict = f"{'held' if held else 'dropped'}+{'released' if released else 'kept'}"
-        name = f"{'tip ' if tip else ''}{task}{' (mesh)' if mesh else ''}"
+        name = f"{'tip ' if tip else ''}{task}{'' if shape == 'box' else f' ({shape})'}"
         return Outcome(name, variant.label, verdict, g["lift_mm"], *_frame_figures(result.frame_stats))
 
     return run
