@@ -8,7 +8,8 @@ radian), ``TOL`` its convergence threshold. Counters (``nt``, int, rows likewise
 ``N_CONTINUE``, ``N_MAX``, ``LS_TRIES``, ``LS_CONTINUE``, ``LS_MAX``, ``ACCEPTED``, ``CONVERGED``,
 ``HESSIAN_DUE`` (1 when this iteration rebuilds the world's matrix blocks), ``MATRIX_BUILDS`` (in this
 frame), ``ALWAYS`` (1: every world, the mask of the frame's start), ``ELASTIC_DUE`` (1 when the
-rebuild also recomputes the skin's elastic blocks, see :func:`elastic_due`). ``loop`` counts the worlds still
+rebuild also recomputes the skin's elastic blocks, see :func:`elastic_due`), ``ELASTIC_AGE`` (Newton
+iterations since they were computed, carried from frame to frame in the state's ``elastic_age``). ``loop`` counts the worlds still
 in the Newton loop (``LOOP_NEWTON``), still line-searching (``LOOP_LINE_SEARCH``) and rebuilding their
 matrix this iteration (``LOOP_MATRIX``): the device-side loops go on while a count is not zero, and a
 world that is done takes no more work.
@@ -26,8 +27,8 @@ wp.set_module_options(MODULE_OPTIONS)
 
 E0, E_TRIAL, SLOPE, ALPHA, RESIDUAL, TOL = 0, 1, 2, 3, 4, 5
 N_ITER, N_CONTINUE, N_MAX, LS_TRIES, LS_CONTINUE, LS_MAX, ACCEPTED, CONVERGED = 0, 1, 2, 3, 4, 5, 6, 7
-HESSIAN_DUE, MATRIX_BUILDS, ALWAYS, ELASTIC_DUE = 8, 9, 10, 11
-N_LS_SCALARS, N_NEWTON_INTS = 8, 12
+HESSIAN_DUE, MATRIX_BUILDS, ALWAYS, ELASTIC_DUE, ELASTIC_AGE = 8, 9, 10, 11, 12
+N_LS_SCALARS, N_NEWTON_INTS = 8, 13
 LOOP_NEWTON, LOOP_LINE_SEARCH, LOOP_MATRIX = 0, 1, 2
 N_LOOP_COUNTS = 3
 STAT_ITERATIONS, STAT_BUILDS, STAT_CONVERGED, STAT_RESIDUAL, STAT_ENERGY, STAT_CG, STAT_INVERTED, STAT_CONTACTS = 0, 1, 2, 3, 4, 5, 6, 7
@@ -37,6 +38,9 @@ history after them (``STAT_CONTACTS + N_CONTACT_STATS``)."""
 ARMIJO = 1e-4
 ROTATION_SCALE = 0.01
 """Metres per radian when a rotation increment is measured against the residual tolerance."""
+ELASTIC_STALE = 1 << 30
+"""An ``ELASTIC_AGE`` that makes the next rebuild recompute the elastic blocks (a state whose skin was
+placed, or that no solver has stepped yet)."""
 OBJECT_SCALE = 10.0
 """Rigid objects' steps count ten times: their stiff contacts need them converged to a tenth of the
 tolerance (measured: at 0.1 mm a resting 5 g box kept 28 um of penetration error, enough to make the
@@ -61,11 +65,20 @@ def line_search_begin(ls: wp.array2d(dtype=wp.float64), nt: wp.array2d(dtype=int
 
 
 @wp.kernel
-def newton_begin(ls: wp.array2d(dtype=wp.float64), nt: wp.array2d(dtype=int), history: wp.array2d(dtype=wp.float64), loop: wp.array(dtype=int)):
+def newton_begin(
+    ls: wp.array2d(dtype=wp.float64),
+    nt: wp.array2d(dtype=int),
+    history: wp.array2d(dtype=wp.float64),
+    contact_stats: wp.array2d(dtype=wp.float64),
+    elastic_age_in: wp.array(dtype=int),
+    period: int,
+    loop: wp.array(dtype=int),
+):
     """A thread per world: start a frame's Newton loop from the lower of the two start energies in E0
     and E_TRIAL (see :func:`keep_better_start`); ``history[k, world]`` will hold the energy after k
-    iterations. The first iteration builds the matrix. ``loop`` (zeroed by :func:`keep_better_start`)
-    counts the worlds that start."""
+    iterations. The first iteration builds the matrix, and the elastic blocks too unless the state's
+    are young enough (:func:`elastic_due`, from the last frame's ``contact_stats`` and
+    ``elastic_age_in``). ``loop`` (zeroed by :func:`keep_better_start`) counts the worlds that start."""
     w = wp.tid()
     ls[E0, w] = wp.min(ls[E0, w], ls[E_TRIAL, w])
     history[0, w] = ls[E0, w]
@@ -73,7 +86,8 @@ def newton_begin(ls: wp.array2d(dtype=wp.float64), nt: wp.array2d(dtype=int), hi
     go = wp.where(nt[N_MAX, w] > 0, 1, 0)
     nt[N_CONTINUE, w] = go
     nt[HESSIAN_DUE, w] = go
-    nt[ELASTIC_DUE, w] = go
+    nt[ELASTIC_AGE, w] = elastic_age_in[w]
+    set_elastic_due(nt, go * elastic_due(contact_stats, period, nt[ELASTIC_AGE, w], w), w)
     nt[MATRIX_BUILDS, w] = go
     nt[CONVERGED, w] = 0
     reset_line_search(ls, nt, w)
@@ -82,6 +96,15 @@ def newton_begin(ls: wp.array2d(dtype=wp.float64), nt: wp.array2d(dtype=int), hi
         wp.atomic_add(loop, LOOP_NEWTON, 1)
         wp.atomic_add(loop, LOOP_LINE_SEARCH, 1)
         wp.atomic_add(loop, LOOP_MATRIX, 1)
+
+
+@wp.kernel
+def record_elastic_point(nt: wp.array2d(dtype=int), layout: WorldLayout, x: wp.array(dtype=wp.vec3d), x_elastic_out: wp.array(dtype=wp.vec3d)):
+    """A thread per skin node: in the worlds whose elastic blocks this iteration recomputes
+    (``ELASTIC_DUE``), the nodes where it does so, into the state's ``x_elastic``."""
+    i = wp.tid()
+    if nt[ELASTIC_DUE, thread_world(layout, i)] != 0:
+        x_elastic_out[i] = x[i]
 
 
 LAGGED_HESSIAN_RESIDUAL = 10.0
@@ -102,13 +125,22 @@ def hessian_due(ls: wp.array2d(dtype=wp.float64), contact_stats: wp.array2d(dtyp
 
 
 @wp.func
-def elastic_due(contact_stats: wp.array2d(dtype=wp.float64), period: int, it: int, w: int) -> int:
-    """1 if a rebuild of world ``w``'s matrix at iteration ``it`` also recomputes the skin's elastic
-    blocks: always, but in a frame whose last frame had skin contacts (every iteration rebuilds there,
-    :func:`hessian_due`) only every ``period``-th iteration. Within a frame the skin's elastic
-    Hessian changes little, the contacts' much; it is the costliest part of a rebuild (CPU: 5.7 ms
-    for the default hand's 3621 tets, against 0.15 ms for their gradient)."""
-    return wp.where(it % period == 0 or not skin_touched(contact_stats, w), 1, 0)
+def elastic_due(contact_stats: wp.array2d(dtype=wp.float64), period: int, age: int, w: int) -> int:
+    """1 if a rebuild of world ``w``'s matrix also recomputes the skin's elastic blocks, which were
+    computed ``age`` Newton iterations ago (counted across frames): always, but where the last frame
+    had skin contacts (every iteration rebuilds there, :func:`hessian_due`) only once they are
+    ``period`` iterations old. The skin's elastic Hessian changes little from one iteration, or one
+    frame of a grip, to the next, the contacts' much; it is the costliest part of a rebuild (CPU:
+    5.7 ms for the default hand's 3621 tets, against 0.15 ms for their gradient)."""
+    return wp.where(age >= period or not skin_touched(contact_stats, w), 1, 0)
+
+
+@wp.func
+def set_elastic_due(nt: wp.array2d(dtype=int), due: int, w: int):
+    """Whether world ``w``'s next iteration recomputes the elastic blocks; if so their age restarts."""
+    nt[ELASTIC_DUE, w] = due
+    if due != 0:
+        nt[ELASTIC_AGE, w] = 0
 
 
 @wp.kernel
@@ -241,6 +273,7 @@ def newton_decide(
         return
     it = nt[N_ITER, w] + 1
     nt[N_ITER, w] = it
+    nt[ELASTIC_AGE, w] = nt[ELASTIC_AGE, w] + 1
     accepted = nt[ACCEPTED, w] != 0
     if accepted:
         ls[E0, w] = ls[E_TRIAL, w]
@@ -256,7 +289,7 @@ def newton_decide(
     if go:
         due = hessian_due(ls, contact_stats, hessian_period, it, w)
         nt[HESSIAN_DUE, w] = due
-        nt[ELASTIC_DUE, w] = due * elastic_due(contact_stats, hessian_period, it, w)
+        set_elastic_due(nt, due * elastic_due(contact_stats, hessian_period, nt[ELASTIC_AGE, w], w), w)
         nt[MATRIX_BUILDS, w] = nt[MATRIX_BUILDS, w] + due
         reset_line_search(ls, nt, w)
         wp.atomic_add(loop, LOOP_LINE_SEARCH, 1)
@@ -308,10 +341,13 @@ def frame_stats(
     contact_stats: wp.array2d(dtype=wp.float64),
     history: wp.array2d(dtype=wp.float64),
     stats_out: wp.array2d(dtype=wp.float64),
+    elastic_age_out: wp.array(dtype=int),
 ):
-    """A thread per world: the frame's figures into one table (rows ``STAT_*``, a column per world),
-    so that the host reads them with one copy instead of one per array."""
+    """A thread per world at the frame's end: the frame's figures into one table (rows ``STAT_*``, a
+    column per world), so that the host reads them with one copy instead of one per array; and the
+    elastic blocks' age into the state stepped to (``elastic_age_out``)."""
     w = wp.tid()
+    elastic_age_out[w] = nt[ELASTIC_AGE, w]
     stats_out[STAT_ITERATIONS, w] = wp.float64(nt[N_ITER, w])
     stats_out[STAT_BUILDS, w] = wp.float64(nt[MATRIX_BUILDS, w])
     stats_out[STAT_CONVERGED, w] = wp.float64(nt[CONVERGED, w])

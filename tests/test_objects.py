@@ -155,20 +155,22 @@ def test_only_skin_contacts_make_every_newton_iteration_rebuild_the_matrix(hand)
 
 
 @pytest.mark.parametrize(
-    "iteration, residual, skin_contacts, matrix, elastic",
-    [(0, 2e-4, 0.0, 0, 0), (0, 5e-3, 0.0, 1, 1), (0, 2e-4, 3.0, 1, 0), (0, 5e-3, 3.0, 1, 0), (7, 5e-3, 3.0, 1, 1)],
+    "age, residual, skin_contacts, matrix, elastic",
+    [(0, 2e-4, 0.0, 0, 0), (0, 5e-3, 0.0, 1, 1), (0, 2e-4, 3.0, 1, 0), (0, 5e-3, 3.0, 1, 0), (6, 5e-3, 3.0, 1, 0), (7, 5e-3, 3.0, 1, 1)],
 )
-def test_a_rebuild_forced_by_skin_contacts_keeps_the_elastic_blocks(iteration, residual, skin_contacts, matrix, elastic):
-    """The iteration after ``iteration`` (of a period of 8): without contacts the skin's elastic blocks
-    are rebuilt with the matrix (far from convergence) or kept with it (near); with the skin on an
-    object every iteration rebuilds the matrix, but the elastic blocks only every 8th
+def test_a_rebuild_forced_by_skin_contacts_keeps_the_elastic_blocks(age, residual, skin_contacts, matrix, elastic):
+    """The iteration after one whose elastic blocks were ``age`` iterations old (a period of 8):
+    without contacts the skin's elastic blocks are rebuilt with the matrix (far from convergence) or
+    kept with it (near); with the skin on an object every iteration rebuilds the matrix, but the
+    elastic blocks only once they are 8 iterations old, counted across frames
     (``kernels.newton.elastic_due``)."""
     from softhand.kernels import newton
 
     ls = np.zeros((newton.N_LS_SCALARS, 1))  # one world
     ls[newton.ALPHA], ls[newton.RESIDUAL], ls[newton.TOL] = 1.0, residual, 1e-4
     nt = np.zeros((newton.N_NEWTON_INTS, 1), dtype=np.int32)
-    nt[newton.ACCEPTED], nt[newton.N_MAX], nt[newton.N_CONTINUE], nt[newton.N_ITER] = 1, 16, 1, iteration
+    nt[newton.ACCEPTED], nt[newton.N_MAX], nt[newton.N_CONTINUE], nt[newton.N_ITER] = 1, 16, 1, 3
+    nt[newton.ELASTIC_AGE] = age
     ls, nt = wp.array(ls, dtype=wp.float64, device="cpu"), wp.array(nt, dtype=int, device="cpu")
     contact_stats = wp.array([[0.0, 25.0, 0.1, skin_contacts]], dtype=wp.float64, device="cpu")
     loop = wp.array([1, 0, 0], dtype=int, device="cpu")  # the world is in the Newton loop
@@ -176,6 +178,28 @@ def test_a_rebuild_forced_by_skin_contacts_keeps_the_elastic_blocks(iteration, r
     out = nt.numpy()[:, 0]
     assert out[newton.N_CONTINUE] == 1
     assert (out[newton.HESSIAN_DUE], out[newton.ELASTIC_DUE]) == (matrix, elastic)
+    assert out[newton.ELASTIC_AGE] == (0 if elastic else age + 1)
+
+
+@pytest.mark.parametrize("age, skin_contacts, elastic", [(3, 3.0, 0), (8, 3.0, 1), (3, 0.0, 1), ("stale", 3.0, 1)])
+def test_a_frame_starts_with_the_last_frames_elastic_blocks_while_they_are_young(age, skin_contacts, elastic):
+    """A frame's first iteration always builds the matrix; with the skin on an object it keeps the
+    elastic blocks of an earlier frame that are under 8 iterations old (the state's ``elastic_age``),
+    and recomputes them when older, stale (a placed hand) or the skin is free."""
+    from softhand.kernels import newton
+
+    ls = wp.zeros((newton.N_LS_SCALARS, 1), dtype=wp.float64, device="cpu")
+    nt = np.zeros((newton.N_NEWTON_INTS, 1), dtype=np.int32)
+    nt[newton.N_MAX] = 16
+    nt = wp.array(nt, dtype=int, device="cpu")
+    contact_stats = wp.array([[0.0, 25.0, 0.1, skin_contacts]], dtype=wp.float64, device="cpu")
+    age_in = wp.array([newton.ELASTIC_STALE if age == "stale" else age], dtype=int, device="cpu")
+    history = wp.zeros((17, 1), dtype=wp.float64, device="cpu")
+    loop = wp.zeros(newton.N_LOOP_COUNTS, dtype=int, device="cpu")
+    wp.launch(newton.newton_begin, 1, [ls, nt, history, contact_stats, age_in, 8, loop], device="cpu")
+    out = nt.numpy()[:, 0]
+    assert (out[newton.HESSIAN_DUE], out[newton.ELASTIC_DUE]) == (1, elastic)
+    assert out[newton.ELASTIC_AGE] == (0 if elastic else age)
 
 
 @pytest.mark.parametrize("degrees, slides", [(20.0, False), (25.0, False), (40.0, True)])

@@ -307,6 +307,7 @@ class Simulator:
         self.frame = int(state.frame)
         self._target_root = np.asarray(state.target_root, dtype=np.float64).reshape(self.worlds, 3).copy()
         self._replace_at = None if state.replace_at is None else np.asarray(state.replace_at, dtype=np.float64).reshape(self.worlds, 4, 4).copy()
+        self._solver.refresh_elastic(self._state)
         self.stats = {}
 
     def _state_arrays(self) -> dict[str, wp.array]:

@@ -50,6 +50,8 @@ class SolverSettings:
             the last step was far from converged or the skin touched an object in the last frame
             (``kernels.newton.hessian_due``). 1 is plain Newton; the default 8 builds it once per
             frame in free motion (which takes 1-3 iterations), for the same iterations and residual.
+            Where contacts force the rebuilds, the skin's elastic blocks are recomputed once they are
+            ``hessian_period`` iterations old, counted across frames (``kernels.newton.elastic_due``).
         start_extrapolation: Newton starts at ``x + h (v + c (v - v_last))`` with this ``c`` in [0, 1]
             (``kernels.integrator.carried_step``): 1 keeps the last frame's acceleration, 0 only its
             velocity; after a frame with contacts it is 0 whatever this says. Smooth motion then often
@@ -170,8 +172,18 @@ class NewtonSolver:
         state.rot.assign(m.bodies.rest_rot)
         state.vel.assign(m.bodies.velocity)
         state.omega.assign(m.bodies.angular_velocity)
+        state.x_elastic.assign(m.rest_positions)
         self.assume_contact(state)
         return state
+
+    def refresh_elastic(self, state: StepState) -> None:
+        """Recompute the skin's elastic Hessian blocks where ``state`` says the solver last computed
+        them (``state.x_elastic``), as they were when it got there: after ``state``'s arrays were
+        written from elsewhere (``Simulator.set_state``), so that stepping on is as it would have been."""
+        every, s = self._row(newton.ALWAYS), state
+        for t in self.terms:
+            if t.elastic:
+                t.add_gradient(s.x_elastic, s.com, s.rot, s.lagged, every, every, self.grad)
 
     def term(self, name: str) -> EnergyTerm:
         """The term called ``name`` (``EnergyTerm.name``); a ``KeyError`` if the scene has none."""
@@ -244,6 +256,7 @@ class NewtonSolver:
         self.grad.zero_()
         for t in self.terms:
             t.add_gradient(s.x, s.com, s.rot, s.lagged, active, elastic_due if t.elastic else due, self.grad)
+        wp.launch(newton.record_elastic_point, self.n_nodes, [self.nt, self.layout, s.x, s.x_elastic], device=d)
         inputs = [self.dest_offsets, self.source_order, self.hess_values, A.columns, self.layout, due, A.values]
         linalg.launch_rows(linalg.gather_blocks, linalg.gather_blocks_lanes, self.nnz, inputs, self.gather_lanes, d)
         for t in self.terms:
@@ -338,6 +351,7 @@ class NewtonSolver:
         wp.copy(targets, control.bone_axes, dest_offset=g["track_rot"].start, count=len(control.bone_axes))
         for t in self.terms:
             t.update_lag(s0.x, s0.com, s0.rot, s0.lagged, s1.lagged)
+        wp.copy(s1.x_elastic, s0.x_elastic)
         # Newton starts where the velocities and accelerations carry the state, or short of it where
         # that would pass a skin node through an object or an object's sample into the skin.
         wp.launch(
@@ -364,7 +378,8 @@ class NewtonSolver:
         self._energy(s0.x, s0.com, s0.rot, newton.E_TRIAL, every)
         inputs = [self.ls, self.layout, s0.x, s0.com, s0.rot, s1.x, s1.com, s1.rot, self.loop]
         wp.launch(newton.keep_better_start, n + self.n_bodies, inputs, device=d)
-        wp.launch(newton.newton_begin, self.worlds, [self.ls, self.nt, self.energy_history, self.loop], device=d)
+        inputs = [self.ls, self.nt, self.energy_history, s0.contact_stats, s0.elastic_age, self.settings.hessian_period, self.loop]
+        wp.launch(newton.newton_begin, self.worlds, inputs, device=d)
         wp.capture_while(self.loop[newton.LOOP_NEWTON : newton.LOOP_NEWTON + 1], self._newton_iteration)
         wp.launch(integrator.finish_nodes, n, [dt, s0.x, s0.v, s1.x, s1.v, s1.v_last], device=d)
         wp.launch(
@@ -376,7 +391,7 @@ class NewtonSolver:
         self.inverted.zero_()
         self.tets.count_inverted(s1.x, self.inverted)
         self.measure_contacts(s1, s1.contact_stats, with_lagged=True)
-        inputs = [self.nt, self.ls, self.cg.counters, self.inverted, s1.contact_stats, self.energy_history, self.frame_stats]
+        inputs = [self.nt, self.ls, self.cg.counters, self.inverted, s1.contact_stats, self.energy_history, self.frame_stats, s1.elastic_age]
         wp.launch(newton.frame_stats, self.worlds, inputs, device=d)
         if self.frame_stats_host is not self.frame_stats:
             wp.copy(self.frame_stats_host, self.frame_stats)

@@ -15,6 +15,7 @@ from dataclasses import fields
 import numpy as np
 import warp as wp
 
+from softhand.kernels.newton import ELASTIC_STALE
 from softhand.kernels.object_contact import N_CONTACT_STATS
 from softhand.sim.arrays import ArrayGroup
 
@@ -35,6 +36,10 @@ class StepState:
             objects): centres of mass, rotations, linear and angular velocities.
         contact_stats: (worlds, N_CONTACT_STATS) each world's contact figures measured at the end of
             the frame.
+        x_elastic, elastic_age: (n_nodes,) the skin node positions where the solver last computed the
+            skin's elastic Hessian blocks on the way to this state, and (worlds,) how many Newton
+            iterations ago (``kernels.newton.elastic_due``; ``ELASTIC_STALE`` when the next rebuild
+            must recompute them).
         lagged: each energy term's lagged arrays by term name (``EnergyTerm.new_lag``).
 
     A state of a batch of worlds holds every world's nodes, then every world's bodies
@@ -46,20 +51,25 @@ class StepState:
         for name, (per, dtype) in MOTION.items():
             setattr(self, name, wp.zeros(counts[per], dtype=dtype, device=device))
         self.contact_stats = wp.zeros((worlds, N_CONTACT_STATS), dtype=wp.float64, device=device)
+        self.x_elastic = wp.zeros(n_nodes, dtype=wp.vec3d, device=device)
+        self.elastic_age = wp.full(worlds, ELASTIC_STALE, dtype=int, device=device)
         self.lagged = dict(lagged)
 
     def arrays(self) -> dict[str, wp.array]:
-        """Every array by name: the motion's, ``contact_stats`` and ``{term}_lag_{field}``."""
+        """Every array by name: the motion's, ``contact_stats``, ``x_elastic``, ``elastic_age`` and
+        ``{term}_lag_{field}``."""
         out = {name: getattr(self, name) for name in MOTION}
-        out["contact_stats"] = self.contact_stats
+        out.update(contact_stats=self.contact_stats, x_elastic=self.x_elastic, elastic_age=self.elastic_age)
         for term, group in self.lagged.items():
             out.update({f"{term}_lag_{f.name}": getattr(group, f.name) for f in fields(group)})
         return out
 
     def place(self, x: np.ndarray, bodies: np.ndarray, com: np.ndarray, rot: np.ndarray) -> None:
         """Put the skin nodes at ``x`` (n_nodes, 3) m and the bodies ``bodies`` (indices) at ``com``
-        (m) and ``rot`` (3x3), all at rest; the other bodies (objects) stay as they are."""
+        (m) and ``rot`` (3x3), all at rest; the other bodies (objects) stay as they are. The next
+        rebuild recomputes the skin's elastic blocks."""
         self.x.assign(np.ascontiguousarray(x, dtype=np.float64))
+        self.elastic_age.fill_(ELASTIC_STALE)
         self.v.zero_()
         self.v_last.zero_()
         for a, values in ((self.com, com), (self.rot, rot), (self.vel, 0.0), (self.omega, 0.0), (self.vel_last, 0.0), (self.omega_last, 0.0)):

@@ -83,8 +83,8 @@ class EnergyTerm:
     hessian: wp.array | None = None
     """The term's slice of the solver's Hessian blocks, in the order of :meth:`hessian_pattern`."""
     elastic = False
-    """True for the skin's elasticity, whose blocks a rebuild forced by contacts may keep from the
-    frame's first (``kernels.newton.ELASTIC_DUE``): its ``add_gradient`` gets that row as
+    """True for the skin's elasticity, whose blocks a rebuild forced by contacts may keep from an
+    earlier iteration or frame (``kernels.newton.ELASTIC_DUE``): its ``add_gradient`` gets that row as
     ``hessian_due``."""
 
     def new_lag(self) -> ArrayGroup | None:
