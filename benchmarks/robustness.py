@@ -1,11 +1,12 @@
 """Robustness of grasp outcomes: each scene run with its object moved by 0 to 1 um and with a decoy
 object before or after it in the object list; every run of a scene must end alike.
 
-    python benchmarks/robustness.py [--scenes pinch grasp mesh sphere tip tip-sphere sweep study] [--offsets 0 1e-9 ...]
+    python benchmarks/robustness.py [--scenes pinch grasp mesh sphere tip tip-sphere set-down sweep study] [--offsets 0 1e-9 ...]
 
 Scenes: the 1 cm cube's pad pinch, the 6 cm cube's whole-hand grasp, the pad pinch of a 1 cm cube
 given as a mesh and of a 12 mm ball, the tip pinch of the 1 cm cube and of the 12 mm ball (each: lift,
-hold, release onto the floor), the 2 m/s palm-first sweep over a 1 cm cube, and the quick study's trials of the "ours" strategy (3 users, fine and gross; their cube's start moved, no
+hold, release onto the floor), the 1 cm cube pinched and set down on a 3 cm one, the 2 m/s palm-first
+sweep over a 1 cm cube, and the quick study's trials of the "ours" strategy (3 users, fine and gross; their cube's start moved, no
 decoy). Prints a row per run (verdict, lift, frames at the Newton budget, deepest contact) and per
 scene whether its runs agree (one verdict, lifts within 1 mm). Default hand, CPU.
 """
@@ -20,7 +21,7 @@ import warp as wp
 
 import softhand as sh
 from softhand.study.experiment import QUICK_LENGTHS
-from softhand.study.robustness import OFFSETS, Variant, agree, grasp_scene, run_scene, study_scene, sweep_scene
+from softhand.study.robustness import OFFSETS, Variant, agree, grasp_scene, run_scene, set_down_scene, study_scene, sweep_scene
 
 SCENES = {
     "pinch": lambda: [grasp_scene("pinch")],
@@ -29,6 +30,7 @@ SCENES = {
     "sphere": lambda: [grasp_scene("pinch", shape="sphere")],
     "tip": lambda: [grasp_scene("pinch", tip=True)],
     "tip-sphere": lambda: [grasp_scene("pinch", shape="sphere", tip=True)],
+    "set-down": lambda: [set_down_scene],
     "sweep": lambda: [sweep_scene],
     "study": lambda: [study_scene(length, task) for task in ("fine", "gross") for length in QUICK_LENGTHS],
 }

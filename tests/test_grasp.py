@@ -165,6 +165,20 @@ def test_a_tip_pinch_lifts_a_12mm_ball_holds_it_and_releases_it(hand):
     assert sum(not s["converged"] for s in result.frame_stats) <= 0.02 * len(result.frame_stats)
 
 
+def test_a_pinched_cube_set_down_on_a_cube_stays_on_it(hand):
+    """#15: a cube can be set down on another with the hand. The 1 cm cube pinched, lifted, carried
+    over a 3 cm cube, lowered until the finger ends reach its top, let go, the hand raised: it rests
+    on the big cube. Measured: on it to 0.011 mm, 0.38 mm deepest, every frame converged (lowered
+    instead until the small cube met the top, the finger ends pressed 2.8 mm into it)."""
+    from softhand.study.robustness import Variant, set_down_scene
+
+    outcome = set_down_scene(hand, Variant())
+    assert outcome.result == "stacked"
+    assert outcome.lift_mm > 45.0
+    assert outcome.max_penetration_mm <= 1.0
+    assert outcome.unconverged <= 0.01 * outcome.frames
+
+
 def test_the_step_bound_stops_a_fast_node_at_the_allowance():
     """A node flying at a box face: alpha lets it reach exactly ``allowance`` deep (convex bound). A
     node already inside may go ``allowance`` deeper than it is: one pressed to the allowance must not

@@ -139,6 +139,59 @@ def grasp_scene(task: str, shape: str = "box", tip: bool = False) -> Callable[[H
     return run
 
 
+SET_DOWN_CARRY = 0.07
+"""m along +x that :func:`set_down_scene` carries the pinched cube, over the big cube's centre."""
+SET_DOWN_PRESS = 0.0
+"""m the set-down lowers the lowest finger end past the big cube's top (the pinching finger ends reach
+below the small cube's bottom: they, not the cube, meet the top first)."""
+
+
+def set_down_scene(hand: Hand, variant: Variant) -> Outcome:
+    """The 1 cm, 5 g cube pinched and lifted 5 cm (as in the pinch scene), carried 7 cm over a 3 cm,
+    100 g cube, lowered until the lowest finger end reaches the big cube's top, let go (it drops the
+    last millimetres), and the hand raised 5 cm. Verdict
+    ``stacked`` (the small cube comes to rest on the big one: its bottom within 0.5 mm of the big
+    cube's top, its centre over the top face) or ``fell`` (anywhere else). The variant moves the
+    small cube."""
+    half, mass, fingers, squeeze = GRASP_TASKS["pinch"]
+    big_half = 0.015
+    centre = np.array([0.0, half, GRASP_CENTRE_Z])
+    plan = plan_pinch_lift(hand, centre, half, squeeze=squeeze, fingers=fingers)
+    small = Box(half_extents=(half,) * 3, mass=mass, position=_moved(centre, variant), rotation=(0.0, plan.box_yaw, 0.0))
+    big_centre = centre + [SET_DOWN_CARRY, big_half - half, 0.0]
+    big = Box(half_extents=(big_half,) * 3, mass=0.1, position=big_centre)
+    objects = _objects(small, variant) + [big]
+    k = objects.index(small)
+    below = max(0.0, centre[1] - half - float(hand.fingertips(plan.pinched)[:, 1].min()))  # finger ends under the cube
+    lower = plan.lift - 2.0 * big_half - below + SET_DOWN_PRESS
+    carry_at, lower_at, open_at, raise_at, end = plan.hold_at, plan.hold_at + 0.6, plan.hold_at + 1.0, plan.hold_at + 1.2, plan.hold_at + 2.2
+
+    def target(t: float) -> np.ndarray:
+        def ramp(t0: float, t1: float) -> float:
+            return float(np.clip((t - t0) / (t1 - t0), 0.0, 1.0))
+
+        if t < carry_at:
+            return plan.target(t)
+        shut = plan.pinched + (plan.opened - plan.pinched) * ramp(open_at, raise_at)
+        q = shut.copy()
+        q[0] += SET_DOWN_CARRY * ramp(carry_at, lower_at)
+        q[1] += plan.lift - lower * ramp(lower_at, open_at) + plan.lift * ramp(raise_at, raise_at + 0.4)
+        return q
+
+    sim = Simulator(hand, objects=objects)
+    sim.reset(target(0.0))
+    start, highest, stats = sim.object_transforms()[k, 1, 3], 0.0, []
+    for f in range(int(round(end / sim.dt))):
+        sim.set_target(target(f * sim.dt))
+        sim.step()
+        stats.append(sim.stats)
+        highest = max(highest, sim.object_transforms()[k, 1, 3])
+    p = sim.object_transforms()[k, :3, 3]
+    top = big_centre[1] + big_half
+    on_top = abs(p[1] - half - top) < 5e-4 and np.all(np.abs(p[[0, 2]] - big_centre[[0, 2]]) < big_half)
+    return Outcome("set down on a cube", variant.label, "stacked" if on_top else "fell", (highest - start) * 1e3, *_frame_figures(stats))
+
+
 SWEEP_SPEED = 2.0
 """m/s of the palm-first sweep."""
 
