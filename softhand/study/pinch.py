@@ -241,6 +241,11 @@ def curled_start(hand: Hand) -> np.ndarray:
     return q
 
 
+def time_ramp(t: float, t0: float, t1: float) -> float:
+    """0 before ``t0``, 1 after ``t1`` (s), linear between: how far a scripted motion has got."""
+    return float(np.clip((t - t0) / (t1 - t0), 0.0, 1.0))
+
+
 @dataclass(frozen=True)
 class PinchLift:
     """A scripted pad pinch of a box standing on the floor: curl the fingers from flat high above it,
@@ -272,20 +277,17 @@ class PinchLift:
             q[1] += dy
             return q
 
-        def ramp(t0: float, t1: float) -> float:
-            return float(np.clip((t - t0) / (t1 - t0), 0.0, 1.0))
-
         if t < self.descend_at:  # the fingers curl from flat (the pose :func:`run_pinch_lift` resets to)
             q = raised(self.opened, self.approach)
-            q[6:] *= ramp(0.0, 0.75 * self.descend_at)
+            q[6:] *= time_ramp(t, 0.0, 0.75 * self.descend_at)
             return q
         if t < self.close_at:
-            return raised(self.opened, self.approach * (1.0 - ramp(self.descend_at, self.close_at)))
+            return raised(self.opened, self.approach * (1.0 - time_ramp(t, self.descend_at, self.close_at)))
         if t < self.lift_at:
-            return self.opened + (self.pinched - self.opened) * ramp(self.close_at, self.lift_at)
+            return self.opened + (self.pinched - self.opened) * time_ramp(t, self.close_at, self.lift_at)
         if t < self.open_at:
-            return raised(self.pinched, self.lift * ramp(self.lift_at, self.hold_at))
-        s = ramp(self.open_at, self.open_at + self.open_time)
+            return raised(self.pinched, self.lift * time_ramp(t, self.lift_at, self.hold_at))
+        s = time_ramp(t, self.open_at, self.open_at + self.open_time)
         return raised(self.pinched + (self.opened - self.pinched) * s, self.lift)
 
 

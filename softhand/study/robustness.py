@@ -22,7 +22,7 @@ from softhand.hand.tetmesh import winding_numbers
 from softhand.sim.objects import Box, MeshObject, Sphere
 from softhand.sim.simulator import Simulator
 from softhand.study.bench import GRASP_CENTRE_Z, GRASP_TASKS, grasp_summary
-from softhand.study.pinch import plan_pinch_lift, plan_tip_pinch_lift, run_pinch_lift
+from softhand.study.pinch import plan_pinch_lift, plan_tip_pinch_lift, run_pinch_lift, time_ramp
 
 OFFSETS = (0.0, 1e-9, 1e-8, 1e-7, 1e-6)
 """m: how far each perturbed run moves the scene's object."""
@@ -149,10 +149,9 @@ below the small cube's bottom: they, not the cube, meet the top first)."""
 def set_down_scene(hand: Hand, variant: Variant) -> Outcome:
     """The 1 cm, 5 g cube pinched and lifted 5 cm (as in the pinch scene), carried 7 cm over a 3 cm,
     100 g cube, lowered until the lowest finger end reaches the big cube's top, let go (it drops the
-    last millimetres), and the hand raised 5 cm. Verdict
-    ``stacked`` (the small cube comes to rest on the big one: its bottom within 0.5 mm of the big
-    cube's top, its centre over the top face) or ``fell`` (anywhere else). The variant moves the
-    small cube."""
+    last millimetres), and the hand raised 5 cm. Verdict ``stacked`` (the small cube comes to rest
+    on the big one: its bottom within 0.5 mm of the big cube's top, its centre over the top face) or
+    ``fell`` (anywhere else). The variant moves the small cube."""
     half, mass, fingers, squeeze = GRASP_TASKS["pinch"]
     big_half = 0.015
     centre = np.array([0.0, half, GRASP_CENTRE_Z])
@@ -167,15 +166,11 @@ def set_down_scene(hand: Hand, variant: Variant) -> Outcome:
     carry_at, lower_at, open_at, raise_at, end = plan.hold_at, plan.hold_at + 0.6, plan.hold_at + 1.0, plan.hold_at + 1.2, plan.hold_at + 2.2
 
     def target(t: float) -> np.ndarray:
-        def ramp(t0: float, t1: float) -> float:
-            return float(np.clip((t - t0) / (t1 - t0), 0.0, 1.0))
-
         if t < carry_at:
             return plan.target(t)
-        shut = plan.pinched + (plan.opened - plan.pinched) * ramp(open_at, raise_at)
-        q = shut.copy()
-        q[0] += SET_DOWN_CARRY * ramp(carry_at, lower_at)
-        q[1] += plan.lift - lower * ramp(lower_at, open_at) + plan.lift * ramp(raise_at, raise_at + 0.4)
+        q = plan.pinched + (plan.opened - plan.pinched) * time_ramp(t, open_at, raise_at)
+        q[0] += SET_DOWN_CARRY * time_ramp(t, carry_at, lower_at)
+        q[1] += plan.lift - lower * time_ramp(t, lower_at, open_at) + plan.lift * time_ramp(t, raise_at, raise_at + 0.4)
         return q
 
     sim = Simulator(hand, objects=objects)
