@@ -19,7 +19,7 @@ import warp as wp
 
 from . import MODULE_OPTIONS
 from .integrator import step_state
-from .linalg import CG_MAX, CG_TOTAL
+from .linalg import CG_TOTAL
 from .object_contact import N_CONTACT_STATS, skin_touched
 from .worlds import N_BONES, WorldLayout, thread_world
 
@@ -72,20 +72,14 @@ def newton_begin(
     contact_stats: wp.array2d(dtype=wp.float64),
     elastic_age_in: wp.array(dtype=int),
     period: int,
-    max_cg: int,
-    max_cg_contact: int,
-    cg_counters: wp.array2d(dtype=int),
     loop: wp.array(dtype=int),
 ):
     """A thread per world: start a frame's Newton loop from the lower of the two start energies in E0
     and E_TRIAL (see :func:`keep_better_start`); ``history[k, world]`` will hold the energy after k
     iterations. The first iteration builds the matrix, and the elastic blocks too unless the state's
     are young enough (:func:`elastic_due`, from the last frame's ``contact_stats`` and
-    ``elastic_age_in``). Each CG solve of the frame gets ``max_cg`` iterations, ``max_cg_contact``
-    where the skin touched an object in the last frame (``cg_counters[CG_MAX]``). ``loop`` (zeroed by
-    :func:`keep_better_start`) counts the worlds that start."""
+    ``elastic_age_in``). ``loop`` (zeroed by :func:`keep_better_start`) counts the worlds that start."""
     w = wp.tid()
-    cg_counters[CG_MAX, w] = wp.where(skin_touched(contact_stats, w), max_cg_contact, max_cg)
     ls[E0, w] = wp.min(ls[E0, w], ls[E_TRIAL, w])
     history[0, w] = ls[E0, w]
     nt[N_ITER, w] = 0

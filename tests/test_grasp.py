@@ -146,8 +146,8 @@ def test_a_tip_pinch_lifts_a_12mm_ball_holds_it_and_releases_it(hand):
     """The finger ends pressed 2 mm into a 12 mm, 5 g ball across its centre. Measured: lift 47.1 mm
     (the ball settles 4.6 mm below the finger ends' line as they close, so it rises less than the
     hand's 50 mm), slip 0.0003 mm, 3.4 N, 0.21 mm deep in the hold and 0.48 mm at worst, back on the
-    floor 0.09 mm below its start; 3 of 297 frames at the Newton budget (4-5 with the contact CG budget
-    of 15), as the ball leaves the floor and as it is set down (benchmarks/robustness.py --scenes tip-sphere)."""
+    floor 0.09 mm below its start; 3 of 297 frames at the Newton budget, as the ball leaves the floor
+    and as it is set down (the same in every run of benchmarks/robustness.py --scenes tip-sphere)."""
     radius = CUBE_HALF + 0.001
     centre = np.array([0.0, radius, CUBE_CENTRE[2]])
     plan = plan_tip_pinch_lift(hand, centre, radius, squeeze=0.002)

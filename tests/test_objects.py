@@ -185,9 +185,8 @@ def test_a_rebuild_forced_by_skin_contacts_keeps_the_elastic_blocks(age, residua
 def test_a_frame_starts_with_the_last_frames_elastic_blocks_while_they_are_young(age, skin_contacts, elastic):
     """A frame's first iteration always builds the matrix; with the skin on an object it keeps the
     elastic blocks of an earlier frame that are under 8 iterations old (the state's ``elastic_age``),
-    and recomputes them when older, stale (a placed hand) or the skin is free; its CG solves get
-    ``max_cg_contact`` iterations instead of ``max_cg``."""
-    from softhand.kernels import linalg, newton
+    and recomputes them when older, stale (a placed hand) or the skin is free."""
+    from softhand.kernels import newton
 
     ls = wp.zeros((newton.N_LS_SCALARS, 1), dtype=wp.float64, device="cpu")
     nt = np.zeros((newton.N_NEWTON_INTS, 1), dtype=np.int32)
@@ -197,12 +196,10 @@ def test_a_frame_starts_with_the_last_frames_elastic_blocks_while_they_are_young
     age_in = wp.array([newton.ELASTIC_STALE if age == "stale" else age], dtype=int, device="cpu")
     history = wp.zeros((17, 1), dtype=wp.float64, device="cpu")
     loop = wp.zeros(newton.N_LOOP_COUNTS, dtype=int, device="cpu")
-    cg_counters = wp.zeros((linalg.N_CG_INTS, 1), dtype=int, device="cpu")
-    wp.launch(newton.newton_begin, 1, [ls, nt, history, contact_stats, age_in, 8, 30, 15, cg_counters, loop], device="cpu")
+    wp.launch(newton.newton_begin, 1, [ls, nt, history, contact_stats, age_in, 8, loop], device="cpu")
     out = nt.numpy()[:, 0]
     assert (out[newton.HESSIAN_DUE], out[newton.ELASTIC_DUE]) == (1, elastic)
     assert out[newton.ELASTIC_AGE] == (0 if elastic else age)
-    assert cg_counters.numpy()[linalg.CG_MAX, 0] == (15 if skin_contacts else 30), "contact frames get the smaller CG budget"
 
 
 @pytest.mark.parametrize("degrees, slides", [(20.0, False), (25.0, False), (40.0, True)])
