@@ -182,7 +182,7 @@ class NewtonSolver:
         written from elsewhere (``Simulator.set_state``), so that stepping on is as it would have been."""
         every, s = self._row(newton.ALWAYS), state
         for t in self.terms:
-            if t.elastic:
+            if t.elastic:  # the gradient it adds too lands in self.grad, which every iteration zeroes first
                 t.add_gradient(s.x_elastic, s.com, s.rot, s.lagged, every, every, self.grad)
 
     def term(self, name: str) -> EnergyTerm:

@@ -141,9 +141,6 @@ def grasp_scene(task: str, shape: str = "box", tip: bool = False) -> Callable[[H
 
 SET_DOWN_CARRY = 0.07
 """m along +x that :func:`set_down_scene` carries the pinched cube, over the big cube's centre."""
-SET_DOWN_PRESS = 0.0
-"""m the set-down lowers the lowest finger end past the big cube's top (the pinching finger ends reach
-below the small cube's bottom: they, not the cube, meet the top first)."""
 
 
 def set_down_scene(hand: Hand, variant: Variant) -> Outcome:
@@ -161,8 +158,9 @@ def set_down_scene(hand: Hand, variant: Variant) -> Outcome:
     big = Box(half_extents=(big_half,) * 3, mass=0.1, position=big_centre)
     objects = _objects(small, variant) + [big]
     k = objects.index(small)
-    below = max(0.0, centre[1] - half - float(hand.fingertips(plan.pinched)[:, 1].min()))  # finger ends under the cube
-    lower = plan.lift - 2.0 * big_half - below + SET_DOWN_PRESS
+    # The pinching finger ends reach below the small cube's bottom: they, not the cube, meet the top first.
+    below = max(0.0, centre[1] - half - float(hand.fingertips(plan.pinched)[:, 1].min()))
+    lower = plan.lift - 2.0 * big_half - below
     carry_at, lower_at, open_at, raise_at, end = plan.hold_at, plan.hold_at + 0.6, plan.hold_at + 1.0, plan.hold_at + 1.2, plan.hold_at + 2.2
 
     def target(t: float) -> np.ndarray:
