@@ -124,15 +124,23 @@ def hessian_due(ls: wp.array2d(dtype=wp.float64), contact_stats: wp.array2d(dtyp
     return wp.where(it % period == 0 or not near, 1, 0)
 
 
+FREE_ELASTIC_AGE = 2
+"""Newton iterations after which a rebuild of a world whose skin touches nothing recomputes the skin's
+elastic blocks (:func:`elastic_due`): they are kept after a frame of one iteration, which is a smooth
+frame, and recomputed after one of more. Measured on the default hand's fist cycle (CPU): the same
+1.6 Newton iterations per frame as recomputing them at every rebuild, mean 11.25 -> 8.35 ms and p95
+19.2 -> 10.6 ms; 4 took 2.4 iterations, 8 took 3.0."""
+
+
 @wp.func
 def elastic_due(contact_stats: wp.array2d(dtype=wp.float64), period: int, age: int, w: int) -> int:
     """1 if a rebuild of world ``w``'s matrix also recomputes the skin's elastic blocks, which were
-    computed ``age`` Newton iterations ago (counted across frames): always, but where the last frame
-    had skin contacts (every iteration rebuilds there, :func:`hessian_due`) only once they are
-    ``period`` iterations old. The skin's elastic Hessian changes little from one iteration, or one
-    frame of a grip, to the next, the contacts' much; it is the costliest part of a rebuild (CPU:
-    5.7 ms for the default hand's 3621 tets, against 0.15 ms for their gradient)."""
-    return wp.where(age >= period or not skin_touched(contact_stats, w), 1, 0)
+    computed ``age`` Newton iterations ago (counted across frames): once they are
+    :data:`FREE_ELASTIC_AGE` iterations old, or ``period`` where the last frame had skin contacts
+    (every iteration rebuilds there, :func:`hessian_due`). The skin's elastic Hessian changes little
+    from one iteration, or one smooth frame, to the next, the contacts' much; it is the costliest part
+    of a rebuild (CPU: 5.7 ms for the default hand's 3621 tets, against 0.15 ms for their gradient)."""
+    return wp.where(age >= wp.where(skin_touched(contact_stats, w), period, FREE_ELASTIC_AGE), 1, 0)
 
 
 @wp.func

@@ -136,7 +136,10 @@ def test_only_skin_contacts_make_every_newton_iteration_rebuild_the_matrix(hand)
     with_box.reset(away(hand))
     stats = close_fist(with_box)
     assert all(s["contacts"] > 0 for s in stats), "the box rests on the floor"
-    assert [s["matrix_builds"] for s in stats[1:]] == [s["matrix_builds"] for s in alone_stats[1:]]
+    # The first frame after the reset counts as a contact frame (Simulator.assume_contact): plain Newton,
+    # elastic blocks kept for 8 iterations instead of 2, so the next frame starts from another state within the tolerance.
+    assert [s["newton_iterations"] for s in stats[1:]] == [s["newton_iterations"] for s in alone_stats[1:]]
+    assert [s["matrix_builds"] for s in stats[2:]] == [s["matrix_builds"] for s in alone_stats[2:]]
     # After a near-converged full step, iteration 1 of 8 reuses the matrix unless the skin touches.
     for skin_contacts, due in ((0.0, 0), (3.0, 1)):  # one world: column 0 of ls and nt, row 0 of the stats
         ls = np.zeros((newton.N_LS_SCALARS, 1))
@@ -156,13 +159,17 @@ def test_only_skin_contacts_make_every_newton_iteration_rebuild_the_matrix(hand)
 
 @pytest.mark.parametrize(
     "age, residual, skin_contacts, matrix, elastic",
-    [(0, 2e-4, 0.0, 0, 0), (0, 5e-3, 0.0, 1, 1), (0, 2e-4, 3.0, 1, 0), (0, 5e-3, 3.0, 1, 0), (6, 5e-3, 3.0, 1, 0), (7, 5e-3, 3.0, 1, 1)],
+    [
+        (0, 2e-4, 0.0, 0, 0), (0, 5e-3, 0.0, 1, 0), (1, 5e-3, 0.0, 1, 1), (0, 2e-4, 3.0, 1, 0), (0, 5e-3, 3.0, 1, 0),
+        (6, 5e-3, 3.0, 1, 0), (7, 5e-3, 3.0, 1, 1),
+    ],  # fmt: skip
 )
-def test_a_rebuild_forced_by_skin_contacts_keeps_the_elastic_blocks(age, residual, skin_contacts, matrix, elastic):
+def test_a_rebuild_keeps_young_elastic_blocks(age, residual, skin_contacts, matrix, elastic):
     """The iteration after one whose elastic blocks were ``age`` iterations old (a period of 8):
-    without contacts the skin's elastic blocks are rebuilt with the matrix (far from convergence) or
-    kept with it (near); with the skin on an object every iteration rebuilds the matrix, but the
-    elastic blocks only once they are 8 iterations old, counted across frames
+    without contacts the matrix is rebuilt far from convergence and kept near it, and a rebuild
+    recomputes the skin's elastic blocks once they are 2 iterations old
+    (``kernels.newton.FREE_ELASTIC_AGE``); with the skin on an object every iteration rebuilds the
+    matrix, but the elastic blocks only once they are 8 iterations old, counted across frames
     (``kernels.newton.elastic_due``)."""
     from softhand.kernels import newton
 
@@ -181,11 +188,12 @@ def test_a_rebuild_forced_by_skin_contacts_keeps_the_elastic_blocks(age, residua
     assert out[newton.ELASTIC_AGE] == (0 if elastic else age + 1)
 
 
-@pytest.mark.parametrize("age, skin_contacts, elastic", [(3, 3.0, 0), (8, 3.0, 1), (3, 0.0, 1), ("stale", 3.0, 1)])
+@pytest.mark.parametrize("age, skin_contacts, elastic", [(3, 3.0, 0), (8, 3.0, 1), (1, 0.0, 0), (3, 0.0, 1), ("stale", 3.0, 1), ("stale", 0.0, 1)])
 def test_a_frame_starts_with_the_last_frames_elastic_blocks_while_they_are_young(age, skin_contacts, elastic):
-    """A frame's first iteration always builds the matrix; with the skin on an object it keeps the
-    elastic blocks of an earlier frame that are under 8 iterations old (the state's ``elastic_age``),
-    and recomputes them when older, stale (a placed hand) or the skin is free."""
+    """A frame's first iteration always builds the matrix; it keeps the elastic blocks of an earlier
+    frame (the state's ``elastic_age``) that are under 8 iterations old with the skin on an object,
+    under 2 with the skin free (after a frame of one iteration), and recomputes them when older or
+    stale (a placed hand)."""
     from softhand.kernels import newton
 
     ls = wp.zeros((newton.N_LS_SCALARS, 1), dtype=wp.float64, device="cpu")
