@@ -29,7 +29,7 @@ import numpy as np
 import warp as wp
 
 from . import MODULE_OPTIONS
-from .launch import LONG_ROW, MATVEC_BLOCK, MATVEC_FEWEST_LANES, UPDATE_ROWS, batch_lanes, is_cuda, lanes_for
+from .launch import LONG_ROW, MATVEC_BLOCK, MATVEC_FEWEST_LANES, SATURATING_THREADS, UPDATE_ROWS, batch_lanes, is_cuda, lanes_for
 from .worlds import WorldLayout, block_world, first_block, world_layout
 
 wp.set_module_options(MODULE_OPTIONS)
@@ -614,3 +614,25 @@ def refill_plan(rows: np.ndarray, cols: np.ndarray, bsr_offsets: np.ndarray, bsr
     diag_keys = np.arange(n_rows, dtype=np.int64) * n_rows + np.arange(n_rows)
     diag_index = order[np.searchsorted(key_blocks[order], diag_keys)].astype(np.int32)
     return dest_offsets, source_order, diag_index
+
+
+class Refill:
+    """One :func:`gather_blocks` plan on the device: which of ``source_values``' blocks (``sources``,
+    their indices there, at ``rows``, ``cols`` of the BSR pattern ``bsr_offsets``, ``bsr_columns``) sum
+    into each matrix block; :meth:`launch` writes every block of the worlds due. CUDA gives each
+    block ``lanes_for`` its most sources in threads, fewer in a batch whose blocks alone fill the GPU,
+    and a plain thread per block where even 8 would."""
+
+    def __init__(self, sources: np.ndarray, rows: np.ndarray, cols: np.ndarray, bsr_offsets: np.ndarray, bsr_columns: np.ndarray, device) -> None:
+        dest_offsets, order, self.diag_index = refill_plan(rows, cols, bsr_offsets, bsr_columns)
+        self.device, self.nnz = device, len(bsr_columns)
+        self.dest_offsets = wp.array(dest_offsets, dtype=int, device=device)
+        self.source_order = wp.array(np.asarray(sources, dtype=np.int32)[order], dtype=int, device=device)
+        longest = int(np.diff(dest_offsets).max()) if len(order) else 0
+        lanes = batch_lanes(lanes_for(longest, 12, 8, 128), self.nnz, 8)
+        self.lanes = lanes if self.nnz * lanes <= SATURATING_THREADS else 1
+
+    def launch(self, source_values: wp.array, columns: wp.array, layout: WorldLayout, due: wp.array, values_out: wp.array) -> None:
+        """Refill ``values_out`` (the pattern's blocks) from ``source_values`` in the worlds ``due``."""
+        inputs = [self.dest_offsets, self.source_order, source_values, columns, layout, due, values_out]
+        launch_rows(gather_blocks, gather_blocks_lanes, self.nnz, inputs, self.lanes, self.device)

@@ -237,6 +237,39 @@ def test_refill_gathers_every_source_block_into_its_place(kernel):
         linalg.refill_plan(np.array([0]), np.array([24]), A.offsets.numpy()[:26], A.columns.numpy()[:nnz])
 
 
+def test_a_refill_from_kept_partial_sums_adds_up_as_the_whole_refill():
+    """The solver refills the matrix from each block's sum of the skin's elastic blocks (the first
+    sources, summed where they were recomputed) and the other terms' blocks (``linalg.Refill``): bit
+    for bit the sums of one refill of every source, and the partial sums are kept where a world's
+    elastic blocks are not due."""
+    dense, rows, cols, blocks = block_spd_system(25, seed=5)
+    A = bsr(25, rows, cols, blocks)
+    rng = np.random.default_rng(6)
+    src_rows, src_cols = np.repeat(rows, 4), np.repeat(cols, 4)
+    src_blocks = rng.normal(size=(len(src_rows), 3, 3))
+    shuffle = rng.permutation(len(src_rows))
+    src_rows, src_cols = src_rows[shuffle], src_cols[shuffle]
+    nnz = A.nnz
+    offsets, columns = A.offsets.numpy()[:26], A.columns.numpy()[:nnz]
+    n = len(src_rows)
+    values = wp.array(np.concatenate([src_blocks, np.zeros((nnz, 3, 3))]), dtype=wp.mat33d, device=DEV)
+    sums = values[n:]
+    first, rest = np.arange(n // 2), np.arange(n // 2, n)
+    partial = linalg.Refill(first, src_rows[first], src_cols[first], offsets, columns, DEV)
+    pattern_rows = np.repeat(np.arange(25), np.diff(offsets))
+    sources = np.concatenate([n + np.arange(nnz), rest])
+    split = linalg.Refill(sources, np.concatenate([pattern_rows, src_rows[rest]]), np.concatenate([columns, src_cols[rest]]), offsets, columns, DEV)
+    whole = linalg.Refill(np.arange(n), src_rows, src_cols, offsets, columns, DEV)
+    want, got = wp.zeros(nnz, dtype=wp.mat33d, device=DEV), wp.zeros(nnz, dtype=wp.mat33d, device=DEV)
+    whole.launch(values, A.columns, one_world(25), ones(), want)
+    partial.launch(values, A.columns, one_world(25), ones(), sums)
+    split.launch(values, A.columns, one_world(25), ones(), got)
+    np.testing.assert_array_equal(got.numpy(), want.numpy())
+    kept = sums.numpy().copy()
+    partial.launch(values, A.columns, one_world(25), wp.zeros(1, dtype=int, device=DEV), sums)
+    np.testing.assert_array_equal(sums.numpy(), kept)
+
+
 @pytest.mark.parametrize("kernel", ["cg_matvec", "cg_matvec_rows"])
 def test_matvec_kernels_multiply_gather_the_dot_and_close_the_iteration(system, kernel):
     dense, A, _ = system

@@ -184,6 +184,7 @@ class NewtonSolver:
         for t in self.terms:
             if t.elastic:  # the gradient it adds too lands in self.grad, which every iteration zeroes first
                 t.add_gradient(s.x_elastic, s.com, s.rot, s.lagged, every, every, self.grad)
+        self.elastic_refill.launch(self.hess_values, self.matrix.columns, self.layout, every, self.elastic_sums)
 
     def term(self, name: str) -> EnergyTerm:
         """The term called ``name`` (``EnergyTerm.name``); a ``KeyError`` if the scene has none."""
@@ -194,14 +195,16 @@ class NewtonSolver:
 
     def _build_matrix(self, settings: SolverSettings) -> None:
         """The Hessian's fixed sparsity pattern from every term's blocks, each term's slice of the
-        block values, the gather plan that refills the matrix, and the CG solver."""
+        block values, the gather plans that refill the matrix, and the CG solver.
+
+        The skin's elastic blocks, most of the sources (57,936 of 70,206 for the default hand and a
+        cube), are summed per matrix block into a slice of their own after ``hess_values``' terms
+        (``elastic_refill``, where they are recomputed); the matrix is refilled from those sums and
+        the other terms' blocks (``refill``), so that a rebuild that keeps the elastic blocks does not
+        sum them again."""
         d = self.device
         patterns = [t.hessian_pattern() for t in self.terms]
         sizes = [len(rows) for rows, _ in patterns]
-        self.hess_values = wp.zeros(sum(sizes), dtype=wp.mat33d, device=d)
-        ends = np.cumsum([0, *sizes])
-        for t, a, b in zip(self.terms, ends[:-1], ends[1:]):
-            t.hessian = self.hess_values[int(a) : int(b)] if b > a else None
         rows = np.concatenate([r for r, _ in patterns]).astype(np.int32)
         cols = np.concatenate([c for _, c in patterns]).astype(np.int32)
         # warp.sparse builds the pattern once; every iteration refills its values by a gather.
@@ -210,25 +213,32 @@ class NewtonSolver:
             self.matrix,
             wp.array(rows, dtype=int, device=d),
             wp.array(cols, dtype=int, device=d),
-            self.hess_values,
+            wp.zeros(len(rows), dtype=wp.mat33d, device=d),
             prune_numerical_zeros=False,
         )
         self.matrix.nnz_sync()
         nnz = self.matrix.nnz
         row_offsets = self.matrix.offsets.numpy()[: self.n_blocks + 1]
-        dest_offsets, source_order, diag_index = linalg.refill_plan(rows, cols, row_offsets, self.matrix.columns.numpy()[:nnz])
+        columns = self.matrix.columns.numpy()[:nnz]
+        n_sources = len(rows)
+        self.hess_values = wp.zeros(n_sources + nnz, dtype=wp.mat33d, device=d)
+        ends = np.cumsum([0, *sizes])
+        for t, a, b in zip(self.terms, ends[:-1], ends[1:]):
+            t.hessian = self.hess_values[int(a) : int(b)] if b > a else None
+        self.elastic_sums = self.hess_values[n_sources:]
+        elastic = np.concatenate([np.full(size, t.elastic) for t, size in zip(self.terms, sizes)])
+        (skin,), (others,) = np.nonzero(elastic), np.nonzero(~elastic)
+        self.elastic_refill = linalg.Refill(skin, rows[skin], cols[skin], row_offsets, columns, d)
+        pattern_rows = np.repeat(np.arange(self.n_blocks), np.diff(row_offsets))
+        # Each block's elastic sum first: it adds up as the elastic blocks did when they came first.
+        sources = np.concatenate([n_sources + np.arange(nnz), others])
+        self.refill = linalg.Refill(sources, np.concatenate([pattern_rows, rows[others]]), np.concatenate([columns, cols[others]]), row_offsets, columns, d)
         self.nnz = nnz
-        self.dest_offsets = wp.array(dest_offsets, dtype=int, device=d)
-        self.source_order = wp.array(source_order, dtype=int, device=d)
-        self.diag_index = wp.array(diag_index, dtype=int, device=d)
+        self.diag_index = wp.array(self.refill.diag_index, dtype=int, device=d)
         self.grad = wp.zeros(self.n_blocks, dtype=wp.vec3d, device=d)
         self.direction = wp.zeros_like(self.grad)
         self.precond = wp.zeros(self.n_blocks, dtype=wp.mat33d, device=d)
         self.matvec_values = wp.zeros(nnz, dtype=wp.mat33f, device=d) if settings.float32_matvec and launch.is_cuda(d) else None
-        # CUDA threads per block of the refill: enough for the longest block's sources, fewer in a batch
-        # whose blocks alone fill the GPU, and a plain thread per block where even 8 would.
-        lanes = launch.batch_lanes(launch.lanes_for(int(np.diff(dest_offsets).max()), 12, 8, 128), nnz, 8)
-        self.gather_lanes = lanes if nnz * lanes <= launch.SATURATING_THREADS else 1
         matvec_lanes, long_lanes = linalg.matvec_lanes(row_offsets)
         self.cg = linalg.BlockCG(
             self.n_blocks, settings.max_cg, settings.cg_tol, d, matvec_lanes, CG_UNROLL, self.layout, self.worlds, row_offsets, long_lanes
@@ -257,8 +267,8 @@ class NewtonSolver:
         for t in self.terms:
             t.add_gradient(s.x, s.com, s.rot, s.lagged, active, elastic_due if t.elastic else due, self.grad)
         wp.launch(newton.record_elastic_point, self.n_nodes, [self.nt, self.layout, s.x, s.x_elastic], device=d)
-        inputs = [self.dest_offsets, self.source_order, self.hess_values, A.columns, self.layout, due, A.values]
-        linalg.launch_rows(linalg.gather_blocks, linalg.gather_blocks_lanes, self.nnz, inputs, self.gather_lanes, d)
+        self.elastic_refill.launch(self.hess_values, A.columns, self.layout, elastic_due, self.elastic_sums)
+        self.refill.launch(self.hess_values, A.columns, self.layout, due, A.values)
         for t in self.terms:
             t.add_to_matrix(s.x, s.com, s.rot, s.lagged, active, due, self.grad, A)
         wp.launch(linalg.invert_blocks, self.n_blocks, [A.values, self.diag_index, self.layout, due, self.precond], device=d)
