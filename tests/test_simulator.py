@@ -260,7 +260,7 @@ def test_the_fist_cycle_stays_within_the_tolerance_of_a_tightly_converged_one(ha
 def test_each_term_gets_the_hessian_blocks_its_kernel_writes(hand):
     """The solver's pattern is the terms' patterns one after another, and each term's slice of the
     blocks holds what its kernel writes per element (the kernels' *_HESSIAN_BLOCKS); the springs',
-    which differ per spring, fill the rest."""
+    which differ per spring, fill the rest; after them, a sum of the elastic blocks per matrix block."""
     from softhand.kernels import elasticity, floor_contact, joint_axes, object_contact, object_pair_contact
 
     box = sh.Box(half_extents=(0.01,) * 3, mass=0.01, position=(0.0, 0.1, -0.1))
@@ -277,7 +277,8 @@ def test_each_term_gets_the_hessian_blocks_its_kernel_writes(hand):
     for name, blocks in expected.items():
         assert len(solver.term(name).hessian) == blocks > 0, name
     assert solver.term("object_samples").hessian is None, "its blocks go straight into the matrix"
-    assert sum(expected.values()) + solver.springs.n_blocks == len(solver.hess_values)
+    assert sum(expected.values()) + solver.springs.n_blocks + solver.nnz == len(solver.hess_values), "the terms' blocks, then a sum per matrix block"
+    assert len(solver.elastic_sums) == solver.nnz
     with pytest.raises(KeyError, match="no energy term 'gravity'"):
         solver.term("gravity")
 
