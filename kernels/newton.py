@@ -87,7 +87,7 @@ def newton_begin(
     nt[N_CONTINUE, w] = go
     nt[HESSIAN_DUE, w] = go
     nt[ELASTIC_AGE, w] = elastic_age_in[w]
-    set_elastic_due(nt, go * elastic_due(contact_stats, period, nt[ELASTIC_AGE, w], w), w)
+    set_elastic_due(nt, go * elastic_due(contact_stats, period, FREE_ELASTIC_AGE, nt[ELASTIC_AGE, w], w), w)
     nt[MATRIX_BUILDS, w] = go
     nt[CONVERGED, w] = 0
     reset_line_search(ls, nt, w)
@@ -125,22 +125,24 @@ def hessian_due(ls: wp.array2d(dtype=wp.float64), contact_stats: wp.array2d(dtyp
 
 
 FREE_ELASTIC_AGE = 2
-"""Newton iterations after which a rebuild of a world whose skin touches nothing recomputes the skin's
-elastic blocks (:func:`elastic_due`): they are kept after a frame of one iteration, which is a smooth
-frame, and recomputed after one of more. Measured on the default hand's fist cycle (CPU): the same
-1.6 Newton iterations per frame as recomputing them at every rebuild, mean 11.25 -> 8.35 ms and p95
-19.2 -> 10.6 ms; 4 took 2.4 iterations, 8 took 3.0."""
+"""Newton iterations after which a frame's first iteration recomputes the skin's elastic blocks where
+the skin touches nothing (:func:`elastic_due`): after a frame of one iteration, a smooth one, it keeps
+them. Measured on the default hand's fist cycle (CPU): the same 1.6 Newton iterations per frame as
+recomputing them at every rebuild, mean 11.25 -> 8.35 ms and p95 19.2 -> 10.6 ms; 4 took 2.4
+iterations, 8 took 3.0. The rebuilds later in a free frame, which come of steps far from converged,
+recompute them: kept there too, a hand starting half a cycle from its target took 16 Newton iterations
+instead of 3 (1,024 worlds of the fist cycle on an H100: 15,500 hand-frames/s instead of 18,700)."""
 
 
 @wp.func
-def elastic_due(contact_stats: wp.array2d(dtype=wp.float64), period: int, age: int, w: int) -> int:
+def elastic_due(contact_stats: wp.array2d(dtype=wp.float64), period: int, free_age: int, age: int, w: int) -> int:
     """1 if a rebuild of world ``w``'s matrix also recomputes the skin's elastic blocks, which were
-    computed ``age`` Newton iterations ago (counted across frames): once they are
-    :data:`FREE_ELASTIC_AGE` iterations old, or ``period`` where the last frame had skin contacts
-    (every iteration rebuilds there, :func:`hessian_due`). The skin's elastic Hessian changes little
-    from one iteration, or one smooth frame, to the next, the contacts' much; it is the costliest part
-    of a rebuild (CPU: 5.7 ms for the default hand's 3621 tets, against 0.15 ms for their gradient)."""
-    return wp.where(age >= wp.where(skin_touched(contact_stats, w), period, FREE_ELASTIC_AGE), 1, 0)
+    computed ``age`` Newton iterations ago (counted across frames): once they are ``free_age``
+    iterations old, or ``period`` where the last frame had skin contacts (every iteration rebuilds
+    there, :func:`hessian_due`). The skin's elastic Hessian changes little from one iteration, or one
+    smooth frame, to the next, the contacts' much; it is the costliest part of a rebuild (CPU: 5.7 ms
+    for the default hand's 3621 tets, against 0.15 ms for their gradient)."""
+    return wp.where(age >= wp.where(skin_touched(contact_stats, w), period, free_age), 1, 0)
 
 
 @wp.func
@@ -297,7 +299,7 @@ def newton_decide(
     if go:
         due = hessian_due(ls, contact_stats, hessian_period, it, w)
         nt[HESSIAN_DUE, w] = due
-        set_elastic_due(nt, due * elastic_due(contact_stats, hessian_period, nt[ELASTIC_AGE, w], w), w)
+        set_elastic_due(nt, due * elastic_due(contact_stats, hessian_period, 0, nt[ELASTIC_AGE, w], w), w)
         nt[MATRIX_BUILDS, w] = nt[MATRIX_BUILDS, w] + due
         reset_line_search(ls, nt, w)
         wp.atomic_add(loop, LOOP_LINE_SEARCH, 1)

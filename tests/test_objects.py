@@ -160,16 +160,15 @@ def test_only_skin_contacts_make_every_newton_iteration_rebuild_the_matrix(hand)
 @pytest.mark.parametrize(
     "age, residual, skin_contacts, matrix, elastic",
     [
-        (0, 2e-4, 0.0, 0, 0), (0, 5e-3, 0.0, 1, 0), (1, 5e-3, 0.0, 1, 1), (0, 2e-4, 3.0, 1, 0), (0, 5e-3, 3.0, 1, 0),
-        (6, 5e-3, 3.0, 1, 0), (7, 5e-3, 3.0, 1, 1),
+        (0, 2e-4, 0.0, 0, 0), (0, 5e-3, 0.0, 1, 1), (0, 2e-4, 3.0, 1, 0), (0, 5e-3, 3.0, 1, 0), (6, 5e-3, 3.0, 1, 0),
+        (7, 5e-3, 3.0, 1, 1),
     ],  # fmt: skip
 )
-def test_a_rebuild_keeps_young_elastic_blocks(age, residual, skin_contacts, matrix, elastic):
+def test_a_rebuild_forced_by_skin_contacts_keeps_the_elastic_blocks(age, residual, skin_contacts, matrix, elastic):
     """The iteration after one whose elastic blocks were ``age`` iterations old (a period of 8):
-    without contacts the matrix is rebuilt far from convergence and kept near it, and a rebuild
-    recomputes the skin's elastic blocks once they are 2 iterations old
-    (``kernels.newton.FREE_ELASTIC_AGE``); with the skin on an object every iteration rebuilds the
-    matrix, but the elastic blocks only once they are 8 iterations old, counted across frames
+    without contacts the skin's elastic blocks are rebuilt with the matrix (far from convergence) or
+    kept with it (near); with the skin on an object every iteration rebuilds the matrix, but the
+    elastic blocks only once they are 8 iterations old, counted across frames
     (``kernels.newton.elastic_due``)."""
     from softhand.kernels import newton
 

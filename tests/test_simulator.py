@@ -219,6 +219,17 @@ def test_the_extrapolated_start_lets_smooth_motion_converge_in_one_newton_iterat
     assert at_least <= one <= at_most, f"{one} of 55 frames in one Newton iteration"
 
 
+def test_a_hand_jerked_toward_a_fist_recovers_with_fresh_elastic_blocks(hand):
+    """A hand at rest given the full fist as its target (the fist cycle half a period on): the first
+    frame ends at the Newton budget, and every later one converges within 6 iterations (measured 6, 4,
+    3, 3, 3, 2, 2, 2, 1). Free frames keep the skin's elastic blocks only at their first iteration,
+    after a frame of one (kernels.newton.FREE_ELASTIC_AGE): kept at every rebuild too, frames 1-4
+    ended unconverged."""
+    sim = sh.Simulator(hand)
+    stats = run(sim, 10, lambda f: fist_pose(hand, 1.0))
+    assert all(s["converged"] and s["newton_iterations"] <= 6 for s in stats[1:]), [s["newton_iterations"] for s in stats]
+
+
 @pytest.mark.parametrize(
     "alpha, residual, accepted, contacts, converged",
     [(1.0, 1e-6, 1, 0.0, 1), (0.25, 5e-5, 1, 0.0, 0), (1.0, 1e-6, 1, 3.0, 1), (0.25, 5e-5, 1, 3.0, 0), (2.0**-10, 5e-8, 0, 3.0, 1)],
