@@ -50,8 +50,10 @@ class SolverSettings:
             the last step was far from converged or the skin touched an object in the last frame
             (``kernels.newton.hessian_due``). 1 is plain Newton; the default 8 builds it once per
             frame in free motion (which takes 1-3 iterations), for the same iterations and residual.
-            Where contacts force the rebuilds, the skin's elastic blocks are recomputed once they are
-            ``hessian_period`` iterations old, counted across frames (``kernels.newton.elastic_due``).
+            The skin's elastic blocks, the costliest part of a rebuild, are kept while young, their age
+            counted in iterations across frames (``kernels.newton.elastic_due``): where contacts force
+            the rebuilds, until they are ``hessian_period`` iterations old; in a free frame, at its
+            first iteration after a frame of one.
         start_extrapolation: Newton starts at ``x + h (v + c (v - v_last))`` with this ``c`` in [0, 1]
             (``kernels.integrator.carried_step``): 1 keeps the last frame's acceleration, 0 only its
             velocity; after a frame with contacts it is 0 whatever this says. Smooth motion then often
