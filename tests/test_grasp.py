@@ -143,11 +143,12 @@ def test_a_tip_pinch_lifts_a_1cm_cube_holds_it_and_releases_it(hand):
 
 
 def test_a_tip_pinch_lifts_a_12mm_ball_holds_it_and_releases_it(hand):
-    """The finger ends pressed 2 mm into a 12 mm, 5 g ball across its centre. Measured: lift 47.1 mm
-    (the ball settles 4.6 mm below the finger ends' line as they close, so it rises less than the
-    hand's 50 mm), slip 0.0003 mm, 3.4 N, 0.21 mm deep in the hold and 0.48 mm at worst, back on the
-    floor 0.09 mm below its start; 3 of 297 frames at the Newton budget, as the ball leaves the floor
-    and as it is set down (the same in every run of benchmarks/robustness.py --scenes tip-sphere)."""
+    """The finger ends pressed 2 mm into a 12 mm, 5 g ball across its centre. Measured: lift 46.7 mm
+    (the ball settles below the finger ends' line as they close, so it rises less than the hand's
+    50 mm), slip 0.0002 mm, 3.0 N, 0.16 mm deep in the hold and 0.49 mm at worst, back on the floor
+    0.09 mm below its start; every frame converged, the one where the ball leaves the floor in 45
+    Newton iterations (with a budget of 16, 3 of 297 frames ended at it; the same in every run of
+    benchmarks/robustness.py --scenes tip-sphere)."""
     radius = CUBE_HALF + 0.001
     centre = np.array([0.0, radius, CUBE_CENTRE[2]])
     plan = plan_tip_pinch_lift(hand, centre, radius, squeeze=0.002)
@@ -162,7 +163,7 @@ def test_a_tip_pinch_lifts_a_12mm_ball_holds_it_and_releases_it(hand):
     assert max(s["max_penetration"] for s in result.frame_stats) <= 1e-3
     assert abs(result.final_height - radius) < 5e-4
     assert all(s["inverted_tets"] == 0 for s in result.frame_stats)
-    assert sum(not s["converged"] for s in result.frame_stats) <= 0.02 * len(result.frame_stats)
+    assert sum(not s["converged"] for s in result.frame_stats) <= 0.01 * len(result.frame_stats)
 
 
 def test_a_pinched_cube_set_down_on_a_cube_stays_on_it(hand):

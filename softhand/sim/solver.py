@@ -37,8 +37,12 @@ class SolverSettings:
     """Iteration budget and tolerances of one frame.
 
     Attributes:
-        max_newton: Newton iterations per frame at most (the frames of contact starting or ending
-            take up to 10 in the pinch; ``stats["converged"]`` is False for a frame that ran out).
+        max_newton: Newton iterations per frame at most (``stats["converged"]`` is False for a
+            frame that ran out). The pinch's frames take up to 7; a 12 mm ball leaving the floor in
+            a tip pinch 45 and a cube struck at 2 m/s 40-50 (they converge linearly, the object's
+            contacts switching between iterates), which at 16 ended unconverged (3 of 297 and 24-34
+            of 105 frames). 48 bounds the worst frame at about 0.3 s on a CPU; set 16 where a frame
+            must never take longer than about 0.1 s.
         newton_tol: converged when the whole Newton step's infinity norm is below this (m; rotations
             count ``kernels.newton.ROTATION_SCALE`` m/rad, objects ``kernels.newton.OBJECT_SCALE`` times).
         max_cg: CG iterations per Newton iteration at most.
@@ -66,7 +70,7 @@ class SolverSettings:
             the float64 matrix.
     """
 
-    max_newton: int = 16
+    max_newton: int = 48
     newton_tol: float = 1e-4
     max_cg: int = 30
     cg_tol: float = 1e-2
