@@ -213,21 +213,23 @@ class NewtonSolver:
         sizes = [len(rows) for rows, _ in patterns]
         rows = np.concatenate([r for r, _ in patterns]).astype(np.int32)
         cols = np.concatenate([c for _, c in patterns]).astype(np.int32)
+        n_sources = len(rows)
+        nnz = len(np.unique(rows.astype(np.int64) * self.n_blocks + cols))
+        self.hess_values = wp.zeros(n_sources + nnz, dtype=wp.mat33d, device=d)
         # warp.sparse builds the pattern once; every iteration refills its values by a gather.
         self.matrix = wsp.bsr_zeros(self.n_blocks, self.n_blocks, wp.mat33d, device=d)
         wsp.bsr_set_from_triplets(
             self.matrix,
             wp.array(rows, dtype=int, device=d),
             wp.array(cols, dtype=int, device=d),
-            wp.zeros(len(rows), dtype=wp.mat33d, device=d),
+            self.hess_values[:n_sources],
             prune_numerical_zeros=False,
         )
         self.matrix.nnz_sync()
-        nnz = self.matrix.nnz
+        if self.matrix.nnz != nnz:
+            raise RuntimeError(f"the matrix pattern has {self.matrix.nnz} blocks, {nnz} expected")
         row_offsets = self.matrix.offsets.numpy()[: self.n_blocks + 1]
         columns = self.matrix.columns.numpy()[:nnz]
-        n_sources = len(rows)
-        self.hess_values = wp.zeros(n_sources + nnz, dtype=wp.mat33d, device=d)
         ends = np.cumsum([0, *sizes])
         for t, a, b in zip(self.terms, ends[:-1], ends[1:]):
             t.hessian = self.hess_values[int(a) : int(b)] if b > a else None
