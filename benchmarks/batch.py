@@ -35,12 +35,13 @@ PEAK_BANDWIDTH = {"H100": 3.35e12, "H200": 4.8e12}
 
 def device_bytes(root) -> int:
     """Bytes of every device array ``root`` (a simulator, or one of its energy terms) holds, each once:
-    for a simulator its model, states, control and solver scratch."""
+    for a simulator its model, states, control and solver scratch. A view of another array (a slice,
+    such as each term's share of the solver's Hessian blocks) holds none of its own."""
     seen: set[int] = set()
 
     def walk(obj, depth: int = 0) -> int:
         if isinstance(obj, wp.array):
-            if id(obj) in seen or obj.ptr is None:
+            if id(obj) in seen or obj.ptr is None or obj.deleter is None:
                 return 0
             seen.add(id(obj))
             return obj.capacity
