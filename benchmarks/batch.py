@@ -63,13 +63,15 @@ def device_bytes(root) -> int:
 def frame_bytes(sim: sh.Simulator, newton: float, cg: float, builds: float) -> float:
     """The bytes one batch frame moves at least: per CG iteration the matrix (the values its mat-vecs
     read, float32 or float64, and the columns) and seven block vectors; per Newton iteration every
-    term's element arrays (its Hessian blocks aside); per matrix build the Hessian blocks twice
-    (written, then gathered) and the matrix values."""
+    term's element arrays (its Hessian blocks, a view of the solver's, aside); per matrix build the
+    blocks of the terms but the skin's elastic ones and the kept elastic sums twice (written, then
+    gathered) and the matrix values (the elastic blocks' rebuilds, fewer, are not counted)."""
     s = sim._solver
     matrix = s.nnz * (9 * (4 if s.matvec_values is not None else 8) + 4)
     vectors = 7 * s.n_blocks * 3 * 8
-    terms = sum(device_bytes(t) - (t.hessian.capacity if t.hessian is not None else 0) for t in s.terms)
-    return cg * (matrix + vectors) + newton * terms + builds * (2 * s.hess_values.capacity + s.nnz * 9 * 8)
+    terms = sum(device_bytes(t) for t in s.terms)
+    refilled = s.hess_values.capacity - sum(t.hessian.capacity for t in s.terms if t.elastic and t.hessian is not None)
+    return cg * (matrix + vectors) + newton * terms + builds * (2 * refilled + s.nnz * 9 * 8)
 
 
 def fist_scene(hand, worlds: int, device: str, settings: sh.SolverSettings):
