@@ -617,11 +617,11 @@ def refill_plan(rows: np.ndarray, cols: np.ndarray, bsr_offsets: np.ndarray, bsr
 
 
 class Refill:
-    """One :func:`gather_blocks` plan on the device: which of ``source_values``' blocks (``sources``,
-    their indices there, at ``rows``, ``cols`` of the BSR pattern ``bsr_offsets``, ``bsr_columns``) sum
-    into each matrix block; :meth:`launch` writes every block of the worlds due. CUDA gives each
-    block ``lanes_for`` its most sources in threads, fewer in a batch whose blocks alone fill the GPU,
-    and a plain thread per block where even 8 would."""
+    """One :func:`gather_blocks` plan on the device: which blocks of ``source_values`` (``sources``, their
+    indices there, at ``rows``, ``cols`` of the BSR pattern ``bsr_offsets``, ``bsr_columns``) sum into
+    each matrix block; :meth:`launch` writes every block of the worlds due. On CUDA each matrix block
+    gets threads enough for the block with the most sources (:func:`lanes_for`), fewer in a batch
+    whose blocks alone fill the GPU, and a plain thread where even 8 would."""
 
     def __init__(self, sources: np.ndarray, rows: np.ndarray, cols: np.ndarray, bsr_offsets: np.ndarray, bsr_columns: np.ndarray, device) -> None:
         dest_offsets, order, self.diag_index = refill_plan(rows, cols, bsr_offsets, bsr_columns)

@@ -127,11 +127,11 @@ def hessian_due(ls: wp.array2d(dtype=wp.float64), contact_stats: wp.array2d(dtyp
 FREE_ELASTIC_AGE = 2
 """Newton iterations after which a frame's first iteration recomputes the skin's elastic blocks where
 the skin touches nothing (:func:`elastic_due`): after a frame of one iteration, a smooth one, it keeps
-them. Measured on the default hand's fist cycle (CPU): the same 1.6 Newton iterations per frame as
-recomputing them at every rebuild, mean 11.25 -> 8.35 ms and p95 19.2 -> 10.6 ms; 4 took 2.4
-iterations, 8 took 3.0. The rebuilds later in a free frame, which come of steps far from converged,
-recompute them: kept there too, a hand starting half a cycle from its target took 16 Newton iterations
-instead of 3 (1,024 worlds of the fist cycle on an H100: 15,500 hand-frames/s instead of 18,700)."""
+them. Measured on the default hand's fist cycle (CPU, docs/performance.md): the same 1.6 Newton
+iterations per frame as recomputing them at every rebuild, mean 9.4-10.1 -> 8.9-9.8 ms. The rebuilds
+later in a free frame, which come of steps far from converged, recompute them: kept there too (when
+2 iterations old or less), a hand starting half a fist cycle from its target took 16 Newton iterations
+instead of 3, and 1,024 fist worlds on an H100 ran 15,500 hand-frames/s instead of 18,700."""
 
 
 @wp.func
