@@ -19,7 +19,7 @@ import warp as wp
 
 from . import MODULE_OPTIONS
 from .integrator import step_state
-from .linalg import CG_TOTAL
+from .linalg import CG_MAX, CG_TOTAL
 from .object_contact import N_CONTACT_STATS, skin_touched
 from .worlds import N_BONES, WorldLayout, thread_world
 
@@ -72,14 +72,20 @@ def newton_begin(
     contact_stats: wp.array2d(dtype=wp.float64),
     elastic_age_in: wp.array(dtype=int),
     period: int,
+    max_cg: int,
+    max_cg_contact: int,
+    cg_counters: wp.array2d(dtype=int),
     loop: wp.array(dtype=int),
 ):
     """A thread per world: start a frame's Newton loop from the lower of the two start energies in E0
     and E_TRIAL (see :func:`keep_better_start`); ``history[k, world]`` will hold the energy after k
     iterations. The first iteration builds the matrix, and the elastic blocks too unless the state's
     are young enough (:func:`elastic_due`, from the last frame's ``contact_stats`` and
-    ``elastic_age_in``). ``loop`` (zeroed by :func:`keep_better_start`) counts the worlds that start."""
+    ``elastic_age_in``). Each CG solve of the frame gets ``max_cg`` iterations, ``max_cg_contact``
+    where the skin touched an object in the last frame (``cg_counters[CG_MAX]``). ``loop`` (zeroed by
+    :func:`keep_better_start`) counts the worlds that start."""
     w = wp.tid()
+    cg_counters[CG_MAX, w] = wp.where(skin_touched(contact_stats, w), max_cg_contact, max_cg)
     ls[E0, w] = wp.min(ls[E0, w], ls[E_TRIAL, w])
     history[0, w] = ls[E0, w]
     nt[N_ITER, w] = 0
@@ -272,12 +278,17 @@ def newton_decide(
     history: wp.array2d(dtype=wp.float64),
     contact_stats: wp.array2d(dtype=wp.float64),
     hessian_period: int,
+    max_cg: int,
+    cg_counters: wp.array2d(dtype=int),
     loop: wp.array(dtype=int),
 ):
     """A thread per world in the Newton loop, after its line search: commit its energy; stop when
     converged (the whole step below the tolerance), stuck or out of iterations (and leave
     ``loop[LOOP_NEWTON]``); else decide whether the next iteration rebuilds the matrix
-    (:func:`hessian_due`, counted in ``loop[LOOP_MATRIX]``) and reset the line search."""
+    (:func:`hessian_due`, counted in ``loop[LOOP_MATRIX]``) and reset the line search. A line search
+    that failed on a step of a smaller CG budget than ``max_cg`` (``cg_counters[CG_MAX]``, see
+    :func:`newton_begin`) is not stuck: the iteration is taken again from the same state with
+    ``max_cg`` CG iterations, for the rest of the frame."""
     w = wp.tid()
     if nt[N_CONTINUE, w] == 0:
         return
@@ -285,6 +296,9 @@ def newton_decide(
     nt[N_ITER, w] = it
     nt[ELASTIC_AGE, w] = nt[ELASTIC_AGE, w] + 1
     accepted = nt[ACCEPTED, w] != 0
+    retry = not accepted and cg_counters[CG_MAX, w] < max_cg
+    if retry:
+        cg_counters[CG_MAX, w] = max_cg
     if accepted:
         ls[E0, w] = ls[E_TRIAL, w]
     history[it, w] = ls[E0, w]
@@ -294,7 +308,7 @@ def newton_decide(
     # energy's round-off (float32 mesh distances) can exceed its decrease.
     converged = ls[RESIDUAL, w] < ls[TOL, w] * ls[ALPHA, w]
     nt[CONVERGED, w] = wp.where(converged, 1, 0)
-    go = accepted and not converged and it < nt[N_MAX, w]
+    go = (accepted or retry) and not converged and it < nt[N_MAX, w]
     nt[N_CONTINUE, w] = wp.where(go, 1, 0)
     if go:
         due = hessian_due(ls, contact_stats, hessian_period, it, w)

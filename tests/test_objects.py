@@ -8,7 +8,7 @@ import warp as wp
 
 import softhand as sh
 from softhand.hand.kinematics import exp_so3, left_jacobian_so3
-from softhand.kernels import floor_contact
+from softhand.kernels import floor_contact, linalg, newton
 
 FLOOR = 0.0
 
@@ -116,7 +116,6 @@ def test_only_skin_contacts_make_every_newton_iteration_rebuild_the_matrix(hand)
     """Reusing the matrix is for the hand's free motion (SolverSettings.hessian_period): a box resting
     on the floor away from a hand closing to a fist changes nothing (the hand reuses its matrix as it
     does alone); a hand touching an object runs plain Newton (kernels.newton.hessian_due)."""
-    from softhand.kernels import newton
     from softhand.study.bench import fist_pose
 
     def close_fist(sim):
@@ -152,7 +151,8 @@ def test_only_skin_contacts_make_every_newton_iteration_rebuild_the_matrix(hand)
         loop[newton.LOOP_NEWTON] = 1
         loop = wp.array(loop, dtype=int, device="cpu")
         history = wp.zeros((9, 1), dtype=wp.float64, device="cpu")
-        wp.launch(newton.newton_decide, 1, [ls, nt, history, contact_stats, 8, loop], device="cpu")
+        cg_counters = wp.array(np.full((linalg.N_CG_INTS, 1), 30, dtype=np.int32), dtype=int, device="cpu")
+        wp.launch(newton.newton_decide, 1, [ls, nt, history, contact_stats, 8, 30, cg_counters, loop], device="cpu")
         assert nt.numpy()[newton.HESSIAN_DUE, 0] == due
         assert loop.numpy()[newton.LOOP_MATRIX] == due, "a world that rebuilds its matrix is counted"
 
@@ -170,7 +170,6 @@ def test_a_rebuild_forced_by_skin_contacts_keeps_the_elastic_blocks(age, residua
     kept with it (near); with the skin on an object every iteration rebuilds the matrix, but the
     elastic blocks only once they are 8 iterations old, counted across frames
     (``kernels.newton.elastic_due``)."""
-    from softhand.kernels import newton
 
     ls = np.zeros((newton.N_LS_SCALARS, 1))  # one world
     ls[newton.ALPHA], ls[newton.RESIDUAL], ls[newton.TOL] = 1.0, residual, 1e-4
@@ -180,7 +179,9 @@ def test_a_rebuild_forced_by_skin_contacts_keeps_the_elastic_blocks(age, residua
     ls, nt = wp.array(ls, dtype=wp.float64, device="cpu"), wp.array(nt, dtype=int, device="cpu")
     contact_stats = wp.array([[0.0, 25.0, 0.1, skin_contacts]], dtype=wp.float64, device="cpu")
     loop = wp.array([1, 0, 0], dtype=int, device="cpu")  # the world is in the Newton loop
-    wp.launch(newton.newton_decide, 1, [ls, nt, wp.zeros((17, 1), dtype=wp.float64, device="cpu"), contact_stats, 8, loop], device="cpu")
+    cg_counters = wp.array(np.full((linalg.N_CG_INTS, 1), 30, dtype=np.int32), dtype=int, device="cpu")
+    history = wp.zeros((17, 1), dtype=wp.float64, device="cpu")
+    wp.launch(newton.newton_decide, 1, [ls, nt, history, contact_stats, 8, 30, cg_counters, loop], device="cpu")
     out = nt.numpy()[:, 0]
     assert out[newton.N_CONTINUE] == 1
     assert (out[newton.HESSIAN_DUE], out[newton.ELASTIC_DUE]) == (matrix, elastic)
@@ -192,7 +193,8 @@ def test_a_frame_starts_with_the_last_frames_elastic_blocks_while_they_are_young
     """A frame's first iteration always builds the matrix; it keeps the elastic blocks of an earlier
     frame (the state's ``elastic_age``) that are under 8 iterations old with the skin on an object,
     under 2 with the skin free (after a frame of one iteration), and recomputes them when older or
-    stale (a placed hand)."""
+    stale (a placed hand); its CG solves get ``max_cg_contact`` iterations instead of ``max_cg`` where
+    the skin touched an object."""
     from softhand.kernels import newton
 
     ls = wp.zeros((newton.N_LS_SCALARS, 1), dtype=wp.float64, device="cpu")
@@ -203,10 +205,12 @@ def test_a_frame_starts_with_the_last_frames_elastic_blocks_while_they_are_young
     age_in = wp.array([newton.ELASTIC_STALE if age == "stale" else age], dtype=int, device="cpu")
     history = wp.zeros((17, 1), dtype=wp.float64, device="cpu")
     loop = wp.zeros(newton.N_LOOP_COUNTS, dtype=int, device="cpu")
-    wp.launch(newton.newton_begin, 1, [ls, nt, history, contact_stats, age_in, 8, loop], device="cpu")
+    cg_counters = wp.zeros((linalg.N_CG_INTS, 1), dtype=int, device="cpu")
+    wp.launch(newton.newton_begin, 1, [ls, nt, history, contact_stats, age_in, 8, 30, 15, cg_counters, loop], device="cpu")
     out = nt.numpy()[:, 0]
     assert (out[newton.HESSIAN_DUE], out[newton.ELASTIC_DUE]) == (1, elastic)
     assert out[newton.ELASTIC_AGE] == (0 if elastic else age)
+    assert cg_counters.numpy()[linalg.CG_MAX, 0] == (15 if skin_contacts else 30), "contact frames get the smaller CG budget"
 
 
 @pytest.mark.parametrize("degrees, slides", [(20.0, False), (25.0, False), (40.0, True)])

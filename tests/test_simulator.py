@@ -246,10 +246,36 @@ def test_a_frame_converges_on_the_whole_newton_step(alpha, residual, accepted, c
     history = wp.zeros((9, 1), dtype=wp.float64, device="cpu")
     stats = wp.array([[0.0, contacts, 0.0, contacts]], dtype=wp.float64, device="cpu")
     loop = wp.array([1, 0, 0], dtype=int, device="cpu")  # the world is in the Newton loop
-    wp.launch(newton.newton_decide, 1, [ls, nt, history, stats, 8, loop], device="cpu")
+    cg_counters = wp.array(np.full((linalg.N_CG_INTS, 1), 30, dtype=np.int32), dtype=int, device="cpu")
+    wp.launch(newton.newton_decide, 1, [ls, nt, history, stats, 8, 30, cg_counters, loop], device="cpu")
     out = nt.numpy()[:, 0]
     assert (out[newton.CONVERGED], out[newton.N_CONTINUE]) == (converged, 1 - converged)
     assert loop.numpy()[newton.LOOP_NEWTON] == 1 - converged, "a world that stops leaves the loop's count"
+
+
+@pytest.mark.parametrize("cg_budget, goes_on", [(15, 1), (30, 0)])
+def test_a_failed_line_search_on_a_small_cg_budget_takes_the_iteration_again_with_the_full_one(cg_budget, goes_on):
+    """A contact frame's CG solves get ``max_cg_contact`` (15) iterations; where the line search finds
+    no decrease along such a step, the world is not stuck: it stays in the Newton loop with
+    ``max_cg`` (30) for the rest of the frame. A failure on the full budget ends the frame, as before."""
+    ls = np.zeros((newton.N_LS_SCALARS, 1))  # one world whose 10 halvings found no decrease, far from converged
+    ls[newton.ALPHA], ls[newton.RESIDUAL], ls[newton.TOL] = 2.0**-10, 1e-3 * 2.0**-10, 1e-4
+    nt = np.zeros((newton.N_NEWTON_INTS, 1), dtype=np.int32)
+    nt[newton.ACCEPTED], nt[newton.N_MAX], nt[newton.N_CONTINUE], nt[newton.N_ITER] = 0, 16, 1, 4
+    ls, nt = wp.array(ls, dtype=wp.float64, device="cpu"), wp.array(nt, dtype=int, device="cpu")
+    cg = np.zeros((linalg.N_CG_INTS, 1), dtype=np.int32)
+    cg[linalg.CG_MAX] = cg_budget
+    cg = wp.array(cg, dtype=int, device="cpu")
+    stats = wp.array([[0.0, 25.0, 0.1, 3.0]], dtype=wp.float64, device="cpu")  # the skin on an object
+    loop = wp.array([1, 0, 0], dtype=int, device="cpu")
+    history = wp.zeros((17, 1), dtype=wp.float64, device="cpu")
+    wp.launch(newton.newton_decide, 1, [ls, nt, history, stats, 8, 30, cg, loop], device="cpu")
+    out = nt.numpy()[:, 0]
+    assert (out[newton.N_CONTINUE], out[newton.CONVERGED]) == (goes_on, 0)
+    assert loop.numpy()[newton.LOOP_NEWTON] == goes_on
+    assert cg.numpy()[linalg.CG_MAX, 0] == 30, "the rest of the frame solves with the full budget"
+    if goes_on:
+        assert out[newton.HESSIAN_DUE] == 1 and out[newton.LS_CONTINUE] == 1, "the iteration is taken again, its line search reset"
 
 
 def test_the_fist_cycle_stays_within_the_tolerance_of_a_tightly_converged_one(hand):

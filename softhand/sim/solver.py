@@ -46,6 +46,11 @@ class SolverSettings:
         newton_tol: converged when the whole Newton step's infinity norm is below this (m; rotations
             count ``kernels.newton.ROTATION_SCALE`` m/rad, objects ``kernels.newton.OBJECT_SCALE`` times).
         max_cg: CG iterations per Newton iteration at most.
+        max_cg_contact: the same in a frame after one where the skin touched an object, while its
+            line searches succeed: one that fails retakes the iteration with ``max_cg`` for the rest
+            of the frame. Contact frames converge in about as many Newton iterations with half the
+            CG iterations per solve (H100 pinch p95 3.8 -> 2.7 ms), free motion does not
+            (docs/performance.md).
         cg_tol: CG stops at this relative residual.
         max_line_search: step halvings at most.
         hessian_period: the matrix (every term's Hessian, the preconditioner) is rebuilt on a frame's
@@ -73,6 +78,7 @@ class SolverSettings:
     max_newton: int = 48
     newton_tol: float = 1e-4
     max_cg: int = 30
+    max_cg_contact: int = 15
     cg_tol: float = 1e-2
     max_line_search: int = 10
     hessian_period: int = 8
@@ -80,7 +86,7 @@ class SolverSettings:
     float32_matvec: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("max_newton", "max_cg", "max_line_search", "hessian_period"):
+        for name in ("max_newton", "max_cg", "max_cg_contact", "max_line_search", "hessian_period"):
             integer(name, getattr(self, name))
         for name in ("newton_tol", "cg_tol"):
             number(name, getattr(self, name), positive=True)
@@ -323,8 +329,8 @@ class NewtonSolver:
             device=d,
         )
         # Whether the matrix is due depends on the contacts of the frame before (the state stepped from).
-        inputs = [self.ls, self.nt, self.energy_history, self._in.contact_stats, self.settings.hessian_period, self.loop]
-        wp.launch(newton.newton_decide, self.worlds, inputs, device=d)
+        inputs = [self.ls, self.nt, self.energy_history, self._in.contact_stats, self.settings.hessian_period, self.settings.max_cg]
+        wp.launch(newton.newton_decide, self.worlds, [*inputs, self.cg.counters, self.loop], device=d)
 
     def assume_contact(self, state: StepState) -> None:
         """Count the frame before ``state`` as one with contacts when there are objects, so that the
@@ -396,8 +402,9 @@ class NewtonSolver:
         self._energy(s0.x, s0.com, s0.rot, newton.E_TRIAL, every)
         inputs = [self.ls, self.layout, s0.x, s0.com, s0.rot, s1.x, s1.com, s1.rot, self.loop]
         wp.launch(newton.keep_better_start, n + self.n_bodies, inputs, device=d)
-        inputs = [self.ls, self.nt, self.energy_history, s0.contact_stats, s0.elastic_age, self.settings.hessian_period, self.loop]
-        wp.launch(newton.newton_begin, self.worlds, inputs, device=d)
+        st = self.settings
+        inputs = [self.ls, self.nt, self.energy_history, s0.contact_stats, s0.elastic_age, st.hessian_period, st.max_cg, st.max_cg_contact]
+        wp.launch(newton.newton_begin, self.worlds, [*inputs, self.cg.counters, self.loop], device=d)
         wp.capture_while(self.loop[newton.LOOP_NEWTON : newton.LOOP_NEWTON + 1], self._newton_iteration)
         wp.launch(integrator.finish_nodes, n, [dt, s0.x, s0.v, s1.x, s1.v, s1.v_last], device=d)
         wp.launch(
