@@ -170,14 +170,16 @@ def test_a_pinched_cube_set_down_on_a_cube_stays_on_it(hand):
     """#15: a cube can be set down on another with the hand. The 1 cm cube pinched, lifted, carried
     over a 3 cm cube, lowered until the finger ends reach its top, let go, the hand raised: it rests
     on the big cube. Measured: on it to 0.011 mm, 0.38 mm deepest, every frame converged (lowered
-    instead until the small cube met the top, the finger ends pressed 2.8 mm into it)."""
+    instead until the small cube met the top, the finger ends pressed 2.8 mm into it). With the
+    contact CG budget one of benchmarks/robustness.py's seven runs (the cube moved 100 nm) has 5 of
+    342 frames at the Newton budget, the others none: the bound leaves room for that."""
     from softhand.study.robustness import Variant, set_down_scene
 
     outcome = set_down_scene(hand, Variant())
     assert outcome.result == "stacked"
     assert outcome.lift_mm > 45.0
     assert outcome.max_penetration_mm <= 1.0
-    assert outcome.unconverged <= 0.01 * outcome.frames
+    assert outcome.unconverged <= 0.03 * outcome.frames
 
 
 def test_the_step_bound_stops_a_fast_node_at_the_allowance():
