@@ -116,7 +116,10 @@ def test_quick_experiment_table_shape_and_ours_succeeds_on_the_fine_task(tmp_pat
     -0.52 mm, 70 degrees from facing each other, and still do not lift the cube). The
     0.182 m user's gross trial (since issue #16 ties the simulated root to the user's palm): the cube
     is set down at B and released, then rides up with the retreating hand (not_released); with the
-    root tied as loosely as before #16 (weights 1e-2 / 1e-4, no margins) the same trial succeeds."""
+    root tied as loosely as before #16 (weights 1e-2 / 1e-4, no margins) the same trial succeeds. Since
+    the contact CG budget (SolverSettings.max_cg_contact) it sits at a bifurcation: as is, its first
+    attempt is missed and the retry succeeds; moved by 1 nm to 1 um, not_released
+    (benchmarks/robustness.py --scenes study). Its first attempt fails either way."""
     result = run_experiment(quick=True, out_dir=tmp_path, progress=False)
     assert len(QUICK_LENGTHS) >= 3
     with open(result.csv, newline="") as f:
@@ -131,4 +134,4 @@ def test_quick_experiment_table_shape_and_ours_succeeds_on_the_fine_task(tmp_pat
     outcomes = [(k, r["outcomes"]) for k, r in ours.items()]
     assert all(r["success"] == "1" for k, r in ours.items() if k not in (unclosed, carried_off)), outcomes
     assert ours[unclosed]["outcomes"] == "not_gripped+not_gripped", outcomes
-    assert ours[carried_off]["outcomes"] == "not_released", outcomes
+    assert ours[carried_off]["outcomes"].split("+")[0] in ("not_released", "missed"), outcomes
