@@ -135,8 +135,8 @@ FREE_ELASTIC_AGE = 2
 the skin touches nothing (:func:`elastic_due`): after a frame of one iteration, a smooth one, it keeps
 them. Measured on the default hand's fist cycle (CPU, docs/performance.md): the same 1.6 Newton
 iterations per frame as recomputing them at every rebuild, mean 9.4-10.1 -> 8.9-9.8 ms. The rebuilds
-later in a free frame, which come of steps far from converged, recompute them: kept there too (when
-2 iterations old or less), a hand starting half a fist cycle from its target took 16 Newton iterations
+later in a free frame, which come of steps far from converged, recompute them: kept there too (while
+under 2 iterations old), a hand starting half a fist cycle from its target took 16 Newton iterations
 instead of 3, and 1,024 fist worlds on an H100 ran 15,500 hand-frames/s instead of 18,700."""
 
 
