@@ -104,21 +104,39 @@ def test_two_fingers_pads_stay_on_a_3cm_cubes_face(hand):
         assert np.abs(on_face[1:]).max() < half - FACE_MARGIN + 5e-4, on_face * 1e3
 
 
-@pytest.mark.slow
-def test_a_3cm_300g_cube_is_lifted_by_thumb_index_and_middle(hand):
-    """The grip benchmark's grasp at a 6 mm squeeze (measured: 12.1 N, lift 40.6 mm, slip in the hold
-    0.28 mm; with the ring on the face too the cube was not gripped below a 10 mm squeeze)."""
+def test_a_grasp_plan_puts_every_pad_at_the_squeeze_depth(hand):
+    """With several fingers each pad's depth weighs DEPTH_WEIGHT in the fit: on a 3 cm cube every pad's
+    target lies the squeeze inside its face (measured within 0.08 mm; at weight 1 the middle's stayed
+    3-5 mm short)."""
     half = 0.015
     centre = np.array([0.0, half, -0.12])
-    plan = plan_pinch_lift(hand, centre, half, squeeze=0.006, fingers=("index", "middle"))
-    cube = sh.Box(half_extents=(half,) * 3, mass=0.3, position=centre, rotation=(0.0, plan.box_yaw, 0.0))
-    sim = sh.Simulator(hand, objects=[cube])
-    result = run_pinch_lift(sim, plan)
-    assert result.lift > 0.035
-    assert result.hold_slip < 1e-3
-    held = held_frames(plan, result)
-    assert min(s["normal_force"] for s in held) > 2.0 * 0.3 * 9.81 / sim.friction  # a real grip, twice what holds it
-    assert all(s["inverted_tets"] == 0 for s in result.frame_stats)
+    squeeze = 0.004
+    plan = plan_pinch_lift(hand, centre, half, squeeze=squeeze, fingers=("index", "middle"))
+    p, _ = pads(hand, plan.pinched, ("thumb", "index", "middle"))
+    depth = np.r_[(p[0] - centre) @ plan.axis + half, half - (p[1:] - centre) @ plan.axis]
+    assert np.abs(depth - squeeze).max() < 3e-4, depth * 1e3
+
+
+@pytest.mark.slow
+def test_a_grasp_of_a_3cm_300g_cube_is_no_weaker_than_a_pinch_at_the_same_squeeze(hand):
+    """Thumb against index and middle, and thumb against index, each squeezing 8 mm (measured: grasp
+    31.6 N, lift 47.9 mm, slip in the hold 0.12 mm; pinch 23.9 N, 48.9 mm, 0.12 mm: two fingers' springs
+    in parallel against the thumb's)."""
+    half = 0.015
+    centre = np.array([0.0, half, -0.12])
+    grip = {}
+    for name, fingers in (("pinch", ("index",)), ("grasp", ("index", "middle"))):
+        plan = plan_pinch_lift(hand, centre, half, squeeze=0.008, fingers=fingers)
+        cube = sh.Box(half_extents=(half,) * 3, mass=0.3, position=centre, rotation=(0.0, plan.box_yaw, 0.0))
+        sim = sh.Simulator(hand, objects=[cube])
+        result = run_pinch_lift(sim, plan)
+        assert result.lift > 0.045, name
+        assert result.hold_slip < 1e-3, name
+        assert all(s["inverted_tets"] == 0 for s in result.frame_stats), name
+        assert sum(not s["converged"] for s in result.frame_stats) <= 0.01 * len(result.frame_stats), name
+        grip[name] = np.mean([s["normal_force"] for s in held_frames(plan, result)])
+    assert grip["grasp"] > 1.1 * grip["pinch"], grip
+    assert grip["pinch"] > 2.0 * 0.3 * 9.81 / sim.friction  # a real grip, twice what holds it
 
 
 def test_a_tip_pinch_lifts_a_1cm_cube_holds_it_and_releases_it(hand):
