@@ -33,6 +33,8 @@ def test_pinch_plan_rejects_bad_sizes(hand):
         plan_pinch_lift(hand, CUBE_CENTRE, -0.005)
     with pytest.raises(ValueError, match="squeeze"):
         plan_pinch_lift(hand, CUBE_CENTRE, 0.005, squeeze=0.006)
+    with pytest.raises(ValueError, match="turn_hand"):
+        pinch_pose(hand, curled_start(hand), CUBE_CENTRE, 0.006, turn_hand="yes")
 
 
 def pinched_objects():

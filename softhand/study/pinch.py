@@ -148,6 +148,8 @@ def pinch_pose(
     fingers = tuple(fingers)
     if not fingers or any(f not in hand.tip_names[1:] for f in fingers):
         raise ValueError(f"fingers must name some of {hand.tip_names[1:]}, got {fingers!r}")
+    if not isinstance(turn_hand, bool):
+        raise ValueError(f"turn_hand must be True or False, got {turn_hand!r}")
     digits = ("thumb", *fingers)
     free = np.array([n.startswith(digits) for n in hand.dof_names])
     free[3:6] = turn_hand
