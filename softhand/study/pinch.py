@@ -26,9 +26,9 @@ NORMAL_WEIGHT = 0.01
 """m per unit of pad-normal misalignment in the fit: a 0.1 rad tilt of a pad weighs like 1 mm (the
 thumb cannot fully oppose the index within its limits, so the pads stay ~25 degrees off facing)."""
 DEPTH_WEIGHT = 20.0
-"""Weight of each pad's depth error in a grasp (several fingers): their grips add up only if every pad's
-target lies as deep as the squeeze asks (on a 3 cm cube at weight 1 the middle's stayed 3-5 mm short,
-traded for the pads' facing). A pinch keeps weight 1: its two pads meet the depth within 0.7 mm."""
+"""Weight of each pad's depth error against the fit's other residuals: every pad's target lies as deep
+as the squeeze asks, not traded for the pads' facing (at weight 1 a grasp's middle pad stayed 3-5 mm
+short on a 3 cm cube, and a pinch of the turned hand 1.9 mm short at a 3.5 mm squeeze)."""
 REGULARISATION = 1e-3
 """m per rad of pull toward the starting pose, which keeps the other DOFs where they were."""
 FACE_MARGIN = 0.005
@@ -129,8 +129,8 @@ def pinch_pose(
     the grip axis (unit, horizontal, from the thumb pad toward the fingers' pads).
 
     With one finger (the default, the index) this is a pinch; with several, the fingers' pads lie on
-    the plane ``gap`` from the thumb's, as on the far face of a box held in the whole hand, each pad's
-    depth weighted :data:`DEPTH_WEIGHT`. The angles of the thumb and ``fingers`` nearest to ``start``'s
+    the plane ``gap`` from the thumb's, as on the far face of a box held in the whole hand. Each pad's
+    depth is weighted :data:`DEPTH_WEIGHT`. The angles of the thumb and ``fingers`` nearest to ``start``'s
     are fitted with the root held (damped Gauss–Newton on finite-difference Jacobians, joint limits by
     clipping), and with ``turn_hand`` the root's rotation too; the other fingers keep ``start``'s
     angles. The hand is then turned rigidly, by the smallest rotation, until the grip axis
@@ -153,7 +153,6 @@ def pinch_pose(
     digits = ("thumb", *fingers)
     free = np.array([n.startswith(digits) for n in hand.dof_names])
     free[3:6] = turn_hand
-    depth_weight = DEPTH_WEIGHT if len(fingers) > 1 else 1.0
     lo, hi = hand.dof_limits.T
 
     def grip_axis(n: np.ndarray) -> np.ndarray:
@@ -188,7 +187,7 @@ def pinch_pose(
     def residual(q: np.ndarray, keep_on_faces: bool) -> np.ndarray:
         p, n = pads(hand, q, digits)
         axis = grip_axis(n)
-        across = depth_weight * ((p[1:] - p[0]) @ axis - gap)
+        across = DEPTH_WEIGHT * ((p[1:] - p[0]) @ axis - gap)
         offset = p[1:].mean(axis=0) - p[0]
         sideways = offset - (offset @ axis) * axis  # the thumb sits opposite the fingers' middle
         facing = NORMAL_WEIGHT * (n[1:] + n[0]).ravel()
@@ -314,11 +313,10 @@ def plan_pinch_lift(
 
     The pads close to ``2 (half_width - squeeze)`` apart: ``squeeze`` is how far each pad's target lies
     inside the box, which sets the grip force through the tracking springs. They open to
-    ``clearance`` outside the box on either side. For a grasp (several fingers) the hand's rotation is
-    fitted first, with the pads on the faces (``pinch_pose(..., turn_hand=True)``): held as it comes,
-    the hand reaches over the box's top to its far face, and pressing a finger deeper pushes its
-    middle phalanx into the top. Both poses are fitted from that pose, so the turn does not depend on
-    the squeeze.
+    ``clearance`` outside the box on either side. The hand's rotation is fitted first, with the pads on
+    the faces (``pinch_pose(..., turn_hand=True)``): held as it comes, the hand reaches over the box's
+    top to its far face, and the fingers' middle phalanges press into the box beside the pads. Both
+    poses are fitted from that pose, so the turn does not depend on the squeeze.
     """
     if not np.isfinite(half_width) or half_width <= 0.0:
         raise ValueError(f"half_width must be a positive distance in metres, got {half_width!r}")
@@ -327,10 +325,8 @@ def plan_pinch_lift(
     if not np.isfinite(clearance) or clearance <= 0.0:
         raise ValueError(f"clearance must be a positive distance in metres, got {clearance!r}")
     box = np.full(3, half_width)
-    start = curled_start(hand)
-    if len(fingers) > 1:
-        start, _ = pinch_pose(hand, start, centre, 2.0 * half_width, fingers, box, turn_hand=True)
-    opened, _ = pinch_pose(hand, start, centre, 2.0 * (half_width + clearance), fingers, box)
+    turned, _ = pinch_pose(hand, curled_start(hand), centre, 2.0 * half_width, fingers, box, turn_hand=True)
+    opened, _ = pinch_pose(hand, turned, centre, 2.0 * (half_width + clearance), fingers, box)
     pinched, axis = pinch_pose(hand, opened, centre, 2.0 * (half_width - squeeze), fingers, box)
     return PinchLift(
         opened=opened,
