@@ -18,7 +18,7 @@ FIST_DEG = {
 """Degrees of each flexion DOF in the fist (index to pinky alike; all within the joint limits)."""
 GRASP_TASKS = {
     # half width (m), mass (kg), fingers against the thumb, squeeze (m)
-    "pinch": (0.005, 0.005, ("index",), 0.0035),
+    "pinch": (0.005, 0.005, ("index",), 0.0025),
     "grasp": (0.03, 0.05, ("index", "middle", "ring"), 0.004),
 }
 """The 1 cm, 5 g cube pinched by thumb and index; the 6 cm, 50 g cube grasped by the whole hand."""

@@ -304,7 +304,7 @@ def plan_pinch_lift(
     hand: Hand,
     centre: np.ndarray,
     half_width: float,
-    squeeze: float = 0.0035,
+    squeeze: float = 0.0025,
     fingers: tuple[str, ...] = ("index",),
     clearance: float = 0.008,
 ) -> PinchLift:
@@ -312,7 +312,8 @@ def plan_pinch_lift(
     between the thumb and ``fingers`` (the index: a pinch; more fingers: a grasp).
 
     The pads close to ``2 (half_width - squeeze)`` apart: ``squeeze`` is how far each pad's target lies
-    inside the box, which sets the grip force through the tracking springs. They open to
+    inside the box, which sets the grip force through the tracking springs (the default, 2.5 mm,
+    holds a 1 cm, 5 g cube with 7 N, its edges 0.42 mm into the pads; 0.51 mm at 3.5 mm). They open to
     ``clearance`` outside the box on either side. The hand's rotation is fitted first, with the pads on
     the faces (``pinch_pose(..., turn_hand=True)``): held as it comes, the hand reaches over the box's
     top to its far face, and the fingers' middle phalanges press into the box beside the pads. Both

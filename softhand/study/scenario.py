@@ -12,7 +12,7 @@ Modelling choices (the same for both strategies: the user does not know which on
 * **The grip the user sees.** In VR the user holds no physical cube: they shape their hand until the
   *virtual* hand grips the cube. The virtual grip is a pad-to-pad pinch of the simulated hand
   (:func:`softhand.study.pinch.plan_pinch_lift`: thumb and index pads facing each other across the cube,
-  each ``squeeze`` inside its face, default 3.5 mm as in the pinch benchmark; the other fingers
+  each ``squeeze`` inside its face, the user's, default 3.5 mm; the other fingers
   curled away): the grip a user who watches the virtual hand makes on a small cube.
 * **Visual guidance with a scaled hand.** The retargeter scales the tracked hand about its wrist by
   ``s = simulated size / user size`` (its calibration), so the user's model of the virtual hand is
