@@ -17,7 +17,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
-MAX_LINES = 250
+MAX_LINES = 260
+"""The README stays a page a user reads through (250 until the study's table and plot joined it, #15)."""
 BLOCK = re.compile(r"^```python[ \t]*\n(.*?)^```[ \t]*$", re.MULTILINE | re.DOTALL)
 ASSET = re.compile(r"""(["'])assets/""")
 
