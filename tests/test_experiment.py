@@ -109,17 +109,12 @@ def test_bad_input_raises_naming_the_argument(tmp_path):
 
 
 @pytest.mark.slow
-def test_quick_experiment_table_shape_and_ours_succeeds_on_the_fine_task(tmp_path):
-    """The issue's acceptance check (a few minutes on the CPU: 12 trials with full contact). Ours
-    succeeds on the fine task and the gross one, except two trials. The 0.205 m user's fine trial:
-    both attempts not_gripped (before #16 its pads stayed apart, grasp gap > 0; since, they close to
-    -0.52 mm, 70 degrees from facing each other, and still do not lift the cube). The
-    0.182 m user's gross trial (since issue #16 ties the simulated root to the user's palm): the cube
-    is set down at B and released, then rides up with the retreating hand (not_released); with the
-    root tied as loosely as before #16 (weights 1e-2 / 1e-4, no margins) the same trial succeeds. Since
-    the contact CG budget (SolverSettings.max_cg_contact) it sits at a bifurcation: as is, its first
-    attempt is missed and the retry succeeds; moved by 1 nm to 1 um, not_released
-    (benchmarks/robustness.py --scenes study). Its first attempt fails either way."""
+def test_quick_experiment_table_shape_and_ours_succeeds_in_every_trial(tmp_path):
+    """The issue's acceptance check (a few minutes on the CPU: 12 trials with full contact): ours
+    succeeds in all six of its trials. Before every plan turned the hand to its grip (52a54af), two
+    failed: the 0.205 m user's fine trial (pads closing 0.5 mm into the cube, not gripped) and the
+    0.182 m user's gross one (the cube pinched between the thumb and the curled middle finger after
+    the release, carried off). benchmarks/robustness.py --scenes study perturbs these trials."""
     result = run_experiment(quick=True, out_dir=tmp_path, progress=False)
     assert len(QUICK_LENGTHS) >= 3
     with open(result.csv, newline="") as f:
@@ -129,9 +124,5 @@ def test_quick_experiment_table_shape_and_ours_succeeds_on_the_fine_task(tmp_pat
     assert {(r["strategy"], r["task"]) for r in rows} == {(s, t) for s in ("ours", "naive") for t in ("fine", "gross")}
     assert {float(r["hand_length"]) for r in rows} == set(QUICK_LENGTHS)
     assert len(result.summary) == 4 and result.plot is not None and result.plot.is_file()
-    ours = {(r["task"], float(r["hand_length"])): r for r in rows if r["strategy"] == "ours"}
-    unclosed, carried_off = ("fine", 0.205), ("gross", 0.182)
-    outcomes = [(k, r["outcomes"]) for k, r in ours.items()]
-    assert all(r["success"] == "1" for k, r in ours.items() if k not in (unclosed, carried_off)), outcomes
-    assert ours[unclosed]["outcomes"] == "not_gripped+not_gripped", outcomes
-    assert ours[carried_off]["outcomes"].split("+")[0] in ("not_released", "missed"), outcomes
+    outcomes = [(r["task"], r["hand_length"], r["outcomes"]) for r in rows if r["strategy"] == "ours"]
+    assert all(r["success"] == "1" for r in rows if r["strategy"] == "ours"), outcomes
