@@ -69,7 +69,7 @@ def test_a_pinched_1cm_object_is_lifted_held_without_slip_and_dropped(hand, pinc
     assert min(s["normal_force"] for s in held) > 2.0 * 0.005 * 9.81 / sim.friction  # a real grip, not luck
     assert abs(result.final_height - rest_height) < 5e-4  # back on the floor once the fingers open
     assert all(s["inverted_tets"] == 0 for s in result.frame_stats)
-    assert max(s["max_penetration"] for s in result.frame_stats) <= 1e-3  # measured 0.38-0.45 mm
+    assert max(s["max_penetration"] for s in result.frame_stats) <= 1e-3  # measured 0.22-0.43 mm (0.38-0.45 before the turned plan)
     assert sum(not s["converged"] for s in result.frame_stats) <= 0.01 * len(result.frame_stats)  # measured 0
 
 
@@ -85,8 +85,8 @@ def test_a_6cm_cube_is_grasped_by_the_whole_hand_and_lifted(hand):
     assert result.hold_slip < 1e-3
     assert abs(result.final_height - half) < 5e-4
     held = held_frames(plan, result)
-    assert max(s["max_penetration"] for s in held) <= 5e-4  # measured 0.38 mm
-    assert max(s["max_penetration"] for s in result.frame_stats) <= 1e-3  # measured 0.38 mm (1.5 mm before the sliding anchors)
+    assert max(s["max_penetration"] for s in held) <= 5e-4  # measured 0.37 mm
+    assert max(s["max_penetration"] for s in result.frame_stats) <= 1e-3  # measured 0.46 mm (1.5 mm before the sliding anchors)
     assert all(s["inverted_tets"] == 0 for s in result.frame_stats)
     assert sum(not s["converged"] for s in result.frame_stats) <= 0.01 * len(result.frame_stats)  # measured 0
 
@@ -122,7 +122,7 @@ def test_a_grasp_plan_puts_every_pad_at_the_squeeze_depth(hand):
 @pytest.mark.slow
 def test_a_grasp_of_a_3cm_300g_cube_is_no_weaker_than_a_pinch_at_the_same_squeeze(hand):
     """Thumb against index and middle, and thumb against index, each squeezing 8 mm (measured: grasp
-    31.6 N, lift 47.9 mm, slip in the hold 0.12 mm; pinch 23.9 N, 48.9 mm, 0.12 mm: two fingers' springs
+    31.6 N, lift 47.9 mm, slip in the hold 0.12 mm; pinch 24.8 N, 50.5 mm, 0.07 mm: two fingers' springs
     in parallel against the thumb's)."""
     half = 0.015
     centre = np.array([0.0, half, -0.12])
@@ -142,9 +142,9 @@ def test_a_grasp_of_a_3cm_300g_cube_is_no_weaker_than_a_pinch_at_the_same_squeez
 
 
 def test_a_tip_pinch_lifts_a_1cm_cube_holds_it_and_releases_it(hand):
-    """The finger ends pressed 2 mm into opposite faces, the grip axis level (measured: lift 49.9 mm,
-    slip 0.00 mm, grip 10.6 N, 0.45 mm deep, every frame converged; the code before the sliding
-    anchors lifted it too, 0.06 mm of slip, 32 of 297 frames unconverged)."""
+    """The finger ends pressed 2 mm into opposite faces, the grip axis level (measured: lift 50.3 mm,
+    slip 0.00 mm, grip 11.0 N, 0.41 mm deep in the hold and 0.49 mm at most, every frame converged;
+    the code before the sliding anchors lifted it too, 0.06 mm of slip, 32 of 297 frames unconverged)."""
     plan = plan_tip_pinch_lift(hand, CUBE_CENTRE, CUBE_HALF, squeeze=0.002)
     tips = hand.fingertips(plan.pinched)[:2]
     assert abs((tips[1] - tips[0]) @ plan.axis - 2.0 * (CUBE_HALF - 0.002)) < 1e-4
