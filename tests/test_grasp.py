@@ -107,8 +107,8 @@ def test_two_fingers_pads_stay_on_a_3cm_cubes_face(hand):
 
 
 def test_a_grasp_plan_puts_every_pad_at_the_squeeze_depth(hand):
-    """With several fingers each pad's depth weighs DEPTH_WEIGHT in the fit: on a 3 cm cube every pad's
-    target lies the squeeze inside its face (measured within 0.08 mm; at weight 1 the middle's stayed
+    """Each pad's depth weighs DEPTH_WEIGHT in the fit: on a 3 cm cube every pad of a grasp has its
+    target the squeeze inside its face (measured within 0.08 mm; at weight 1 the middle's stayed
     3-5 mm short)."""
     half = 0.015
     centre = np.array([0.0, half, -0.12])
@@ -126,7 +126,7 @@ def test_a_grasp_of_a_3cm_300g_cube_is_no_weaker_than_a_pinch_at_the_same_squeez
     in parallel against the thumb's)."""
     half = 0.015
     centre = np.array([0.0, half, -0.12])
-    grip = {}
+    grip, weakest = {}, {}
     for name, fingers in (("pinch", ("index",)), ("grasp", ("index", "middle"))):
         plan = plan_pinch_lift(hand, centre, half, squeeze=0.008, fingers=fingers)
         cube = sh.Box(half_extents=(half,) * 3, mass=0.3, position=centre, rotation=(0.0, plan.box_yaw, 0.0))
@@ -136,9 +136,10 @@ def test_a_grasp_of_a_3cm_300g_cube_is_no_weaker_than_a_pinch_at_the_same_squeez
         assert result.hold_slip < 1e-3, name
         assert all(s["inverted_tets"] == 0 for s in result.frame_stats), name
         assert sum(not s["converged"] for s in result.frame_stats) <= 0.01 * len(result.frame_stats), name
-        grip[name] = np.mean([s["normal_force"] for s in held_frames(plan, result)])
+        held = [s["normal_force"] for s in held_frames(plan, result)]
+        grip[name], weakest[name] = np.mean(held), min(held)
     assert grip["grasp"] > 1.1 * grip["pinch"], grip
-    assert grip["pinch"] > 2.0 * 0.3 * 9.81 / sim.friction  # a real grip, twice what holds it
+    assert min(weakest.values()) > 2.0 * 0.3 * 9.81 / sim.friction, weakest  # real grips, twice what holds it
 
 
 def test_a_tip_pinch_lifts_a_1cm_cube_holds_it_and_releases_it(hand):
