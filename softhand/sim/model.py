@@ -45,7 +45,8 @@ class Material:
         limit_stiffness: N m of each joint limit (penalty on sin of the excess angle).
         track_stiffness: N/m pulling each bone's centre of mass to the target pose.
         track_rotation_stiffness: N m/rad pulling each bone's orientation to the target pose.
-        contact_stiffness: N/m of the penalty at each contact sample.
+        contact_stiffness: N/m of the penalty at each contact sample (at 4000 the close of a 3 cm,
+            300 g cube in the whole hand pressed 1.25 mm deep; 0.95 mm at 8000, docs/performance.md).
         stick_distance: m, the elastic give of static friction: a contact this far from its friction
             anchor feels the full Coulomb force, and beyond it the anchor slides (kernels/friction.py).
     """
@@ -60,7 +61,7 @@ class Material:
     limit_stiffness: float = 400.0
     track_stiffness: float = 2000.0
     track_rotation_stiffness: float = 4.0
-    contact_stiffness: float = 4000.0
+    contact_stiffness: float = 8000.0
     stick_distance: float = 1e-4
 
     def __post_init__(self) -> None:

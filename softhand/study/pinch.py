@@ -313,7 +313,7 @@ def plan_pinch_lift(
 
     The pads close to ``2 (half_width - squeeze)`` apart: ``squeeze`` is how far each pad's target lies
     inside the box, which sets the grip force through the tracking springs (the default, 2.5 mm,
-    holds a 1 cm, 5 g cube with 7 N, its edges 0.42 mm into the pads; 0.51 mm at 3.5 mm). They open to
+    holds a 1 cm, 5 g cube with 7.2 N, its edges 0.22 mm into the pads; 9.0 N, 0.27 mm at 3.5 mm). They open to
     ``clearance`` outside the box on either side. The hand's rotation is fitted first, with the pads on
     the faces (``pinch_pose(..., turn_hand=True)``): held as it comes, the hand reaches over the box's
     top to its far face, and the fingers' middle phalanges press into the box beside the pads. Both
