@@ -93,8 +93,9 @@ def test_a_6cm_cube_is_grasped_by_the_whole_hand_and_lifted(hand):
 
 def test_two_fingers_pads_stay_on_a_3cm_cubes_face(hand):
     """Index and middle against the thumb on a 3 cm cube: the free fit spread their pads 20 mm either
-    side of the centre, past the face's 15 mm edges; they are kept within FACE_MARGIN of them (measured
-    12.7 mm at most against 12.5)."""
+    side of the centre, past the face's 15 mm edges; they are kept near FACE_MARGIN inside them
+    (measured 10.9 mm from the centre at most against 10.0: the grasp's opposition and clearance
+    weights pull them a little further out)."""
     half = 0.015
     centre = np.array([0.0, half, -0.12])
     for squeeze in (0.004, 0.008):
@@ -103,42 +104,47 @@ def test_two_fingers_pads_stay_on_a_3cm_cubes_face(hand):
         up = np.array([0.0, 1.0, 0.0])
         along = np.stack([np.cross(plan.axis, up), up], axis=1)
         on_face = (p - centre) @ along
-        assert np.abs(on_face[1:]).max() < half - FACE_MARGIN + 5e-4, on_face * 1e3
+        assert np.abs(on_face[1:]).max() < half - FACE_MARGIN + 1.5e-3, on_face * 1e3
 
 
 def test_a_grasp_plan_puts_every_pad_at_the_squeeze_depth(hand):
     """Each pad's depth weighs DEPTH_WEIGHT in the fit: on a 3 cm cube every pad of a grasp has its
-    target the squeeze inside its face (measured within 0.08 mm; at weight 1 the middle's stayed
-    3-5 mm short)."""
+    target the squeeze inside its face (measured within 0.59 mm, traded for the thumb's opposition; at
+    weight 1 the middle's stayed 3-5 mm short)."""
     half = 0.015
     centre = np.array([0.0, half, -0.12])
     squeeze = 0.004
     plan = plan_pinch_lift(hand, centre, half, squeeze=squeeze, fingers=("index", "middle"))
     p, _ = pads(hand, plan.pinched, ("thumb", "index", "middle"))
     depth = np.r_[(p[0] - centre) @ plan.axis + half, half - (p[1:] - centre) @ plan.axis]
-    assert np.abs(depth - squeeze).max() < 3e-4, depth * 1e3
+    assert np.abs(depth - squeeze).max() < 8e-4, depth * 1e3
 
 
 @pytest.mark.slow
-def test_a_grasp_of_a_3cm_300g_cube_is_no_weaker_than_a_pinch_at_the_same_squeeze(hand):
-    """Thumb against index and middle, and thumb against index, each squeezing 8 mm (measured: grasp
-    31.6 N, lift 47.9 mm, slip in the hold 0.12 mm; pinch 24.8 N, 50.5 mm, 0.07 mm: two fingers' springs
-    in parallel against the thumb's)."""
+@pytest.mark.parametrize("squeeze", [0.004, 0.008])
+def test_a_grasp_of_a_3cm_300g_cube_is_stronger_than_a_pinch_at_the_same_squeeze(hand, squeeze):
+    """Thumb against index and middle, and thumb against index (measured at 4 / 8 mm: grasp 16.5 /
+    37.8 N, lift 47.4 / 47.3 mm, slip 0.08 / 0.02 mm; pinch 11.5 / 25.4 N, 45.5 / 50.6 mm: two fingers'
+    springs in parallel against the thumb's). At 4 mm the grasp meets #15's bounds: 0.32 mm deep in
+    the hold, 0.76 mm at most."""
     half = 0.015
     centre = np.array([0.0, half, -0.12])
     grip, weakest = {}, {}
     for name, fingers in (("pinch", ("index",)), ("grasp", ("index", "middle"))):
-        plan = plan_pinch_lift(hand, centre, half, squeeze=0.008, fingers=fingers)
+        plan = plan_pinch_lift(hand, centre, half, squeeze=squeeze, fingers=fingers)
         cube = sh.Box(half_extents=(half,) * 3, mass=0.3, position=centre, rotation=(0.0, plan.box_yaw, 0.0))
         sim = sh.Simulator(hand, objects=[cube])
         result = run_pinch_lift(sim, plan)
-        assert result.lift > 0.045, name
+        assert result.lift > (0.046 if name == "grasp" else 0.04), name
         assert result.hold_slip < 1e-3, name
         assert all(s["inverted_tets"] == 0 for s in result.frame_stats), name
         assert sum(not s["converged"] for s in result.frame_stats) <= 0.01 * len(result.frame_stats), name
-        held = [s["normal_force"] for s in held_frames(plan, result)]
-        grip[name], weakest[name] = np.mean(held), min(held)
-    assert grip["grasp"] > 1.1 * grip["pinch"], grip
+        held = held_frames(plan, result)
+        grip[name], weakest[name] = np.mean([s["normal_force"] for s in held]), min(s["normal_force"] for s in held)
+        if name == "grasp" and squeeze == 0.004:
+            assert max(s["max_penetration"] for s in held) <= 5e-4
+            assert max(s["max_penetration"] for s in result.frame_stats) <= 1e-3
+    assert grip["grasp"] > 1.2 * grip["pinch"], grip
     assert min(weakest.values()) > 2.0 * 0.3 * 9.81 / sim.friction, weakest  # real grips, twice what holds it
 
 

@@ -36,6 +36,15 @@ FACE_MARGIN = 0.005
 edges (at 2.5 mm a pad on a 3 cm face still pressed on the edge, and the grasp was weaker)."""
 FACE_WEIGHT = 10.0
 """Weight of a pad's distance past its face's edge against the fit's other residuals (m)."""
+GRASP_CLEARANCE_WEIGHT = 3.0
+"""Weight of the other bones' clearance from the box in a grasp (several fingers; 1 in a pinch). At 1
+the index's and middle's middle phalanges lay 6-7 mm into a 3 cm cube, met it before the pads and
+turned it 18 degrees in the close, and the grasp was weaker than a pinch up to a 5 mm squeeze."""
+GRASP_OPPOSITION_WEIGHT = 20.0
+"""Weight of the thumb pad's offset across the grip axis from the fingers' middle pad in a grasp (1 in
+a pinch): with the bones kept clear, a lightly weighted offset leaves the pads off each other's line
+(the cube pivots between them and falls out). A pinch keeps 1 for both: with these weights the study's
+6 cm cube stayed wedged in the hand after the release in 10 of 30 trials."""
 BONE_SAMPLES = 6
 """Points per bone axis kept out of the box by :func:`pinch_pose`."""
 FD_STEP = 1e-7
@@ -130,7 +139,8 @@ def pinch_pose(
 
     With one finger (the default, the index) this is a pinch; with several, the fingers' pads lie on
     the plane ``gap`` from the thumb's, as on the far face of a box held in the whole hand. Each pad's
-    depth is weighted :data:`DEPTH_WEIGHT`. The angles of the thumb and ``fingers`` nearest to ``start``'s
+    depth is weighted :data:`DEPTH_WEIGHT`; in a grasp the thumb's opposition :data:`GRASP_OPPOSITION_WEIGHT`
+    and the bones' clearance (below) :data:`GRASP_CLEARANCE_WEIGHT`. The angles of the thumb and ``fingers`` nearest to ``start``'s
     are fitted with the root held (damped Gauss–Newton on finite-difference Jacobians, joint limits by
     clipping), and with ``turn_hand`` the root's rotation too; the other fingers keep ``start``'s
     angles. The hand is then turned rigidly, by the smallest rotation, until the grip axis
@@ -151,6 +161,7 @@ def pinch_pose(
     if not isinstance(turn_hand, bool):
         raise ValueError(f"turn_hand must be True or False, got {turn_hand!r}")
     digits = ("thumb", *fingers)
+    clearance_weight, opposition_weight = (GRASP_CLEARANCE_WEIGHT, GRASP_OPPOSITION_WEIGHT) if len(fingers) > 1 else (1.0, 1.0)
     free = np.array([n.startswith(digits) for n in hand.dof_names])
     free[3:6] = turn_hand
     lo, hi = hand.dof_limits.T
@@ -177,7 +188,7 @@ def pinch_pose(
         T = hand.bone_transforms(q)[sample_bones]
         points = T[:, :3, 3] + np.einsum("kij,kj->ki", T[:, :3, :3], sample_points)
         depth = round_box_sdf(box_local(points, p, axis), np.zeros(3), box_half_extents, 0.0) - sample_radii
-        return np.minimum(depth, 0.0)
+        return clearance_weight * np.minimum(depth, 0.0)
 
     def on_faces(p: np.ndarray, axis: np.ndarray) -> np.ndarray:
         """How far each pad lies beyond its face's edges less FACE_MARGIN, along the face (m)."""
@@ -192,7 +203,7 @@ def pinch_pose(
         sideways = offset - (offset @ axis) * axis  # the thumb sits opposite the fingers' middle
         facing = NORMAL_WEIGHT * (n[1:] + n[0]).ravel()
         faces = on_faces(p, axis) if keep_on_faces else np.zeros(0)
-        return np.concatenate([across, sideways, facing, clearance(q, p, axis), faces, REGULARISATION * (q - start)[free]])
+        return np.concatenate([across, opposition_weight * sideways, facing, clearance(q, p, axis), faces, REGULARISATION * (q - start)[free]])
 
     def fit(q: np.ndarray, keep_on_faces: bool) -> np.ndarray:
         """Levenberg–Marquardt on :func:`residual` from ``q``."""
