@@ -1,10 +1,10 @@
-"""Grasping with contact: a thumb-index pad pinch of a 1 cm, 5 g cube, or a whole-hand grasp of a 6 cm,
-50 g cube: approach, close, lift 5 cm, hold 1 s, open.
+"""Grasping with contact: a thumb-index pad pinch of a 1 cm, 5 g cube, a whole-hand grasp of a 6 cm,
+50 g cube, or of a 3 cm, 300 g one: approach, close, lift 5 cm, hold 1 s, open.
 
-    python benchmarks/pinch.py [--task pinch|grasp] [--device cpu] [--resolution default] [--squeeze M]
+    python benchmarks/pinch.py [--task pinch|grasp|heavy] [--device cpu] [--resolution default] [--squeeze M]
 
-The grip puts the thumb pad face to face with the index pad (pinch) or with the index, middle and ring
-pads (grasp) across the cube (softhand.study.pinch). Prints the cube's height over time, the lift, the slip
+The grip puts the thumb pad face to face with the index pad (pinch), with the index, middle and ring
+pads (grasp) or with the index and middle pads (heavy) across the cube (softhand.study.pinch). Prints the cube's height over time, the lift, the slip
 during the hold, where the cube ends, and frame time and iterations with the fingers on the cube.
 These are the grasping issue's acceptance scenarios.
 """

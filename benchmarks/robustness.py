@@ -1,9 +1,10 @@
 """Robustness of grasp outcomes: each scene run with its object moved by 0 to 1 um and with a decoy
 object before or after it in the object list; every run of a scene must end alike.
 
-    python benchmarks/robustness.py [--scenes pinch grasp mesh sphere tip tip-sphere set-down sweep study] [--offsets 0 1e-9 ...]
+    python benchmarks/robustness.py [--scenes pinch grasp heavy mesh sphere tip tip-sphere set-down sweep study] [--offsets 0 1e-9 ...]
 
-Scenes: the 1 cm cube's pad pinch, the 6 cm cube's whole-hand grasp, the pad pinch of a 1 cm cube
+Scenes: the 1 cm cube's pad pinch, the 6 cm cube's whole-hand grasp, the 3 cm, 300 g cube's grasp
+(thumb against index and middle), the pad pinch of a 1 cm cube
 given as a mesh and of a 12 mm ball, the tip pinch of the 1 cm cube and of the 12 mm ball (each: lift,
 hold, release onto the floor), the 1 cm cube pinched and set down on a 3 cm one, the 2 m/s palm-first
 sweep over a 1 cm cube, and the quick study's trials of the "ours" strategy (3 users, fine and gross; their cube's start moved, no
@@ -26,6 +27,7 @@ from softhand.study.robustness import OFFSETS, Variant, agree, grasp_scene, run_
 SCENES = {
     "pinch": lambda: [grasp_scene("pinch")],
     "grasp": lambda: [grasp_scene("grasp")],
+    "heavy": lambda: [grasp_scene("heavy")],
     "mesh": lambda: [grasp_scene("pinch", shape="mesh")],
     "sphere": lambda: [grasp_scene("pinch", shape="sphere")],
     "tip": lambda: [grasp_scene("pinch", tip=True)],

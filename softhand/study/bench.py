@@ -20,8 +20,10 @@ GRASP_TASKS = {
     # half width (m), mass (kg), fingers against the thumb, squeeze (m)
     "pinch": (0.005, 0.005, ("index",), 0.0025),
     "grasp": (0.03, 0.05, ("index", "middle", "ring"), 0.004),
+    "heavy": (0.015, 0.3, ("index", "middle"), 0.004),
 }
-"""The 1 cm, 5 g cube pinched by thumb and index; the 6 cm, 50 g cube grasped by the whole hand."""
+"""The 1 cm, 5 g cube pinched by thumb and index; the 6 cm, 50 g cube grasped by the whole hand; the
+3 cm, 300 g cube grasped by thumb against index and middle (three pads do not fit on its face)."""
 GRASP_CENTRE_Z = -0.12
 """m: where the cube stands (x = 0)."""
 
