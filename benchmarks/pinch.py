@@ -4,8 +4,9 @@
     python benchmarks/pinch.py [--task pinch|grasp|heavy] [--device cpu] [--resolution default] [--squeeze M]
 
 The grip puts the thumb pad face to face with the index pad (pinch), with the index, middle and ring
-pads (grasp) or with the index and middle pads (heavy) across the cube (softhand.study.pinch). Prints the cube's height over time, the lift, the slip
-during the hold, where the cube ends, and frame time and iterations with the fingers on the cube.
+pads (grasp) or with the index and middle pads (heavy) across the cube (softhand.study.pinch). Prints
+the cube's height over time, the lift, the slip during the hold, where the cube ends, and frame time
+and iterations with the fingers on the cube.
 These are the grasping issue's acceptance scenarios.
 """
 

@@ -139,13 +139,14 @@ def pinch_pose(
 
     With one finger (the default, the index) this is a pinch; with several, the fingers' pads lie on
     the plane ``gap`` from the thumb's, as on the far face of a box held in the whole hand. Each pad's
-    depth is weighted :data:`DEPTH_WEIGHT`; in a grasp the thumb's opposition :data:`GRASP_OPPOSITION_WEIGHT`
-    and the bones' clearance (below) :data:`GRASP_CLEARANCE_WEIGHT`. The angles of the thumb and ``fingers`` nearest to ``start``'s
-    are fitted with the root held (damped Gauss–Newton on finite-difference Jacobians, joint limits by
-    clipping), and with ``turn_hand`` the root's rotation too; the other fingers keep ``start``'s
-    angles. The hand is then turned rigidly, by the smallest rotation, until the grip axis
-    is horizontal (so that a box standing on the floor can be gripped by two faces), and moved until
-    the midpoint between the thumb's pad and the fingers' mean pad is at ``centre``.
+    depth is weighted :data:`DEPTH_WEIGHT`; in a grasp the thumb's opposition
+    :data:`GRASP_OPPOSITION_WEIGHT` and the bones' clearance (below) :data:`GRASP_CLEARANCE_WEIGHT`.
+    The angles of the thumb and ``fingers`` nearest to ``start``'s are fitted with the root held
+    (damped Gauss–Newton on finite-difference Jacobians, joint limits by clipping), and with
+    ``turn_hand`` the root's rotation too; the other fingers keep ``start``'s angles. The hand is then
+    turned rigidly, by the smallest rotation, until the grip axis is horizontal (so that a box standing
+    on the floor can be gripped by two faces), and moved until the midpoint between the thumb's pad
+    and the fingers' mean pad is at ``centre``.
 
     With ``box_half_extents`` (3,) (m; x along the grip axis, y up), the bones other than the gripping
     distal phalanges are also kept out of that box centred between the pads (a big box must be reached
@@ -203,7 +204,8 @@ def pinch_pose(
         sideways = offset - (offset @ axis) * axis  # the thumb sits opposite the fingers' middle
         facing = NORMAL_WEIGHT * (n[1:] + n[0]).ravel()
         faces = on_faces(p, axis) if keep_on_faces else np.zeros(0)
-        return np.concatenate([across, opposition_weight * sideways, facing, clearance(q, p, axis), faces, REGULARISATION * (q - start)[free]])
+        opposed = opposition_weight * sideways
+        return np.concatenate([across, opposed, facing, clearance(q, p, axis), faces, REGULARISATION * (q - start)[free]])
 
     def fit(q: np.ndarray, keep_on_faces: bool) -> np.ndarray:
         """Levenberg–Marquardt on :func:`residual` from ``q``."""
