@@ -69,7 +69,7 @@ def test_a_pinched_1cm_object_is_lifted_held_without_slip_and_dropped(hand, pinc
     assert min(s["normal_force"] for s in held) > 2.0 * 0.005 * 9.81 / sim.friction  # a real grip, not luck
     assert abs(result.final_height - rest_height) < 5e-4  # back on the floor once the fingers open
     assert all(s["inverted_tets"] == 0 for s in result.frame_stats)
-    assert max(s["max_penetration"] for s in result.frame_stats) <= 1e-3  # measured 0.22-0.43 mm (0.38-0.45 before the turned plan)
+    assert max(s["max_penetration"] for s in result.frame_stats) <= 1e-3  # measured 0.14-0.23 mm (0.22-0.43 at 4000 N/m)
     assert sum(not s["converged"] for s in result.frame_stats) <= 0.01 * len(result.frame_stats)  # measured 0
 
 
@@ -85,8 +85,8 @@ def test_a_6cm_cube_is_grasped_by_the_whole_hand_and_lifted(hand):
     assert result.hold_slip < 1e-3
     assert abs(result.final_height - half) < 5e-4
     held = held_frames(plan, result)
-    assert max(s["max_penetration"] for s in held) <= 5e-4  # measured 0.37 mm
-    assert max(s["max_penetration"] for s in result.frame_stats) <= 1e-3  # measured 0.46 mm (1.5 mm before the sliding anchors)
+    assert max(s["max_penetration"] for s in held) <= 5e-4  # measured 0.30 mm
+    assert max(s["max_penetration"] for s in result.frame_stats) <= 1e-3  # measured 0.33 mm (1.5 mm before the sliding anchors)
     assert all(s["inverted_tets"] == 0 for s in result.frame_stats)
     assert sum(not s["converged"] for s in result.frame_stats) <= 0.01 * len(result.frame_stats)  # measured 0
 
@@ -149,8 +149,8 @@ def test_a_grasp_of_a_3cm_300g_cube_is_stronger_than_a_pinch_at_the_same_squeeze
 
 
 def test_a_tip_pinch_lifts_a_1cm_cube_holds_it_and_releases_it(hand):
-    """The finger ends pressed 2 mm into opposite faces, the grip axis level (measured: lift 50.3 mm,
-    slip 0.00 mm, grip 11.0 N, 0.41 mm deep in the hold and 0.49 mm at most, every frame converged;
+    """The finger ends pressed 2 mm into opposite faces, the grip axis level (measured: lift 50.2 mm,
+    slip 0.00 mm, grip 11.1 N, 0.20 mm deep in the hold and 0.27 mm at most, every frame converged;
     the code before the sliding anchors lifted it too, 0.06 mm of slip, 32 of 297 frames unconverged)."""
     plan = plan_tip_pinch_lift(hand, CUBE_CENTRE, CUBE_HALF, squeeze=0.002)
     tips = hand.fingertips(plan.pinched)[:2]

@@ -32,8 +32,9 @@ short on a 3 cm cube, and a pinch of the turned hand 1.9 mm short at a 3.5 mm sq
 REGULARISATION = 1e-3
 """m per rad of pull toward the starting pose, which keeps the other DOFs where they were."""
 FACE_MARGIN = 0.005
-"""m: with a box given, :func:`pinch_pose` keeps each of several fingers' pads this far inside its face's
-edges (at 2.5 mm a pad on a 3 cm face still pressed on the edge, and the grasp was weaker)."""
+"""m: with a box given, :func:`pinch_pose` keeps each of several fingers' pads about this far inside its
+face's edges, a penalty that the grasp's opposition and clearance trade against (on a 3 cm face up to
+0.9 mm less); at 2.5 mm a pad on a 3 cm face still pressed on the edge, and the grasp was weaker."""
 FACE_WEIGHT = 10.0
 """Weight of a pad's distance past its face's edge against the fit's other residuals (m)."""
 GRASP_CLEARANCE_WEIGHT = 3.0
